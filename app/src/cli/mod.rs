@@ -1,0 +1,45 @@
+//! Command-line parsing and dispatch (DESIGN.md "◆ Headless command line").
+
+mod eval;
+mod synth;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "meshmimic", version, about = "MeshMimic Studio: human–terrain reconstruction and humanoid retargeting from monocular video")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Write a synthetic clip bundle with ground truth (the paper's eight scenes).
+    Synth(synth::SynthArgs),
+    /// Score a result folder (or the naive input) against the clip's ground truth.
+    Eval(eval::EvalArgs),
+    /// Check a clip bundle and print what it holds.
+    Inspect {
+        /// The clip bundle folder.
+        clip: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Some(Command::Synth(a)) => synth::run(&a),
+        Some(Command::Eval(a)) => eval::run(&a),
+        Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
+        None => {
+            // The studio GUI is not built yet; say so instead of silently exiting.
+            anyhow::bail!(
+                "this build has no studio GUI yet; try `meshmimic synth --scene jb1 --out demo/jb1` or `meshmimic --help`"
+            )
+        }
+    }
+}

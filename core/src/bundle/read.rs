@@ -1,0 +1,586 @@
+//! Reading a clip bundle: parse `clip.toml` and the npz files, check every key, dtype and
+//! shape against DESIGN.md, then run [`validate_clip`] on the result.
+
+use std::collections::HashSet;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+
+use super::validate::{CLIP_TOML, GROUND_TRUTH, HUMAN, MASKS, Notes, SCENE, validate_meta};
+use super::{
+    BundleError, Clip, ClipMeta, FRAME_EXTENSIONS, FrameFiles, GroundTruth, HumanArrays,
+    MaskArrays, NamedArray, SMPLX_PARAM_NAMES, SceneArrays, validate_clip,
+};
+use crate::npz::{Dim, NpzReader};
+
+/// Reads and validates the bundle in `dir`.
+pub fn read_bundle(dir: &Path) -> Result<Clip, BundleError> {
+    read_bundle_with_warnings(dir).map(|(clip, _)| clip)
+}
+
+/// Reads and validates the bundle in `dir`; also returns warnings about optional parts that
+/// are absent (that feature is then off) and unknown keys that were ignored.
+pub fn read_bundle_with_warnings(dir: &Path) -> Result<(Clip, Vec<String>), BundleError> {
+    if !dir.is_dir() {
+        return Err(BundleError::MissingFile {
+            file: "clip bundle folder".into(),
+            path: dir.to_path_buf().into(),
+        });
+    }
+    let mut warnings = Vec::new();
+    let meta = read_meta(dir, &mut warnings)?;
+    let scene = read_scene(dir, &meta, &mut warnings)?;
+    let masks = read_masks(dir, &meta, &mut warnings)?;
+    let human = read_human(dir, &meta, &mut warnings)?;
+    let ground_truth = read_ground_truth(dir, &meta, &mut warnings)?;
+    let frames = find_frames(dir, &meta)?;
+    if let Some(video) = &meta.video {
+        let path = dir.join(video);
+        if !path.is_file() {
+            return Err(BundleError::MissingFile {
+                file: video.clone().into(),
+                path: path.into(),
+            });
+        }
+    }
+    if meta.frames_dir.is_none() && meta.video.is_none() {
+        warnings
+            .push("clip.toml: neither frames_dir nor video is set: no images for this clip".into());
+    }
+    let clip = Clip {
+        meta,
+        scene,
+        masks,
+        human,
+        ground_truth,
+        frames,
+    };
+    validate_clip(&clip, dir)?;
+    Ok((clip, warnings))
+}
+
+/// Reads and validates `dir/clip.toml` only (cheap: for listing clips).
+pub fn read_clip_meta(dir: &Path) -> Result<ClipMeta, BundleError> {
+    read_meta(dir, &mut Vec::new())
+}
+
+const META_KEYS: [&str; 10] = [
+    "format",
+    "name",
+    "fps",
+    "frames",
+    "depth_size",
+    "image_size",
+    "joint_names",
+    "keypoint_joints",
+    "frames_dir",
+    "video",
+];
+
+fn describe(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => {
+            let mut s = format!("{s:?}");
+            if s.len() > 60 {
+                let cut = (0..=57).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
+                s.truncate(cut);
+                s.push_str("...");
+            }
+            format!("string {s}")
+        }
+        toml::Value::Integer(i) => format!("integer {i}"),
+        toml::Value::Float(f) => format!("float {f}"),
+        toml::Value::Boolean(b) => format!("boolean {b}"),
+        toml::Value::Datetime(d) => format!("datetime {d}"),
+        toml::Value::Array(a) => format!("an array of {} items", a.len()),
+        toml::Value::Table(_) => "a table".into(),
+    }
+}
+
+struct Toml<'a> {
+    table: &'a toml::Table,
+    path: PathBuf,
+}
+
+impl Toml<'_> {
+    fn bad(&self, key: &str, expected: &str, found: String) -> BundleError {
+        BundleError::BadTomlValue {
+            key: key.into(),
+            expected: expected.into(),
+            found: found.into(),
+            path: self.path.clone().into(),
+        }
+    }
+
+    fn req(&self, key: &str, expected: &str) -> Result<&toml::Value, BundleError> {
+        self.table
+            .get(key)
+            .ok_or_else(|| BundleError::MissingTomlKey {
+                key: key.into(),
+                expected: expected.into(),
+                path: self.path.clone().into(),
+            })
+    }
+
+    fn string(&self, key: &str) -> Result<Option<String>, BundleError> {
+        match self.table.get(key) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+            Some(v) => Err(self.bad(key, "a string", describe(v))),
+        }
+    }
+
+    fn req_string(&self, key: &str) -> Result<String, BundleError> {
+        let v = self.req(key, "a string")?;
+        match v {
+            toml::Value::String(s) => Ok(s.clone()),
+            v => Err(self.bad(key, "a string", describe(v))),
+        }
+    }
+
+    fn number(&self, key: &str) -> Result<f64, BundleError> {
+        match self.req(key, "a number")? {
+            toml::Value::Float(f) => Ok(*f),
+            toml::Value::Integer(i) => Ok(*i as f64),
+            v => Err(self.bad(key, "a number", describe(v))),
+        }
+    }
+
+    fn to_usize(&self, key: &str, expected: &str, v: &toml::Value) -> Result<usize, BundleError> {
+        match v {
+            toml::Value::Integer(i) => {
+                usize::try_from(*i).map_err(|_| self.bad(key, expected, describe(v)))
+            }
+            v => Err(self.bad(key, expected, describe(v))),
+        }
+    }
+
+    fn count(&self, key: &str) -> Result<usize, BundleError> {
+        let expected = "a non-negative integer";
+        let v = self.req(key, expected)?;
+        self.to_usize(key, expected, v)
+    }
+
+    fn array(&self, key: &str, expected: &str) -> Result<&[toml::Value], BundleError> {
+        match self.req(key, expected)? {
+            toml::Value::Array(a) => Ok(a),
+            v => Err(self.bad(key, expected, describe(v))),
+        }
+    }
+
+    fn size2(&self, key: &str) -> Result<[usize; 2], BundleError> {
+        let expected = "an array of 2 non-negative integers [W, H]";
+        let a = self.array(key, expected)?;
+        if a.len() != 2 {
+            return Err(self.bad(key, expected, format!("an array of {} items", a.len())));
+        }
+        Ok([
+            self.to_usize(key, expected, &a[0])?,
+            self.to_usize(key, expected, &a[1])?,
+        ])
+    }
+
+    fn indices(&self, key: &str) -> Result<Vec<usize>, BundleError> {
+        let expected = "an array of non-negative integers";
+        let a = self.array(key, expected)?;
+        a.iter()
+            .enumerate()
+            .map(|(i, v)| {
+                self.to_usize(key, expected, v)
+                    .map_err(|_| self.bad(key, expected, format!("{} at index {i}", describe(v))))
+            })
+            .collect()
+    }
+
+    fn strings(&self, key: &str) -> Result<Vec<String>, BundleError> {
+        let expected = "an array of strings";
+        let a = self.array(key, expected)?;
+        a.iter()
+            .enumerate()
+            .map(|(i, v)| match v {
+                toml::Value::String(s) => Ok(s.clone()),
+                v => Err(self.bad(key, expected, format!("{} at index {i}", describe(v)))),
+            })
+            .collect()
+    }
+}
+
+/// 1-based line and column of byte offset `at` in `text`.
+fn line_col(text: &str, at: usize) -> (usize, usize) {
+    let at = (0..=at.min(text.len()))
+        .rev()
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0);
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+pub(crate) fn read_meta(dir: &Path, warnings: &mut Vec<String>) -> Result<ClipMeta, BundleError> {
+    let path = dir.join(CLIP_TOML);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(BundleError::MissingFile {
+                file: CLIP_TOML.into(),
+                path: path.into(),
+            });
+        }
+        Err(source) => {
+            return Err(BundleError::Io {
+                file: CLIP_TOML.into(),
+                op: "read",
+                source,
+                path: path.into(),
+            });
+        }
+    };
+    let table: toml::Table = toml::from_str(&text).map_err(|e| {
+        let (line, column) = e.span().map_or((0, 0), |s| line_col(&text, s.start));
+        BundleError::Toml {
+            line,
+            column,
+            message: e.message().trim().to_string().into(),
+            path: path.clone().into(),
+        }
+    })?;
+    let t = Toml {
+        table: &table,
+        path: path.clone(),
+    };
+    // The format first: a future version may change everything else.
+    let format = t.req_string("format")?;
+    if format != super::FORMAT_V1 {
+        return Err(BundleError::UnknownFormat {
+            found: format.into(),
+            path: path.into(),
+        });
+    }
+    let meta = ClipMeta {
+        format,
+        name: t.req_string("name")?,
+        fps: t.number("fps")?,
+        frames: t.count("frames")?,
+        depth_size: t.size2("depth_size")?,
+        image_size: t.size2("image_size")?,
+        joint_names: t.strings("joint_names")?,
+        keypoint_joints: t.indices("keypoint_joints")?,
+        frames_dir: t.string("frames_dir")?,
+        video: t.string("video")?,
+    };
+    for key in table.keys() {
+        if !META_KEYS.contains(&key.as_str()) {
+            warnings.push(format!("clip.toml: unknown key \"{key}\" ignored"));
+        }
+    }
+    validate_meta(&meta, dir)?;
+    Ok(meta)
+}
+
+fn open_npz(dir: &Path, file: &str) -> Result<NpzReader, BundleError> {
+    let path = dir.join(file);
+    if !path.is_file() {
+        return Err(BundleError::MissingFile {
+            file: file.into(),
+            path: path.into(),
+        });
+    }
+    NpzReader::open(&path).map_err(|e| BundleError::from_npz(e, file, ""))
+}
+
+fn warn_unknown(npz: &NpzReader, file: &str, known: &[&str], warnings: &mut Vec<String>) {
+    for k in npz.keys() {
+        if !known.contains(&k.as_str()) {
+            warnings.push(format!("{file}: unknown key \"{k}\" ignored"));
+        }
+    }
+}
+
+fn to_mat4s(data: &[f64]) -> Vec<[[f64; 4]; 4]> {
+    data.chunks_exact(16)
+        .map(|c| {
+            let mut m = [[0.0; 4]; 4];
+            for (r, row) in m.iter_mut().enumerate() {
+                row.copy_from_slice(&c[4 * r..4 * r + 4]);
+            }
+            m
+        })
+        .collect()
+}
+
+fn to_vec3s(data: &[f32]) -> Vec<[f32; 3]> {
+    data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+fn read_scene(
+    dir: &Path,
+    meta: &ClipMeta,
+    warnings: &mut Vec<String>,
+) -> Result<SceneArrays, BundleError> {
+    let mut npz = open_npz(dir, SCENE)?;
+    let notes = Notes::new(meta, None);
+    let (t, h, w) = (meta.frames, meta.depth_h(), meta.depth_w());
+    let err = |note: &str| {
+        let note = note.to_string();
+        move |e| BundleError::from_npz(e, SCENE, &note)
+    };
+    let thw = [Dim::Is(t), Dim::Is(h), Dim::Is(w)];
+    let depth = npz.read_f32("depth", &thw).map_err(err(&notes.thw))?.data;
+    let conf = if npz.contains("conf") {
+        Some(npz.read_f32("conf", &thw).map_err(err(&notes.thw))?.data)
+    } else {
+        warnings.push("scene.npz: no \"conf\": every valid depth pixel is trusted equally".into());
+        None
+    };
+    let cam = npz
+        .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])
+        .map_err(err(&notes.t))?;
+    let k = npz
+        .read_f64("intrinsics", &[Dim::Is(3), Dim::Is(3)])
+        .map_err(err(""))?;
+    let mut intrinsics = [[0.0; 3]; 3];
+    for (r, row) in intrinsics.iter_mut().enumerate() {
+        row.copy_from_slice(&k.data[3 * r..3 * r + 3]);
+    }
+    warn_unknown(
+        &npz,
+        SCENE,
+        &["depth", "conf", "cam_to_world", "intrinsics"],
+        warnings,
+    );
+    Ok(SceneArrays {
+        depth,
+        conf,
+        world_from_camera: to_mat4s(&cam.data),
+        intrinsics,
+    })
+}
+
+fn read_masks(
+    dir: &Path,
+    meta: &ClipMeta,
+    warnings: &mut Vec<String>,
+) -> Result<MaskArrays, BundleError> {
+    let mut npz = open_npz(dir, MASKS)?;
+    let notes = Notes::new(meta, None);
+    let dims = [
+        Dim::Is(meta.frames),
+        Dim::Is(meta.depth_h()),
+        Dim::Is(meta.depth_w()),
+    ];
+    let person = npz
+        .read_u8("person", &dims)
+        .map_err(|e| BundleError::from_npz(e, MASKS, &notes.thw))?
+        .data;
+    warn_unknown(&npz, MASKS, &["person"], warnings);
+    Ok(MaskArrays { person })
+}
+
+fn read_human(
+    dir: &Path,
+    meta: &ClipMeta,
+    warnings: &mut Vec<String>,
+) -> Result<HumanArrays, BundleError> {
+    let mut npz = open_npz(dir, HUMAN)?;
+    let t = meta.frames;
+    let notes0 = Notes::new(meta, None);
+    let err = |note: &str| {
+        let note = note.to_string();
+        move |e| BundleError::from_npz(e, HUMAN, &note)
+    };
+    let vertices = npz
+        .read_f32("vertices", &[Dim::Is(t), Dim::Any("V"), Dim::Is(3)])
+        .map_err(err(&notes0.t))?;
+    let v = vertices.shape[1];
+    let notes = Notes::new(meta, Some(v));
+    let faces_raw = npz
+        .read_index("faces", &[Dim::Any("F"), Dim::Is(3)])
+        .map_err(err(""))?;
+    let mut faces = Vec::with_capacity(faces_raw.data.len() / 3);
+    for (f, c) in faces_raw.data.chunks_exact(3).enumerate() {
+        let mut face = [0u32; 3];
+        for (corner, (&i, out)) in c.iter().zip(face.iter_mut()).enumerate() {
+            *out = u32::try_from(i).map_err(|_| BundleError::InvalidValue {
+                file: HUMAN.into(),
+                key: "faces".into(),
+                frame: None,
+                message: format!(
+                    "face {f} corner {corner} has vertex index {i}, expected 0..V = {v}"
+                )
+                .into(),
+                path: dir.join(HUMAN).into(),
+            })?;
+        }
+        faces.push(face);
+    }
+    let j = meta.joint_names.len();
+    let joints = npz
+        .read_f32("joints", &[Dim::Is(t), Dim::Is(j), Dim::Is(3)])
+        .map_err(err(&notes.tj))?
+        .data;
+    let k = meta.keypoint_joints.len();
+    let keypoints_2d = npz
+        .read_f32("keypoints_2d", &[Dim::Is(t), Dim::Is(k), Dim::Is(3)])
+        .map_err(err(&notes.tk))?
+        .data;
+    let transl = npz
+        .read_f32("transl", &[Dim::Is(t), Dim::Is(3)])
+        .map_err(err(&notes.t))?;
+    let vertex_part = if npz.contains("vertex_part") {
+        Some(
+            npz.read_u8("vertex_part", &[Dim::Is(v)])
+                .map_err(err(&format!("V from vertices = {v}")))?
+                .data,
+        )
+    } else {
+        warnings.push("human.npz: no \"vertex_part\": contacts consider every vertex".into());
+        None
+    };
+    let mut smplx_params = Vec::new();
+    let keys: Vec<String> = npz.keys().to_vec();
+    for key in keys
+        .iter()
+        .filter(|k| SMPLX_PARAM_NAMES.contains(&k.as_str()))
+    {
+        let a = npz.read_as_any::<f32>(key).map_err(err(""))?;
+        smplx_params.push(NamedArray {
+            name: key.clone(),
+            shape: a.shape,
+            data: a.data,
+        });
+    }
+    let mut known = vec![
+        "vertices",
+        "faces",
+        "joints",
+        "keypoints_2d",
+        "transl",
+        "vertex_part",
+    ];
+    known.extend(SMPLX_PARAM_NAMES);
+    warn_unknown(&npz, HUMAN, &known, warnings);
+    Ok(HumanArrays {
+        num_vertices: v,
+        vertices: vertices.data,
+        faces,
+        joints,
+        keypoints_2d,
+        transl: to_vec3s(&transl.data),
+        vertex_part,
+        smplx_params,
+    })
+}
+
+fn read_ground_truth(
+    dir: &Path,
+    meta: &ClipMeta,
+    warnings: &mut Vec<String>,
+) -> Result<Option<GroundTruth>, BundleError> {
+    if !dir.join(GROUND_TRUTH).exists() {
+        warnings.push("no ground_truth.npz: metrics against ground truth are off".into());
+        return Ok(None);
+    }
+    let mut npz = open_npz(dir, GROUND_TRUTH)?;
+    let notes = Notes::new(meta, None);
+    let err = |note: &str| {
+        let note = note.to_string();
+        move |e| BundleError::from_npz(e, GROUND_TRUTH, &note)
+    };
+    let j = meta.joint_names.len();
+    let joints_world = npz
+        .read_f32(
+            "joints_world",
+            &[Dim::Is(meta.frames), Dim::Is(j), Dim::Is(3)],
+        )
+        .map_err(err(&notes.tj))?
+        .data;
+    let scene_points = npz
+        .read_f32("scene_points", &[Dim::Any("N"), Dim::Is(3)])
+        .map_err(err(""))?;
+    let scale = npz.read_f64("scale", &[]).map_err(err("a 0-d scalar"))?;
+    let m = npz
+        .read_f64("world_from_pi3", &[Dim::Is(4), Dim::Is(4)])
+        .map_err(err(""))?;
+    warn_unknown(
+        &npz,
+        GROUND_TRUTH,
+        &["joints_world", "scene_points", "scale", "world_from_pi3"],
+        warnings,
+    );
+    let world_from_pi3 = to_mat4s(&m.data).first().copied().unwrap_or([[0.0; 4]; 4]);
+    Ok(Some(GroundTruth {
+        joints_world,
+        scene_points: to_vec3s(&scene_points.data),
+        scale: scale.data.first().copied().unwrap_or(f64::NAN),
+        world_from_pi3,
+    }))
+}
+
+/// The frame files of `frames_dir` (`None` when it is not set); every frame must have one.
+/// The first frame, when a PNG, must have the size `image_size`.
+pub(crate) fn find_frames(dir: &Path, meta: &ClipMeta) -> Result<Option<FrameFiles>, BundleError> {
+    let Some(fd) = &meta.frames_dir else {
+        return Ok(None);
+    };
+    let folder = dir.join(fd);
+    let label = format!("{fd}/");
+    if !folder.is_dir() {
+        return Err(BundleError::MissingFile {
+            file: label.into(),
+            path: folder.into(),
+        });
+    }
+    let io = |source| BundleError::Io {
+        file: label.clone().into(),
+        op: "list",
+        source,
+        path: folder.clone().into(),
+    };
+    let mut names: HashSet<OsString> = HashSet::new();
+    for entry in std::fs::read_dir(&folder).map_err(io)? {
+        names.insert(entry.map_err(io)?.file_name());
+    }
+    let mut paths = Vec::with_capacity(meta.frames);
+    for i in 0..meta.frames {
+        let found = FRAME_EXTENSIONS
+            .iter()
+            .map(|ext| format!("{i:06}.{ext}"))
+            .find(|n| names.contains(&OsString::from(n)));
+        match found {
+            Some(n) => paths.push(folder.join(n)),
+            None => {
+                return Err(BundleError::MissingFrame {
+                    dir: fd.clone().into(),
+                    frame: i,
+                    expected: format!("{i:06}.png or {i:06}.jpg").into(),
+                    path: folder.into(),
+                });
+            }
+        }
+    }
+    if let Some(first) = paths.first()
+        && first.extension().is_some_and(|e| e == "png")
+    {
+        let dims = image::ImageReader::open(first)
+            .map_err(|e| e.to_string())
+            .and_then(|r| r.into_dimensions().map_err(|e| e.to_string()));
+        let bad = |message: String| BundleError::BadFrame {
+            file: format!("{fd}/000000.png").into(),
+            frame: 0,
+            message: Box::<str>::from(message),
+            path: first.clone().into(),
+        };
+        match dims {
+            Err(m) => return Err(bad(format!("cannot read the PNG header: {m}"))),
+            Ok((w, h)) => {
+                let [iw, ih] = meta.image_size;
+                if (w as usize, h as usize) != (iw, ih) {
+                    return Err(bad(format!(
+                        "image is {w}×{h}, clip.toml image_size is [{iw}, {ih}]"
+                    )));
+                }
+            }
+        }
+    }
+    Ok(Some(FrameFiles { paths }))
+}

@@ -1,0 +1,225 @@
+//! Scoring a result folder (or the naive input) against a clip's ground truth
+//! (DESIGN.md "Evaluation protocol").
+
+use crate::bundle::Clip;
+use crate::geometry::{IcpOptions, Similarity};
+use crate::mesh::{ObjError, TriangleMesh};
+use crate::metrics::{ChamferAlignment, JointTrack, Metrics, MetricsError, chamfer, w_mpjpe_mm, wa_mpjpe_mm};
+use crate::npz::{Compression, Dim, NpzError, NpzReader, NpzWriter};
+use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
+use std::path::{Path, PathBuf};
+
+/// Spacing of the samples taken on a predicted terrain mesh, metres (half the 2 cm voxel).
+pub const TERRAIN_SAMPLE_SPACING_M: f64 = 0.01;
+
+/// Errors of evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("the clip has no ground_truth.npz, so there is nothing to score against: {}", .0.display())]
+    NoGroundTruth(PathBuf),
+    #[error(transparent)]
+    Npz(#[from] NpzError),
+    #[error(transparent)]
+    Obj(#[from] ObjError),
+    #[error("{0}")]
+    Metrics(#[from] MetricsError),
+    #[error("{what}: {}", .path.display())]
+    Result { path: PathBuf, what: String },
+}
+
+/// A prediction to score: joints (frame-major) and optionally scene points.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    pub joints: Vec<Vector3<f64>>,
+    pub joints_per_frame: usize,
+    pub scene_points: Option<Vec<Vector3<f64>>>,
+    /// A rigid transform that brings the prediction's scene roughly into the truth's
+    /// frame before ICP refines it (identity for results already in the export frame).
+    pub scene_initial_alignment: Similarity,
+}
+
+/// The optimised human of an export folder (`human.npz`, DESIGN.md "◆ Export folder").
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExportHuman {
+    pub joint_names: Vec<String>,
+    /// (T·J) joints, export frame, metres.
+    pub joints: Vec<[f32; 3]>,
+    /// (T·V) vertices, export frame, metres.
+    pub vertices: Vec<[f32; 3]>,
+    pub num_vertices: usize,
+    pub faces: Vec<[u32; 3]>,
+    pub scale: f64,
+    /// (T) global translation of the body (pelvis), export frame.
+    pub translations: Vec<[f32; 3]>,
+}
+
+impl ExportHuman {
+    /// Writes `human.npz`.
+    pub fn write(&self, path: &Path) -> Result<(), NpzError> {
+        let j = self.joint_names.len();
+        let t = self.translations.len();
+        let mut w = NpzWriter::create(path)?;
+        let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+        w.write("joints", &[t, j, 3], &flat(&self.joints), Compression::Deflate(1))?;
+        w.write_strings("joint_names", &[j], &self.joint_names, Compression::Stored)?;
+        w.write(
+            "vertices",
+            &[t, self.num_vertices, 3],
+            &flat(&self.vertices),
+            Compression::Deflate(1),
+        )?;
+        let faces: Vec<i32> = self.faces.iter().flatten().map(|&i| i as i32).collect();
+        w.write("faces", &[self.faces.len(), 3], &faces, Compression::Deflate(1))?;
+        w.write_scalar("scale", self.scale)?;
+        w.write("translations", &[t, 3], &flat(&self.translations), Compression::Stored)?;
+        w.finish()
+    }
+
+    /// Reads the joints (and names) of an export `human.npz`; other keys are not needed
+    /// for scoring.
+    pub fn read_joints(path: &Path) -> Result<(Vec<String>, Vec<Vector3<f64>>), NpzError> {
+        let mut r = NpzReader::open(path)?;
+        let joints = r.read_f32("joints", &[Dim::Any("T"), Dim::Any("J"), Dim::Is(3)])?;
+        let names = r.read_strings("joint_names", &[Dim::Is(joints.shape[1])])?;
+        let pts = joints
+            .data
+            .chunks_exact(3)
+            .map(|c| Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
+            .collect();
+        Ok((names.data, pts))
+    }
+}
+
+fn mat4(m: &[[f64; 4]; 4]) -> Matrix4<f64> {
+    Matrix4::from_fn(|r, c| m[r][c])
+}
+
+fn similarity_of(m: &Matrix4<f64>) -> Similarity {
+    let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    Similarity::rigid(r, m.fixed_view::<3, 1>(0, 3).into_owned())
+}
+
+/// The unoptimised input: SAM-3D-Body humans placed with the π³ cameras at π³ scale
+/// (`v_w = R_t v_c + p_t`, i.e. α = 1, δ = 0), and the raw back-projected scene (valid,
+/// non-person pixels, every `stride`-th pixel).
+pub fn naive_prediction(clip: &Clip, stride: usize) -> Prediction {
+    let meta = &clip.meta;
+    let j = meta.joint_names.len();
+    let mut joints = Vec::with_capacity(meta.frames * j);
+    for t in 0..meta.frames {
+        let m = mat4(&clip.scene.world_from_camera[t]);
+        for k in 0..j {
+            let i = (t * j + k) * 3;
+            let c = &clip.human.joints[i..i + 3];
+            let p = m.transform_point(&Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])));
+            joints.push(p.coords);
+        }
+    }
+    let k = clip.scene.intrinsics;
+    let (w, h) = (meta.depth_w(), meta.depth_h());
+    let mut points = Vec::new();
+    for t in 0..meta.frames {
+        let m = mat4(&clip.scene.world_from_camera[t]);
+        for v in (0..h).step_by(stride.max(1)) {
+            for u in (0..w).step_by(stride.max(1)) {
+                let i = t * w * h + v * w + u;
+                let d = f64::from(clip.scene.depth[i]);
+                if !(d.is_finite() && d > 0.0) || clip.masks.person[i] != 0 {
+                    continue;
+                }
+                let x = (u as f64 - k[0][2]) / k[0][0] * d;
+                let y = (v as f64 - k[1][2]) / k[1][1] * d;
+                points.push(m.transform_point(&Point3::new(x, y, d)).coords);
+            }
+        }
+    }
+    let initial = clip
+        .ground_truth
+        .as_ref()
+        .map(|gt| similarity_of(&mat4(&gt.world_from_pi3)))
+        .unwrap_or_else(Similarity::identity);
+    Prediction {
+        joints,
+        joints_per_frame: j,
+        scene_points: Some(points),
+        scene_initial_alignment: initial,
+    }
+}
+
+/// Reads an export folder's `human.npz` and (if present) `terrain.obj`, sampled.
+pub fn read_result(dir: &Path) -> Result<Prediction, EvalError> {
+    let (names, joints) = ExportHuman::read_joints(&dir.join("human.npz"))?;
+    let obj = dir.join("terrain.obj");
+    let scene_points = if obj.exists() {
+        Some(TriangleMesh::read_obj(&obj)?.sample_surface(TERRAIN_SAMPLE_SPACING_M))
+    } else {
+        None
+    };
+    Ok(Prediction {
+        joints,
+        joints_per_frame: names.len(),
+        scene_points,
+        scene_initial_alignment: Similarity::identity(),
+    })
+}
+
+/// Scores a prediction against the clip's ground truth.
+pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metrics, EvalError> {
+    let gt = clip
+        .ground_truth
+        .as_ref()
+        .ok_or_else(|| EvalError::NoGroundTruth(clip_dir.to_path_buf()))?;
+    let truth_joints: Vec<Vector3<f64>> = gt
+        .joints_world
+        .chunks_exact(3)
+        .map(|c| Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
+        .collect();
+    let jt = clip.meta.joint_names.len();
+    let truth = JointTrack::new(&truth_joints, jt)?;
+    let p = JointTrack::new(&pred.joints, pred.joints_per_frame)?;
+    let w = w_mpjpe_mm(p, truth)?;
+    let wa = wa_mpjpe_mm(p, truth)?;
+    let chamfer_m = match &pred.scene_points {
+        Some(points) if !points.is_empty() => {
+            let truth_pts: Vec<Vector3<f64>> = gt
+                .scene_points
+                .iter()
+                .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+                .collect();
+            let moved = pred.scene_initial_alignment.apply_all(points);
+            // "Within the region the cameras saw": the truth samples are exactly that
+            // region; keep the predicted samples inside its bounding box (+10 cm).
+            let (lo, hi) = truth_pts.iter().fold(
+                (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+            );
+            let (lo, hi) = (lo - Vector3::repeat(0.1), hi + Vector3::repeat(0.1));
+            let cropped: Vec<Vector3<f64>> = moved
+                .into_iter()
+                .filter(|p| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]))
+                .collect();
+            if cropped.is_empty() {
+                None
+            } else {
+                Some(chamfer(&cropped, &truth_pts, 0.02, &ChamferAlignment::Icp(IcpOptions::default()))?.chamfer_m)
+            }
+        }
+        _ => None,
+    };
+    Ok(Metrics {
+        w_mpjpe_mm: w,
+        wa_mpjpe_mm: wa,
+        chamfer_m,
+    })
+}
+
+/// Checks that a result folder exists and has a `human.npz`.
+pub fn check_result_dir(dir: &Path) -> Result<(), EvalError> {
+    if !dir.join("human.npz").exists() {
+        return Err(EvalError::Result {
+            path: dir.to_path_buf(),
+            what: "result folder has no human.npz (expected an export folder written by `meshmimic run`)".into(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,23 @@
+//! Geometry helpers shared by the metrics, the quality figures and the pipeline.
+//!
+//! - [`Similarity`] and [`umeyama`]: the closed-form least-squares similarity (or rigid)
+//!   transform between two corresponding point sets.
+//! - [`voxel_downsample`]: one centroid per occupied voxel.
+//! - [`PointIndex`]: a k-d tree (kiddo) for nearest-neighbour queries, and
+//!   [`mean_nn_distance`] on top of it.
+//! - [`icp_point_to_point`]: rigid ICP built from the two above.
+//! - [`SignedDistance`]: the terrain-solid query used by the quality figures.
+//!
+//! Everything is in metres, z up, `f64`.
+
+mod icp;
+mod nn;
+mod sdf;
+mod similarity;
+mod voxel;
+
+pub use icp::{IcpOptions, IcpResult, icp_point_to_point};
+pub use nn::{Neighbour, PointIndex, mean_nn_distance, nn_distances};
+pub use sdf::{HalfSpaceGround, SignedDistance};
+pub use similarity::{Similarity, umeyama};
+pub use voxel::voxel_downsample;

@@ -1,0 +1,13 @@
+//! MeshMimic Studio core: algorithms and IO, no GUI crates.
+//!
+//! See `ARCHITECTURE.md` at the workspace root for the module table.
+
+pub mod bundle;
+pub mod eval;
+pub mod geometry;
+pub mod mesh;
+pub mod metrics;
+pub mod npz;
+pub mod quality;
+pub mod skeleton;
+pub mod synth;

@@ -1,0 +1,1260 @@
+//! Typed npz access: a small layer over `npyz` (header parsing) and `zip` (the archive).
+//!
+//! Reading: [`NpzReader::open`] an archive, list its [`keys`](NpzReader::keys), then read
+//! one array by key with a dtype check (by NumPy type string: `<f4`, `<f8`, `|u1`, `<i4`,
+//! `<u4`, `<U…`) and a shape check ([`Dim`]: known or free dimensions). Arrays come back
+//! flat, in C order (Fortran-order files are transposed on load).
+//!
+//! Writing: [`NpzWriter`] writes `.npy` entries (format 1.0, little-endian, C order) of
+//! f32/f64/u8/i32/u32 arrays of any shape, 0-d scalars and `<U` unicode string arrays, which
+//! `numpy.load` reads. The archive is written to `PATH.partial` and renamed to `PATH` by
+//! [`NpzWriter::finish`], so a failed write never leaves a half-written file under `PATH`.
+//!
+//! Every error names the file (path last in the message) and, where there is one, the key.
+//! Corrupt input gives an error, never a panic: the third-party zip and header parsers run
+//! under `catch_unwind` as a last line of defence, sizes are checked before allocating.
+
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+
+use zip::write::FileOptions;
+use zip::{CompressionMethod, ZipArchive, ZipWriter};
+
+/// Element types this module reads and writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Dtype {
+    F32,
+    F64,
+    U8,
+    I32,
+    U32,
+    /// NumPy unicode string `<U{n}`: `n` UTF-32 code units per element, NUL-padded.
+    Unicode(usize),
+}
+
+impl Dtype {
+    /// The NumPy type string (`descr`), e.g. `<f4`.
+    pub fn descr(self) -> String {
+        match self {
+            Dtype::F32 => "<f4".into(),
+            Dtype::F64 => "<f8".into(),
+            Dtype::U8 => "|u1".into(),
+            Dtype::I32 => "<i4".into(),
+            Dtype::U32 => "<u4".into(),
+            Dtype::Unicode(n) => format!("<U{n}"),
+        }
+    }
+
+    /// Bytes per element, `None` if it overflows.
+    pub fn item_size(self) -> Option<usize> {
+        match self {
+            Dtype::F32 | Dtype::I32 | Dtype::U32 => Some(4),
+            Dtype::F64 => Some(8),
+            Dtype::U8 => Some(1),
+            Dtype::Unicode(n) => n.checked_mul(4),
+        }
+    }
+
+    /// Parses a NumPy type string; `None` for types this module does not handle
+    /// (including big-endian multi-byte types).
+    pub fn from_descr(descr: &str) -> Option<Dtype> {
+        Some(match descr {
+            "<f4" => Dtype::F32,
+            "<f8" => Dtype::F64,
+            "|u1" | "<u1" | ">u1" | "=u1" => Dtype::U8,
+            "<i4" => Dtype::I32,
+            "<u4" => Dtype::U32,
+            _ => {
+                let n = descr
+                    .strip_prefix("<U")
+                    .or_else(|| descr.strip_prefix("|U"))?;
+                Dtype::Unicode(n.parse().ok()?)
+            }
+        })
+    }
+}
+
+/// Numeric element types (sealed): `f32`, `f64`, `u8`, `i32`, `u32`.
+pub trait Element: Copy + sealed::Sealed + 'static {
+    /// The stored dtype.
+    const DTYPE: Dtype;
+    /// Bytes per element.
+    const SIZE: usize;
+    #[doc(hidden)]
+    fn put_le(self, out: &mut Vec<u8>);
+    #[doc(hidden)]
+    fn get_le(bytes: &[u8]) -> Self;
+    #[doc(hidden)]
+    fn into_data(v: Vec<Self>) -> ArrayData;
+    #[doc(hidden)]
+    fn from_data(d: ArrayData) -> Option<Vec<Self>>;
+}
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+macro_rules! element {
+    ($t:ty, $dt:ident, $n:literal) => {
+        impl sealed::Sealed for $t {}
+        impl Element for $t {
+            const DTYPE: Dtype = Dtype::$dt;
+            const SIZE: usize = $n;
+            #[inline]
+            fn put_le(self, out: &mut Vec<u8>) {
+                out.extend_from_slice(&self.to_le_bytes());
+            }
+            #[inline]
+            fn get_le(bytes: &[u8]) -> Self {
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&bytes[..$n]);
+                <$t>::from_le_bytes(a)
+            }
+            fn into_data(v: Vec<Self>) -> ArrayData {
+                ArrayData::$dt(v)
+            }
+            fn from_data(d: ArrayData) -> Option<Vec<Self>> {
+                match d {
+                    ArrayData::$dt(v) => Some(v),
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+element!(f32, F32, 4);
+element!(f64, F64, 8);
+element!(u8, U8, 1);
+element!(i32, I32, 4);
+element!(u32, U32, 4);
+
+/// The data of an array of any supported dtype, flat, C order.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ArrayData {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    U8(Vec<u8>),
+    I32(Vec<i32>),
+    U32(Vec<u32>),
+    Str(Vec<String>),
+}
+
+impl ArrayData {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        match self {
+            ArrayData::F32(v) => v.len(),
+            ArrayData::F64(v) => v.len(),
+            ArrayData::U8(v) => v.len(),
+            ArrayData::I32(v) => v.len(),
+            ArrayData::U32(v) => v.len(),
+            ArrayData::Str(v) => v.len(),
+        }
+    }
+
+    /// `true` when there are no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// An array of any supported dtype with its shape.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NpzArray {
+    pub shape: Vec<usize>,
+    pub data: ArrayData,
+}
+
+/// A typed array: shape and flat C-order data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Array<T> {
+    pub shape: Vec<usize>,
+    pub data: Vec<T>,
+}
+
+/// One expected dimension of a shape check.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dim {
+    /// Any length; the name is used in messages (e.g. `"V"`).
+    Any(&'static str),
+    /// Exactly this length.
+    Is(usize),
+}
+
+/// Renders an expected shape with the free dimensions by name, e.g. `[240, V, 3]`.
+pub fn shape_pattern(dims: &[Dim]) -> String {
+    let parts: Vec<String> = dims
+        .iter()
+        .map(|d| match d {
+            Dim::Any(name) => (*name).to_string(),
+            Dim::Is(n) => n.to_string(),
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// Errors of npz reading and writing; each names the path and, where there is one, the key.
+#[derive(Debug, thiserror::Error)]
+pub enum NpzError {
+    #[error("cannot {op}: {source}: {}", .path.display())]
+    Io {
+        op: &'static str,
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("not an npz (zip) file: {message}: {}", .path.display())]
+    NotAnNpz { path: PathBuf, message: String },
+    #[error("corrupt or truncated npz{}: {message}: {}", key_part(.key), .path.display())]
+    Corrupt {
+        path: PathBuf,
+        key: Option<String>,
+        message: String,
+    },
+    #[error("missing key \"{key}\" (keys present: {}): {}", .found.join(", "), .path.display())]
+    MissingKey {
+        path: PathBuf,
+        key: String,
+        found: Vec<String>,
+    },
+    #[error("key \"{key}\": expected dtype {expected}, found {found}: {}", .path.display())]
+    WrongDtype {
+        path: PathBuf,
+        key: String,
+        expected: String,
+        found: String,
+    },
+    #[error(
+        "key \"{key}\": expected {expected_rank} dimensions {expected}, found {} dimensions {found:?}: {}",
+        .found.len(),
+        .path.display()
+    )]
+    WrongRank {
+        path: PathBuf,
+        key: String,
+        expected_rank: usize,
+        /// The expected shape with free dimensions by name, e.g. `[240, V, 3]`.
+        expected: String,
+        found: Vec<usize>,
+    },
+    #[error("key \"{key}\": expected shape {expected:?}, found {found:?}: {}", .path.display())]
+    WrongShape {
+        path: PathBuf,
+        key: String,
+        /// The expected shape, free dimensions filled in from `found`.
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("key \"{key}\": cannot write: {message}: {}", .path.display())]
+    InvalidArray {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+}
+
+fn key_part(key: &Option<String>) -> String {
+    match key {
+        Some(k) => format!(", key \"{k}\""),
+        None => String::new(),
+    }
+}
+
+/// Runs third-party parsing of untrusted bytes, turning a panic into an error message.
+fn guarded<T>(f: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "parser panicked".to_string());
+            Err(format!("malformed data ({msg})"))
+        }
+    }
+}
+
+/// A header-parsed, not yet decoded entry.
+struct RawArray {
+    descr: String,
+    dtype: Option<Dtype>,
+    shape: Vec<usize>,
+    fortran: bool,
+    bytes: Vec<u8>,
+    data_start: usize,
+}
+
+/// An open npz archive.
+pub struct NpzReader {
+    path: PathBuf,
+    zip: ZipArchive<BufReader<File>>,
+    keys: Vec<String>,
+}
+
+impl std::fmt::Debug for NpzReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NpzReader")
+            .field("path", &self.path)
+            .field("keys", &self.keys)
+            .finish()
+    }
+}
+
+impl NpzReader {
+    /// Opens an npz file and reads its directory.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, NpzError> {
+        let path = path.as_ref().to_path_buf();
+        let io_err = |op, source| NpzError::Io {
+            op,
+            path: path.clone(),
+            source,
+        };
+        let mut file = File::open(&path).map_err(|e| io_err("open", e))?;
+        let mut magic = [0u8; 4];
+        let mut got = 0;
+        while got < 4 {
+            match file.read(&mut magic[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_err("read", e)),
+            }
+        }
+        if got < 4 || &magic[..2] != b"PK" {
+            return Err(NpzError::NotAnNpz {
+                path,
+                message: if got == 0 {
+                    "the file is empty".into()
+                } else {
+                    "no zip signature at the start of the file".into()
+                },
+            });
+        }
+        let reader = BufReader::new(file);
+        let opened = guarded(|| {
+            let mut zip = ZipArchive::new(reader).map_err(|e| e.to_string())?;
+            let mut keys = Vec::with_capacity(zip.len());
+            for i in 0..zip.len() {
+                let entry = zip.by_index_raw(i).map_err(|e| e.to_string())?;
+                if let Some(k) = npyz::npz::array_name_from_file_name(entry.name()) {
+                    let k = k.to_string();
+                    if !keys.contains(&k) {
+                        keys.push(k);
+                    }
+                }
+            }
+            Ok((zip, keys))
+        });
+        match opened {
+            Ok((zip, keys)) => Ok(NpzReader { path, zip, keys }),
+            Err(message) => Err(NpzError::Corrupt {
+                path,
+                key: None,
+                message,
+            }),
+        }
+    }
+
+    /// The file this archive was opened from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Array names, in archive order.
+    pub fn keys(&self) -> &[String] {
+        &self.keys
+    }
+
+    /// Whether the archive holds an array named `key`.
+    pub fn contains(&self, key: &str) -> bool {
+        self.keys.iter().any(|k| k == key)
+    }
+
+    fn corrupt(&self, key: &str, message: impl Into<String>) -> NpzError {
+        NpzError::Corrupt {
+            path: self.path.clone(),
+            key: Some(key.to_string()),
+            message: message.into(),
+        }
+    }
+
+    /// Reads the entry's bytes and parses its `.npy` header.
+    fn read_raw(&mut self, key: &str) -> Result<RawArray, NpzError> {
+        if !self.contains(key) {
+            return Err(NpzError::MissingKey {
+                path: self.path.clone(),
+                key: key.to_string(),
+                found: self.keys.clone(),
+            });
+        }
+        let name = npyz::npz::file_name_from_array_name(key);
+        let zip = &mut self.zip;
+        let bytes = guarded(|| {
+            let mut entry = zip.by_name(&name).map_err(|e| e.to_string())?;
+            let declared = entry.size();
+            // Cap the up-front allocation: a corrupt size field must not allocate gigabytes.
+            let cap = usize::try_from(declared.min(1 << 28)).unwrap_or(0);
+            let mut bytes = Vec::with_capacity(cap);
+            // One byte past the declared size, so that the CRC check at end of stream runs
+            // and an over-long stream is noticed.
+            (&mut entry)
+                .take(declared.saturating_add(1))
+                .read_to_end(&mut bytes)
+                .map_err(|e| e.to_string())?;
+            if bytes.len() as u64 != declared {
+                return Err(format!(
+                    "entry holds {} bytes, its zip header says {declared}",
+                    bytes.len()
+                ));
+            }
+            Ok(bytes)
+        })
+        .map_err(|m| self.corrupt(key, m))?;
+        self.parse_npy(key, bytes)
+    }
+
+    fn parse_npy(&self, key: &str, bytes: Vec<u8>) -> Result<RawArray, NpzError> {
+        if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+            return Err(self.corrupt(key, "not an .npy entry (no \\x93NUMPY magic)"));
+        }
+        let (pre, header_len) = match bytes[6] {
+            1 => (10, usize::from(u16::from_le_bytes([bytes[8], bytes[9]]))),
+            2 | 3 if bytes.len() >= 12 => {
+                let n = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+                (12, usize::try_from(n).unwrap_or(usize::MAX))
+            }
+            v => {
+                return Err(self.corrupt(key, format!("unsupported .npy format version {v}")));
+            }
+        };
+        let data_start = pre + header_len;
+        if header_len > bytes.len() - pre {
+            return Err(self.corrupt(
+                key,
+                format!(
+                    ".npy header of {header_len} bytes runs past the end of the entry ({} bytes)",
+                    bytes.len()
+                ),
+            ));
+        }
+        let header = guarded(|| {
+            npyz::NpyHeader::from_reader(&bytes[..data_start])
+                .map_err(|e| format!("bad .npy header: {e}"))
+        })
+        .map_err(|m| self.corrupt(key, m))?;
+        let (descr, dtype) = match header.dtype() {
+            npyz::DType::Plain(ts) => {
+                let d = ts.to_string();
+                let dt = Dtype::from_descr(&d);
+                (d, dt)
+            }
+            other => (other.descr(), None),
+        };
+        let mut shape = Vec::with_capacity(header.shape().len());
+        for &d in header.shape() {
+            shape.push(
+                usize::try_from(d)
+                    .map_err(|_| self.corrupt(key, format!("dimension {d} too large")))?,
+            );
+        }
+        let fortran = header.order() == npyz::Order::Fortran;
+        Ok(RawArray {
+            descr,
+            dtype,
+            shape,
+            fortran,
+            bytes,
+            data_start,
+        })
+    }
+
+    fn check_shape(&self, key: &str, shape: &[usize], dims: &[Dim]) -> Result<(), NpzError> {
+        if shape.len() != dims.len() {
+            return Err(NpzError::WrongRank {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected_rank: dims.len(),
+                expected: shape_pattern(dims),
+                found: shape.to_vec(),
+            });
+        }
+        let ok = shape.iter().zip(dims).all(|(s, d)| match d {
+            Dim::Any(_) => true,
+            Dim::Is(n) => s == n,
+        });
+        if !ok {
+            let expected = shape
+                .iter()
+                .zip(dims)
+                .map(|(s, d)| match d {
+                    Dim::Any(_) => *s,
+                    Dim::Is(n) => *n,
+                })
+                .collect();
+            return Err(NpzError::WrongShape {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected,
+                found: shape.to_vec(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Reads `key`, accepting the dtypes for which `accept` is true (`expected` describes
+    /// them for the message), checking the shape against `dims` when given.
+    fn read_accepting(
+        &mut self,
+        key: &str,
+        expected: &str,
+        accept: impl Fn(Dtype) -> bool,
+        dims: Option<&[Dim]>,
+    ) -> Result<NpzArray, NpzError> {
+        let raw = self.read_raw(key)?;
+        let dtype = match raw.dtype {
+            Some(d) if accept(d) => d,
+            _ => {
+                return Err(NpzError::WrongDtype {
+                    path: self.path.clone(),
+                    key: key.to_string(),
+                    expected: expected.to_string(),
+                    found: raw.descr,
+                });
+            }
+        };
+        if let Some(dims) = dims {
+            self.check_shape(key, &raw.shape, dims)?;
+        }
+        self.decode(key, raw, dtype)
+    }
+
+    fn decode(&self, key: &str, raw: RawArray, dtype: Dtype) -> Result<NpzArray, NpzError> {
+        let n = raw
+            .shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .ok_or_else(|| self.corrupt(key, format!("shape {:?} too large", raw.shape)))?;
+        let item = dtype
+            .item_size()
+            .ok_or_else(|| self.corrupt(key, format!("dtype {} too large", raw.descr)))?;
+        let need = n
+            .checked_mul(item)
+            .ok_or_else(|| self.corrupt(key, format!("shape {:?} too large", raw.shape)))?;
+        let have = raw.bytes.len() - raw.data_start;
+        if have < need {
+            return Err(self.corrupt(
+                key,
+                format!(
+                    "data has {have} bytes, shape {:?} of {} needs {need}",
+                    raw.shape, raw.descr
+                ),
+            ));
+        }
+        let body = &raw.bytes[raw.data_start..raw.data_start + need];
+        let transposed;
+        let body = if raw.fortran && raw.shape.len() > 1 {
+            transposed = fortran_to_c(body, &raw.shape, item);
+            &transposed[..]
+        } else {
+            body
+        };
+        let data = match dtype {
+            Dtype::F32 => ArrayData::F32(decode_le(body)),
+            Dtype::F64 => ArrayData::F64(decode_le(body)),
+            Dtype::U8 => ArrayData::U8(body.to_vec()),
+            Dtype::I32 => ArrayData::I32(decode_le(body)),
+            Dtype::U32 => ArrayData::U32(decode_le(body)),
+            Dtype::Unicode(chars) => {
+                let mut out = Vec::with_capacity(n);
+                if item > 0 {
+                    for (i, el) in body.chunks_exact(item).enumerate() {
+                        let mut s = String::with_capacity(chars);
+                        for cu in el.chunks_exact(4) {
+                            let c = u32::from_le_bytes([cu[0], cu[1], cu[2], cu[3]]);
+                            let ch = char::from_u32(c).ok_or_else(|| {
+                                self.corrupt(
+                                    key,
+                                    format!("element {i}: {c:#x} is not a unicode code point"),
+                                )
+                            })?;
+                            s.push(ch);
+                        }
+                        // NumPy strips trailing NULs.
+                        let trimmed = s.trim_end_matches('\0').len();
+                        s.truncate(trimmed);
+                        out.push(s);
+                    }
+                } else {
+                    out.resize(n, String::new());
+                }
+                ArrayData::Str(out)
+            }
+        };
+        Ok(NpzArray {
+            shape: raw.shape,
+            data,
+        })
+    }
+
+    /// Reads `key` in whatever supported dtype it is stored, without a shape check.
+    pub fn read(&mut self, key: &str) -> Result<NpzArray, NpzError> {
+        self.read_accepting(
+            key,
+            "a supported dtype (<f4 <f8 |u1 <i4 <u4 <U)",
+            |_| true,
+            None,
+        )
+    }
+
+    /// Reads every array, in archive order.
+    pub fn read_all(&mut self) -> Result<Vec<(String, NpzArray)>, NpzError> {
+        let keys = self.keys.clone();
+        keys.into_iter()
+            .map(|k| {
+                let a = self.read(&k)?;
+                Ok((k, a))
+            })
+            .collect()
+    }
+
+    /// Reads `key` stored exactly as `T`'s dtype, with the shape `dims`.
+    pub fn read_as<T: Element>(&mut self, key: &str, dims: &[Dim]) -> Result<Array<T>, NpzError> {
+        let a = self.read_accepting(key, &T::DTYPE.descr(), |d| d == T::DTYPE, Some(dims))?;
+        let shape = a.shape;
+        let data =
+            T::from_data(a.data).ok_or_else(|| self.corrupt(key, "dtype changed on decode"))?;
+        Ok(Array { shape, data })
+    }
+
+    /// `key` stored exactly as `T`'s dtype, any shape.
+    pub fn read_as_any<T: Element>(&mut self, key: &str) -> Result<Array<T>, NpzError> {
+        let a = self.read_accepting(key, &T::DTYPE.descr(), |d| d == T::DTYPE, None)?;
+        let shape = a.shape;
+        let data =
+            T::from_data(a.data).ok_or_else(|| self.corrupt(key, "dtype changed on decode"))?;
+        Ok(Array { shape, data })
+    }
+
+    /// `<f4` only.
+    pub fn read_f32(&mut self, key: &str, dims: &[Dim]) -> Result<Array<f32>, NpzError> {
+        self.read_as(key, dims)
+    }
+
+    /// `<u1` only.
+    pub fn read_u8(&mut self, key: &str, dims: &[Dim]) -> Result<Array<u8>, NpzError> {
+        self.read_as(key, dims)
+    }
+
+    /// `<i4` only.
+    pub fn read_i32(&mut self, key: &str, dims: &[Dim]) -> Result<Array<i32>, NpzError> {
+        self.read_as(key, dims)
+    }
+
+    /// `<u4` only.
+    pub fn read_u32(&mut self, key: &str, dims: &[Dim]) -> Result<Array<u32>, NpzError> {
+        self.read_as(key, dims)
+    }
+
+    /// `<f8`, or `<f4` widened to f64 (exactly).
+    pub fn read_f64(&mut self, key: &str, dims: &[Dim]) -> Result<Array<f64>, NpzError> {
+        let a = self.read_accepting(
+            key,
+            "<f8 or <f4",
+            |d| matches!(d, Dtype::F32 | Dtype::F64),
+            Some(dims),
+        )?;
+        let data = match a.data {
+            ArrayData::F64(v) => v,
+            ArrayData::F32(v) => v.into_iter().map(f64::from).collect(),
+            _ => return Err(self.corrupt(key, "dtype changed on decode")),
+        };
+        Ok(Array {
+            shape: a.shape,
+            data,
+        })
+    }
+
+    /// `<i4` or `<u4`, widened to i64 (index arrays).
+    pub fn read_index(&mut self, key: &str, dims: &[Dim]) -> Result<Array<i64>, NpzError> {
+        let a = self.read_accepting(
+            key,
+            "<i4 or <u4",
+            |d| matches!(d, Dtype::I32 | Dtype::U32),
+            Some(dims),
+        )?;
+        let data = match a.data {
+            ArrayData::I32(v) => v.into_iter().map(i64::from).collect(),
+            ArrayData::U32(v) => v.into_iter().map(i64::from).collect(),
+            _ => return Err(self.corrupt(key, "dtype changed on decode")),
+        };
+        Ok(Array {
+            shape: a.shape,
+            data,
+        })
+    }
+
+    /// A `<U…` unicode string array.
+    pub fn read_strings(&mut self, key: &str, dims: &[Dim]) -> Result<Array<String>, NpzError> {
+        let a = self.read_accepting(
+            key,
+            "<U (unicode string)",
+            |d| matches!(d, Dtype::Unicode(_)),
+            Some(dims),
+        )?;
+        match a.data {
+            ArrayData::Str(data) => Ok(Array {
+                shape: a.shape,
+                data,
+            }),
+            _ => Err(self.corrupt(key, "dtype changed on decode")),
+        }
+    }
+}
+
+fn decode_le<T: Element>(body: &[u8]) -> Vec<T> {
+    body.chunks_exact(T::SIZE).map(T::get_le).collect()
+}
+
+/// Reorders Fortran-order element bytes into C order.
+fn fortran_to_c(body: &[u8], shape: &[usize], item: usize) -> Vec<u8> {
+    let n: usize = shape.iter().product();
+    let mut out = vec![0u8; body.len()];
+    if n == 0 || item == 0 {
+        return out;
+    }
+    let rank = shape.len();
+    let mut fstride = vec![1usize; rank];
+    for k in 1..rank {
+        fstride[k] = fstride[k - 1] * shape[k - 1];
+    }
+    let mut idx = vec![0usize; rank];
+    for c in 0..n {
+        let f: usize = idx.iter().zip(&fstride).map(|(i, s)| i * s).sum();
+        out[c * item..(c + 1) * item].copy_from_slice(&body[f * item..(f + 1) * item]);
+        for k in (0..rank).rev() {
+            idx[k] += 1;
+            if idx[k] < shape[k] {
+                break;
+            }
+            idx[k] = 0;
+        }
+    }
+    out
+}
+
+/// Per-entry compression.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    /// No compression (fastest to write and read).
+    Stored,
+    /// Deflate at this level (1 = fastest … 9 = smallest).
+    Deflate(u8),
+}
+
+/// Writes an npz archive to `PATH.partial`, renamed to `PATH` on [`finish`](Self::finish).
+pub struct NpzWriter {
+    path: PathBuf,
+    partial: PathBuf,
+    zip: Option<ZipWriter<BufWriter<File>>>,
+    keys: Vec<String>,
+    buf: Vec<u8>,
+}
+
+impl std::fmt::Debug for NpzWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NpzWriter")
+            .field("path", &self.path)
+            .field("keys", &self.keys)
+            .finish()
+    }
+}
+
+/// Bytes converted per write call.
+const WRITE_CHUNK: usize = 1 << 16;
+
+impl NpzWriter {
+    /// Starts a new archive (replacing `path` on success).
+    pub fn create(path: impl AsRef<Path>) -> Result<Self, NpzError> {
+        let path = path.as_ref().to_path_buf();
+        let mut partial = path.clone().into_os_string();
+        partial.push(".partial");
+        let partial = PathBuf::from(partial);
+        let file = File::create(&partial).map_err(|source| NpzError::Io {
+            op: "create",
+            path: path.clone(),
+            source,
+        })?;
+        Ok(NpzWriter {
+            path,
+            partial,
+            zip: Some(ZipWriter::new(BufWriter::with_capacity(1 << 20, file))),
+            keys: Vec::new(),
+            buf: Vec::with_capacity(WRITE_CHUNK * 8),
+        })
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn invalid(&self, key: &str, message: impl Into<String>) -> NpzError {
+        NpzError::InvalidArray {
+            path: self.path.clone(),
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
+
+    fn io(&self, op: &'static str, source: io::Error) -> NpzError {
+        NpzError::Io {
+            op,
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Starts entry `key.npy` and writes its `.npy` header.
+    fn begin(
+        &mut self,
+        key: &str,
+        dtype: Dtype,
+        shape: &[usize],
+        len: usize,
+        compression: Compression,
+    ) -> Result<(), NpzError> {
+        if key.is_empty() {
+            return Err(self.invalid(key, "empty key"));
+        }
+        if self.keys.iter().any(|k| k == key) {
+            return Err(self.invalid(key, "key written twice"));
+        }
+        let n = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        if n != Some(len) {
+            return Err(self.invalid(
+                key,
+                format!("shape {shape:?} does not match the data length {len}"),
+            ));
+        }
+        let header = npy_header(dtype, shape);
+        let nbytes = dtype
+            .item_size()
+            .and_then(|s| s.checked_mul(len))
+            .and_then(|b| b.checked_add(header.len()))
+            .ok_or_else(|| self.invalid(key, "array too large"))?;
+        let mut opts = FileOptions::default().large_file(nbytes as u64 >= u64::from(u32::MAX));
+        opts = match compression {
+            Compression::Stored => opts.compression_method(CompressionMethod::Stored),
+            Compression::Deflate(level) => opts
+                .compression_method(CompressionMethod::Deflated)
+                .compression_level(Some(i32::from(level.clamp(1, 9)))),
+        };
+        let name = npyz::npz::file_name_from_array_name(key);
+        let path = self.path.clone();
+        let zip = self.zip.as_mut().ok_or_else(|| NpzError::InvalidArray {
+            path,
+            key: key.to_string(),
+            message: "writer already finished".into(),
+        })?;
+        zip.start_file(name, opts).map_err(|e| NpzError::Io {
+            op: "write",
+            path: self.path.clone(),
+            source: zip_io(e),
+        })?;
+        zip.write_all(&header).map_err(|e| NpzError::Io {
+            op: "write",
+            path: self.path.clone(),
+            source: e,
+        })?;
+        self.keys.push(key.to_string());
+        Ok(())
+    }
+
+    fn flush_buf(&mut self) -> Result<(), NpzError> {
+        let r = match self.zip.as_mut() {
+            Some(zip) => zip.write_all(&self.buf),
+            None => Ok(()),
+        };
+        self.buf.clear();
+        r.map_err(|e| self.io("write", e))
+    }
+
+    /// Writes a numeric array of any shape (`[]` for a scalar).
+    pub fn write<T: Element>(
+        &mut self,
+        key: &str,
+        shape: &[usize],
+        data: &[T],
+        compression: Compression,
+    ) -> Result<(), NpzError> {
+        self.begin(key, T::DTYPE, shape, data.len(), compression)?;
+        for chunk in data.chunks(WRITE_CHUNK) {
+            self.buf.clear();
+            for &x in chunk {
+                x.put_le(&mut self.buf);
+            }
+            self.flush_buf()?;
+        }
+        Ok(())
+    }
+
+    /// Writes a 0-d scalar.
+    pub fn write_scalar<T: Element>(&mut self, key: &str, value: T) -> Result<(), NpzError> {
+        self.write(key, &[], &[value], Compression::Stored)
+    }
+
+    /// Writes a `<U…` unicode string array (width = the longest string, at least 1).
+    pub fn write_strings<S: AsRef<str>>(
+        &mut self,
+        key: &str,
+        shape: &[usize],
+        data: &[S],
+        compression: Compression,
+    ) -> Result<(), NpzError> {
+        let width = data
+            .iter()
+            .map(|s| s.as_ref().chars().count())
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        self.begin(key, Dtype::Unicode(width), shape, data.len(), compression)?;
+        for s in data {
+            let mut count = 0;
+            for c in s.as_ref().chars() {
+                self.buf.extend_from_slice(&u32::from(c).to_le_bytes());
+                count += 1;
+            }
+            self.buf.resize(self.buf.len() + 4 * (width - count), 0);
+            if self.buf.len() >= WRITE_CHUNK * 4 {
+                self.flush_buf()?;
+            }
+        }
+        self.flush_buf()
+    }
+
+    /// Writes an [`NpzArray`] in its own dtype.
+    pub fn write_array(
+        &mut self,
+        key: &str,
+        array: &NpzArray,
+        compression: Compression,
+    ) -> Result<(), NpzError> {
+        let s = &array.shape;
+        match &array.data {
+            ArrayData::F32(v) => self.write(key, s, v, compression),
+            ArrayData::F64(v) => self.write(key, s, v, compression),
+            ArrayData::U8(v) => self.write(key, s, v, compression),
+            ArrayData::I32(v) => self.write(key, s, v, compression),
+            ArrayData::U32(v) => self.write(key, s, v, compression),
+            ArrayData::Str(v) => self.write_strings(key, s, v, compression),
+        }
+    }
+
+    /// Completes the archive and moves it to its final path.
+    pub fn finish(mut self) -> Result<(), NpzError> {
+        let Some(mut zip) = self.zip.take() else {
+            return Ok(());
+        };
+        let file = zip.finish().map_err(|e| self.io("write", zip_io(e)))?;
+        let file = file
+            .into_inner()
+            .map_err(|e| self.io("write", e.into_error()))?;
+        file.sync_all().map_err(|e| self.io("write", e))?;
+        drop(file);
+        std::fs::rename(&self.partial, &self.path).map_err(|e| self.io("rename", e))?;
+        Ok(())
+    }
+}
+
+impl Drop for NpzWriter {
+    fn drop(&mut self) {
+        if let Some(zip) = self.zip.take() {
+            // Not finished: drop the zip writer first (closing the file), then remove it.
+            drop(zip);
+            let _ = std::fs::remove_file(&self.partial);
+        }
+    }
+}
+
+fn zip_io(e: zip::result::ZipError) -> io::Error {
+    match e {
+        zip::result::ZipError::Io(e) => e,
+        other => io::Error::other(other.to_string()),
+    }
+}
+
+/// A `.npy` 1.0 header (2.0 if it would not fit), padded to a multiple of 64 bytes.
+fn npy_header(dtype: Dtype, shape: &[usize]) -> Vec<u8> {
+    let shape_txt = match shape {
+        [] => "()".to_string(),
+        [n] => format!("({n},)"),
+        _ => {
+            let parts: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+            format!("({})", parts.join(", "))
+        }
+    };
+    let mut dict = format!(
+        "{{'descr': '{}', 'fortran_order': False, 'shape': {shape_txt}, }}",
+        dtype.descr()
+    );
+    let (version, pre) = if dict.len() + 11 <= usize::from(u16::MAX) {
+        (1u8, 10)
+    } else {
+        (2u8, 12)
+    };
+    let total = (pre + dict.len() + 1).div_ceil(64) * 64;
+    while pre + dict.len() + 1 < total {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"\x93NUMPY");
+    out.push(version);
+    out.push(0);
+    if version == 1 {
+        out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    } else {
+        out.extend_from_slice(&(dict.len() as u32).to_le_bytes());
+    }
+    out.extend_from_slice(dict.as_bytes());
+    out
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Vec<(String, NpzArray)> {
+        let a = |shape: Vec<usize>, data| NpzArray { shape, data };
+        vec![
+            (
+                "f32".into(),
+                a(
+                    vec![2, 3],
+                    ArrayData::F32(vec![1.5, -2.0, f32::NAN, f32::INFINITY, 0.0, -0.0]),
+                ),
+            ),
+            (
+                "f64".into(),
+                a(
+                    vec![3],
+                    ArrayData::F64(vec![std::f64::consts::PI, 1e-300, -7.0]),
+                ),
+            ),
+            (
+                "u8".into(),
+                a(vec![2, 2, 2], ArrayData::U8((0..8).collect())),
+            ),
+            (
+                "i32".into(),
+                a(vec![4], ArrayData::I32(vec![i32::MIN, -1, 0, i32::MAX])),
+            ),
+            (
+                "u32".into(),
+                a(vec![2, 1], ArrayData::U32(vec![0, u32::MAX])),
+            ),
+            ("scalar".into(), a(vec![], ArrayData::F64(vec![2.5]))),
+            ("empty".into(), a(vec![0, 3], ArrayData::F32(vec![]))),
+            (
+                "names".into(),
+                a(
+                    vec![3],
+                    ArrayData::Str(vec!["pelvis".into(), "".into(), "épaule→ü".into()]),
+                ),
+            ),
+            ("no_names".into(), a(vec![0], ArrayData::Str(vec![]))),
+        ]
+    }
+
+    fn write_sample(path: &Path) {
+        let mut w = NpzWriter::create(path).unwrap();
+        for (i, (k, a)) in sample().iter().enumerate() {
+            let c = if i % 2 == 0 {
+                Compression::Stored
+            } else {
+                Compression::Deflate(6)
+            };
+            w.write_array(k, a, c).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn npz_every_dtype_round_trips_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("all.npz");
+        write_sample(&path);
+        assert!(!dir.path().join("all.npz.partial").exists());
+        let mut r = NpzReader::open(&path).unwrap();
+        let keys: Vec<String> = sample().into_iter().map(|(k, _)| k).collect();
+        assert_eq!(r.keys(), &keys[..]);
+        let back = r.read_all().unwrap();
+        for ((k1, a1), (k2, a2)) in sample().iter().zip(&back) {
+            assert_eq!(k1, k2);
+            assert_eq!(a1.shape, a2.shape, "{k1}");
+            match (&a1.data, &a2.data) {
+                (ArrayData::F32(x), ArrayData::F32(y)) => {
+                    let xb: Vec<u32> = x.iter().map(|v| v.to_bits()).collect();
+                    let yb: Vec<u32> = y.iter().map(|v| v.to_bits()).collect();
+                    assert_eq!(xb, yb, "{k1}");
+                }
+                _ => assert_eq!(a1.data, a2.data, "{k1}"),
+            }
+        }
+        // Typed readers.
+        let f = r.read_f32("f32", &[Dim::Is(2), Dim::Any("N")]).unwrap();
+        assert_eq!(f.shape, vec![2, 3]);
+        let w = r.read_f64("f32", &[Dim::Any("A"), Dim::Is(3)]).unwrap();
+        assert_eq!(w.data[0], 1.5);
+        let s = r.read_f64("scalar", &[]).unwrap();
+        assert_eq!(s.data, vec![2.5]);
+        let idx = r.read_index("u32", &[Dim::Any("N"), Dim::Is(1)]).unwrap();
+        assert_eq!(idx.data, vec![0, i64::from(u32::MAX)]);
+        let names = r.read_strings("names", &[Dim::Is(3)]).unwrap();
+        assert_eq!(names.data[2], "épaule→ü");
+    }
+
+    #[test]
+    fn npz_checks_dtype_rank_shape_and_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("all.npz");
+        write_sample(&path);
+        let mut r = NpzReader::open(&path).unwrap();
+        let e = r.read_f32("f64", &[Dim::Is(3)]).unwrap_err();
+        assert!(matches!(e, NpzError::WrongDtype { .. }), "{e}");
+        let m = e.to_string();
+        assert!(
+            m.contains("\"f64\"") && m.contains("<f4") && m.contains("<f8"),
+            "{m}"
+        );
+        assert!(m.ends_with(&path.display().to_string()), "{m}");
+        let e = r.read_f32("f32", &[Dim::Any("N")]).unwrap_err();
+        assert!(matches!(e, NpzError::WrongRank { .. }), "{e}");
+        let e = r.read_f32("f32", &[Dim::Any("A"), Dim::Is(4)]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("expected shape [2, 4], found [2, 3]"),
+            "{e}"
+        );
+        let e = r.read_f32("nope", &[]).unwrap_err();
+        assert!(matches!(e, NpzError::MissingKey { .. }), "{e}");
+        assert!(e.to_string().contains("\"nope\""), "{e}");
+    }
+
+    #[test]
+    fn npz_writer_rejects_bad_input_and_leaves_no_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.npz");
+        let mut w = NpzWriter::create(&path).unwrap();
+        let e = w.write("x", &[2, 2], &[1.0f32, 2.0, 3.0], Compression::Stored);
+        assert!(matches!(e, Err(NpzError::InvalidArray { .. })));
+        w.write("y", &[1], &[1u8], Compression::Stored).unwrap();
+        assert!(w.write("y", &[1], &[1u8], Compression::Stored).is_err());
+        drop(w);
+        assert!(!path.exists());
+        assert!(!dir.path().join("bad.npz.partial").exists());
+    }
+
+    #[test]
+    fn npz_reads_fortran_order() {
+        // A 2×3 f32 array [[0,1,2],[3,4,5]] stored in Fortran order: 0 3 1 4 2 5.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.npz");
+        let mut npy = npy_header(Dtype::F32, &[2, 3]);
+        let txt = String::from_utf8(npy[10..].to_vec()).unwrap();
+        let txt = txt.replace("'fortran_order': False", "'fortran_order': True ");
+        npy.truncate(10);
+        npy.extend_from_slice(txt.as_bytes());
+        for v in [0f32, 3.0, 1.0, 4.0, 2.0, 5.0] {
+            npy.extend_from_slice(&v.to_le_bytes());
+        }
+        let mut zip = ZipWriter::new(File::create(&path).unwrap());
+        zip.start_file("a.npy", FileOptions::default()).unwrap();
+        zip.write_all(&npy).unwrap();
+        zip.finish().unwrap();
+        let mut r = NpzReader::open(&path).unwrap();
+        let a = r.read_f32("a", &[Dim::Is(2), Dim::Is(3)]).unwrap();
+        assert_eq!(a.data, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+    }
+
+    #[test]
+    fn npz_not_a_zip_and_truncated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.npz");
+        std::fs::write(&path, b"hello world, not a zip").unwrap();
+        assert!(matches!(
+            NpzReader::open(&path),
+            Err(NpzError::NotAnNpz { .. })
+        ));
+        std::fs::write(&path, b"").unwrap();
+        assert!(matches!(
+            NpzReader::open(&path),
+            Err(NpzError::NotAnNpz { .. })
+        ));
+        write_sample(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let e = NpzReader::open(&path).unwrap_err();
+        assert!(matches!(e, NpzError::Corrupt { .. }), "{e}");
+    }
+
+    /// Manual check against NumPy: `MESHMIMIC_NPZ_PY=1 cargo test -p meshmimic-core npz_numpy`
+    /// (needs python3 with numpy; skipped otherwise).
+    #[test]
+    fn npz_numpy_interop() {
+        if std::env::var_os("MESHMIMIC_NPZ_PY").is_none() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("all.npz");
+        write_sample(&path);
+        let script = r#"
+import sys, numpy as np
+d = np.load(sys.argv[1])
+assert d['f32'].dtype == np.float32 and d['f32'].shape == (2, 3)
+assert d['f32'][0, 0] == 1.5 and np.isnan(d['f32'][0, 2]) and np.isinf(d['f32'][1, 0])
+assert d['f64'].dtype == np.float64 and d['f64'][0] == np.pi
+assert d['u8'].dtype == np.uint8 and d['u8'].shape == (2, 2, 2) and d['u8'][1, 1, 1] == 7
+assert d['i32'].dtype == np.int32 and d['i32'][0] == -2**31
+assert d['u32'].dtype == np.uint32 and d['u32'][1, 0] == 2**32 - 1
+assert d['scalar'].shape == () and float(d['scalar']) == 2.5
+assert d['empty'].shape == (0, 3)
+assert list(d['names']) == ['pelvis', '', 'épaule→ü'], d['names']
+assert d['no_names'].shape == (0,)
+np.savez(sys.argv[2], a=np.arange(6, dtype=np.float32).reshape(2, 3),
+         s=np.array(['left_hip', 'x']), k=np.float64(3.25),
+         f=np.asfortranarray(np.arange(6, dtype=np.int32).reshape(2, 3)))
+np.savez_compressed(sys.argv[3], m=(np.arange(24) % 2).astype(np.uint8).reshape(2, 3, 4))
+"#;
+        let out = dir.path().join("np.npz");
+        let outc = dir.path().join("npc.npz");
+        let st = std::process::Command::new("python3")
+            .arg("-c")
+            .arg(script)
+            .arg(&path)
+            .arg(&out)
+            .arg(&outc)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let mut r = NpzReader::open(&out).unwrap();
+        let a = r.read_f32("a", &[Dim::Is(2), Dim::Is(3)]).unwrap();
+        assert_eq!(a.data, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        let s = r.read_strings("s", &[Dim::Is(2)]).unwrap();
+        assert_eq!(s.data, vec!["left_hip".to_string(), "x".to_string()]);
+        assert_eq!(r.read_f64("k", &[]).unwrap().data, vec![3.25]);
+        assert_eq!(
+            r.read_i32("f", &[Dim::Is(2), Dim::Is(3)]).unwrap().data,
+            vec![0, 1, 2, 3, 4, 5]
+        );
+        let mut r = NpzReader::open(&outc).unwrap();
+        let m = r
+            .read_u8("m", &[Dim::Is(2), Dim::Is(3), Dim::Is(4)])
+            .unwrap();
+        assert_eq!(m.data[1], 1);
+    }
+}
