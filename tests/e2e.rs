@@ -1,0 +1,118 @@
+//! End-to-end tests of the `meshmimic` binary on generated clips with ground truth.
+
+use std::path::Path;
+use std::process::Command;
+
+fn meshmimic(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
+        .args(args)
+        .output()
+        .expect("run meshmimic");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(s: &str) -> serde_json::Value {
+    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}): {s}"))
+}
+
+fn synth_small(scene: &str, dir: &Path) {
+    let d = dir.to_str().unwrap();
+    let (ok, _, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        scene,
+        "--out",
+        d,
+        "--seed",
+        "3",
+        "--depth-size",
+        "96x72",
+        "--image-size",
+        "96x72",
+    ]);
+    assert!(ok, "synth {scene} failed: {err}");
+}
+
+#[test]
+fn synth_writes_a_bundle_that_loads_without_warnings_and_scores_zero_on_its_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("jb1");
+    synth_small("jb1", &clip);
+    let c = clip.to_str().unwrap();
+
+    let (ok, out, err) = meshmimic(&["inspect", c, "--json"]);
+    assert!(ok, "{err}");
+    let v = json(&out);
+    assert_eq!(v["warnings"].as_array().map(Vec::len), Some(0), "{v}");
+    assert_eq!(v["has_ground_truth"], true);
+    assert_eq!(v["has_frames"], true);
+    let frames = v["frames"].as_u64().unwrap();
+    assert!((150..=360).contains(&frames), "{frames} frames");
+
+    // The exact truth scores zero joint error.
+    let truth = clip.join("truth");
+    let (ok, out, err) = meshmimic(&["eval", c, "--result", truth.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let m = &json(&out)["metrics"];
+    assert!(m["w_mpjpe_mm"].as_f64().unwrap() < 1e-3, "{m}");
+    assert!(m["wa_mpjpe_mm"].as_f64().unwrap() < 1e-3, "{m}");
+    // Sampling and 2 cm voxels leave a small floor on Chamfer for a perfect terrain.
+    assert!(m["chamfer_m"].as_f64().unwrap() < 0.06, "{m}");
+    assert!(truth.join("metrics.json").exists());
+
+    // The naive input is far from it (unknown scale, depth ambiguity of the human).
+    let (ok, out, err) = meshmimic(&["eval", c, "--naive", "--json"]);
+    assert!(ok, "{err}");
+    let n = &json(&out)["metrics"];
+    assert!(n["w_mpjpe_mm"].as_f64().unwrap() > 50.0, "{n}");
+    assert!(n["wa_mpjpe_mm"].as_f64().unwrap() > 20.0, "{n}");
+    assert!(n["chamfer_m"].as_f64().unwrap() > 0.0, "{n}");
+}
+
+#[test]
+fn synth_is_deterministic_for_a_seed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    synth_small("walk1", &a);
+    synth_small("walk1", &b);
+    for f in [
+        "scene.npz",
+        "human.npz",
+        "masks.npz",
+        "ground_truth.npz",
+        "clip.toml",
+        "frames/000010.png",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}
+
+#[test]
+fn bad_input_fails_with_a_one_line_reason() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nope");
+    let (ok, _, err) = meshmimic(&["inspect", missing.to_str().unwrap()]);
+    assert!(!ok);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("nope"), "{err}");
+    let (ok, _, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        "jb9",
+        "--out",
+        tmp.path().to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("unknown scene") && err.contains("walk1"),
+        "{err}"
+    );
+}

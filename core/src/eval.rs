@@ -4,13 +4,19 @@
 use crate::bundle::Clip;
 use crate::geometry::{IcpOptions, Similarity};
 use crate::mesh::{ObjError, TriangleMesh};
-use crate::metrics::{ChamferAlignment, JointTrack, Metrics, MetricsError, chamfer, w_mpjpe_mm, wa_mpjpe_mm};
+use crate::metrics::{
+    ChamferAlignment, JointTrack, Metrics, MetricsError, chamfer, w_mpjpe_mm, wa_mpjpe_mm,
+};
 use crate::npz::{Compression, Dim, NpzError, NpzReader, NpzWriter};
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
 use std::path::{Path, PathBuf};
 
-/// Spacing of the samples taken on a predicted terrain mesh, metres (half the 2 cm voxel).
-pub const TERRAIN_SAMPLE_SPACING_M: f64 = 0.01;
+/// Spacing of the samples taken on a predicted terrain mesh, metres (finer than the 2 cm voxel).
+pub const TERRAIN_SAMPLE_SPACING_M: f64 = 0.015;
+
+/// Depth range of the region scored by Chamfer, metres: the reach of the ground-truth
+/// scan (the synthetic clips' LiDAR-like `scene_points` stop at this range too).
+pub const SCAN_RANGE_M: f64 = 10.0;
 
 /// Errors of evaluation.
 #[derive(Debug, thiserror::Error)]
@@ -60,7 +66,12 @@ impl ExportHuman {
         let t = self.translations.len();
         let mut w = NpzWriter::create(path)?;
         let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
-        w.write("joints", &[t, j, 3], &flat(&self.joints), Compression::Deflate(1))?;
+        w.write(
+            "joints",
+            &[t, j, 3],
+            &flat(&self.joints),
+            Compression::Deflate(1),
+        )?;
         w.write_strings("joint_names", &[j], &self.joint_names, Compression::Stored)?;
         w.write(
             "vertices",
@@ -69,9 +80,19 @@ impl ExportHuman {
             Compression::Deflate(1),
         )?;
         let faces: Vec<i32> = self.faces.iter().flatten().map(|&i| i as i32).collect();
-        w.write("faces", &[self.faces.len(), 3], &faces, Compression::Deflate(1))?;
+        w.write(
+            "faces",
+            &[self.faces.len(), 3],
+            &faces,
+            Compression::Deflate(1),
+        )?;
         w.write_scalar("scale", self.scale)?;
-        w.write("translations", &[t, 3], &flat(&self.translations), Compression::Stored)?;
+        w.write(
+            "translations",
+            &[t, 3],
+            &flat(&self.translations),
+            Compression::Stored,
+        )?;
         w.finish()
     }
 
@@ -111,7 +132,11 @@ pub fn naive_prediction(clip: &Clip, stride: usize) -> Prediction {
         for k in 0..j {
             let i = (t * j + k) * 3;
             let c = &clip.human.joints[i..i + 3];
-            let p = m.transform_point(&Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])));
+            let p = m.transform_point(&Point3::new(
+                f64::from(c[0]),
+                f64::from(c[1]),
+                f64::from(c[2]),
+            ));
             joints.push(p.coords);
         }
     }
@@ -187,21 +212,58 @@ pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metri
                 .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
                 .collect();
             let moved = pred.scene_initial_alignment.apply_all(points);
-            // "Within the region the cameras saw": the truth samples are exactly that
-            // region; keep the predicted samples inside its bounding box (+10 cm).
-            let (lo, hi) = truth_pts.iter().fold(
-                (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)),
-                |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-            );
-            let (lo, hi) = (lo - Vector3::repeat(0.1), hi + Vector3::repeat(0.1));
-            let cropped: Vec<Vector3<f64>> = moved
-                .into_iter()
-                .filter(|p| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]))
+            // "Within the region the cameras saw": keep the predicted samples that project
+            // into at least one of the clip's cameras (every 5th frame), placed in the
+            // export frame with the true scale and rigid transform, no further than the
+            // ground-truth scan reaches ([`SCAN_RANGE_M`]).
+            let world_from_pi3 = mat4(&gt.world_from_pi3);
+            let cams: Vec<(usize, Matrix4<f64>)> = (0..clip.meta.frames)
+                .step_by(5)
+                .filter_map(|t| {
+                    let mut m = mat4(&clip.scene.world_from_camera[t]);
+                    for r in 0..3 {
+                        m[(r, 3)] *= gt.scale;
+                    }
+                    (world_from_pi3 * m).try_inverse().map(|c| (t, c))
+                })
                 .collect();
+            let k = clip.scene.intrinsics;
+            let (w, h) = (clip.meta.depth_w(), clip.meta.depth_h());
+            // Seen = in front of a camera, inside its image, within the scan range, and not
+            // behind the surface that camera's depth map shows there (3 % + 5 cm slack for
+            // depth noise). Person pixels hide nothing of the terrain for this purpose.
+            let seen = |p: &Vector3<f64>| {
+                cams.iter().any(|(t, cam_from_world)| {
+                    let q = cam_from_world.transform_point(&Point3::from(*p));
+                    if q.z <= 0.05 || q.z > SCAN_RANGE_M {
+                        return false;
+                    }
+                    let u = (k[0][0] * q.x / q.z + k[0][2]).round();
+                    let v = (k[1][1] * q.y / q.z + k[1][2]).round();
+                    if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+                        return false;
+                    }
+                    let i = t * w * h + v as usize * w + u as usize;
+                    if clip.masks.person[i] != 0 {
+                        return true;
+                    }
+                    let d = f64::from(clip.scene.depth[i]) * gt.scale;
+                    d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
+                })
+            };
+            let cropped: Vec<Vector3<f64>> = moved.into_iter().filter(|p| seen(p)).collect();
             if cropped.is_empty() {
                 None
             } else {
-                Some(chamfer(&cropped, &truth_pts, 0.02, &ChamferAlignment::Icp(IcpOptions::default()))?.chamfer_m)
+                Some(
+                    chamfer(
+                        &cropped,
+                        &truth_pts,
+                        0.02,
+                        &ChamferAlignment::Icp(IcpOptions::default()),
+                    )?
+                    .chamfer_m,
+                )
             }
         }
         _ => None,

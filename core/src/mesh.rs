@@ -32,7 +32,8 @@ impl TriangleMesh {
     pub fn append(&mut self, other: &TriangleMesh) {
         let base = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.faces.extend(other.faces.iter().map(|f| f.map(|i| i + base)));
+        self.faces
+            .extend(other.faces.iter().map(|f| f.map(|i| i + base)));
     }
 
     /// Total surface area, m².
@@ -101,7 +102,12 @@ impl TriangleMesh {
                         Ok(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => {
                             mesh.vertices.push(Point3::new(v[0], v[1], v[2]))
                         }
-                        _ => return Err(err(ln + 1, format!("expected `v x y z` with finite numbers, found `{line}`"))),
+                        _ => {
+                            return Err(err(
+                                ln + 1,
+                                format!("expected `v x y z` with finite numbers, found `{line}`"),
+                            ));
+                        }
                     }
                 }
                 Some("f") => {
@@ -119,7 +125,10 @@ impl TriangleMesh {
                         idx.push(i as u32);
                     }
                     if idx.len() < 3 {
-                        return Err(err(ln + 1, format!("a face needs 3 indices, found {}", idx.len())));
+                        return Err(err(
+                            ln + 1,
+                            format!("a face needs 3 indices, found {}", idx.len()),
+                        ));
                     }
                     for k in 1..idx.len() - 1 {
                         mesh.faces.push([idx[0], idx[k], idx[k + 1]]);
@@ -166,6 +175,9 @@ mod tests {
         let s = quad().sample_surface(0.05);
         // ~ area / spacing² samples, all on the quad.
         assert!(s.len() > 600, "{}", s.len());
-        assert!(s.iter().all(|p| p.z == 0.0 && (0.0..=1.0).contains(&p.x) && (0.0..=2.0).contains(&p.y)));
+        assert!(
+            s.iter()
+                .all(|p| p.z == 0.0 && (0.0..=1.0).contains(&p.x) && (0.0..=2.0).contains(&p.y))
+        );
     }
 }

@@ -543,6 +543,12 @@ impl NpzReader {
         let need = n
             .checked_mul(item)
             .ok_or_else(|| self.corrupt(key, format!("shape {:?} too large", raw.shape)))?;
+        if item == 0 && n > 0 {
+            return Err(self.corrupt(
+                key,
+                format!("zero-width dtype {} with {n} elements", raw.descr),
+            ));
+        }
         let have = raw.bytes.len() - raw.data_start;
         if have < need {
             return Err(self.corrupt(
@@ -845,7 +851,10 @@ impl NpzWriter {
             .and_then(|s| s.checked_mul(len))
             .and_then(|b| b.checked_add(header.len()))
             .ok_or_else(|| self.invalid(key, "array too large"))?;
-        let mut opts = FileOptions::default().large_file(nbytes as u64 >= u64::from(u32::MAX));
+        // A fixed timestamp: the same arrays always give the same bytes (reproducible bundles).
+        let mut opts = FileOptions::default()
+            .large_file(nbytes as u64 >= u64::from(u32::MAX))
+            .last_modified_time(zip::DateTime::default());
         opts = match compression {
             Compression::Stored => opts.compression_method(CompressionMethod::Stored),
             Compression::Deflate(level) => opts
@@ -1200,6 +1209,47 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let e = NpzReader::open(&path).unwrap_err();
         assert!(matches!(e, NpzError::Corrupt { .. }), "{e}");
+    }
+
+    #[test]
+    fn npz_damaged_npy_headers_with_valid_crc_never_panic() {
+        use rand::{Rng, SeedableRng};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("h.npz");
+        let mut good = npy_header(Dtype::F32, &[4, 10, 3]);
+        for i in 0..120 {
+            good.extend_from_slice(&(i as f32).to_le_bytes());
+        }
+        let mut good_u = npy_header(Dtype::Unicode(3), &[2]);
+        good_u.extend_from_slice(&[b'a', 0, 0, 0].repeat(6));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for round in 0..400 {
+            let mut bad = if round % 2 == 0 {
+                good.clone()
+            } else {
+                good_u.clone()
+            };
+            for _ in 0..rng.random_range(1..=4) {
+                let i = rng.random_range(0..bad.len().min(80));
+                bad[i] = match rng.random_range(0..4) {
+                    0 => rng.random(),
+                    1 => b"0123456789"[rng.random_range(0..10)],
+                    2 => b"(),' <>UfiO"[rng.random_range(0..11)],
+                    _ => bad[i] ^ 0x20,
+                };
+            }
+            if round % 7 == 0 {
+                bad.truncate(rng.random_range(0..bad.len()));
+            }
+            let mut zip = ZipWriter::new(File::create(&path).unwrap());
+            zip.start_file("a.npy", FileOptions::default()).unwrap();
+            zip.write_all(&bad).unwrap();
+            zip.finish().unwrap();
+            let mut r = NpzReader::open(&path).unwrap();
+            let _ = r.read("a");
+            let _ = r.read_f32("a", &[Dim::Any("T"), Dim::Any("V"), Dim::Is(3)]);
+            let _ = r.read_strings("a", &[Dim::Any("N")]);
+        }
     }
 
     /// Manual check against NumPy: `MESHMIMIC_NPZ_PY=1 cargo test -p meshmimic-core npz_numpy`

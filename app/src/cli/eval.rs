@@ -41,7 +41,10 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
         "metrics": metrics,
     });
     let text = serde_json::to_string_pretty(&json)?;
-    let out = a.out.clone().or_else(|| a.result.as_ref().map(|r| r.join("metrics.json")));
+    let out = a
+        .out
+        .clone()
+        .or_else(|| a.result.as_ref().map(|r| r.join("metrics.json")));
     if let Some(out) = &out {
         std::fs::write(out, &text).with_context(|| format!("writing {}", out.display()))?;
     }
@@ -53,7 +56,9 @@ pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
             if a.naive { "naive input" } else { "result" },
             metrics.w_mpjpe_mm,
             metrics.wa_mpjpe_mm,
-            metrics.chamfer_m.map_or("n/a".to_string(), |c| format!("{c:.3} m"))
+            metrics
+                .chamfer_m
+                .map_or("n/a".to_string(), |c| format!("{c:.3} m"))
         );
     }
     Ok(())
@@ -83,8 +88,15 @@ pub fn inspect(dir: &Path, json: bool) -> anyhow::Result<()> {
     } else {
         println!(
             "{}: {} frames at {} fps, depth {}x{}, {} joints, {} vertices, ground truth: {}, frames: {}",
-            m.name, m.frames, m.fps, m.depth_size[0], m.depth_size[1], m.joint_names.len(), clip.human.num_vertices,
-            clip.ground_truth.is_some(), clip.frames.is_some()
+            m.name,
+            m.frames,
+            m.fps,
+            m.depth_size[0],
+            m.depth_size[1],
+            m.joint_names.len(),
+            clip.human.num_vertices,
+            clip.ground_truth.is_some(),
+            clip.frames.is_some()
         );
         for w in &warnings {
             println!("warning: {w}");

@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "meshmimic", version, about = "MeshMimic Studio: human–terrain reconstruction and humanoid retargeting from monocular video")]
+#[command(
+    name = "meshmimic",
+    version,
+    about = "MeshMimic Studio: human–terrain reconstruction and humanoid retargeting from monocular video"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

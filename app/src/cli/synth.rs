@@ -6,7 +6,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::write_bundle;
 use meshmimic_core::eval::ExportHuman;
 use meshmimic_core::mesh::TriangleMesh;
-use meshmimic_core::synth::{self, SceneKind, SynthOptions, check_motion, preview::contact_sheet, terrain::Terrain};
+use meshmimic_core::synth::{
+    self, SceneKind, SynthOptions, check_motion, preview::contact_sheet, terrain::Terrain,
+};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -66,7 +68,14 @@ pub fn terrain_mesh(terrain: &Terrain, centre_xy: [f64; 2], half: f64) -> Triang
     for b in &terrain.boxes {
         let c = b.corners();
         // Corner i: bit0 = +x, bit1 = +y, bit2 = +z (box frame). Outward CCW faces.
-        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
         let base = mesh.vertices.len() as u32;
         mesh.vertices.extend_from_slice(&c);
         for q in quads {
@@ -77,7 +86,12 @@ pub fn terrain_mesh(terrain: &Terrain, centre_xy: [f64; 2], half: f64) -> Triang
     mesh
 }
 
-fn write_one(kind: SceneKind, out: &Path, a: &SynthArgs, bar: &ProgressBar) -> anyhow::Result<serde_json::Value> {
+fn write_one(
+    kind: SceneKind,
+    out: &Path,
+    a: &SynthArgs,
+    bar: &ProgressBar,
+) -> anyhow::Result<serde_json::Value> {
     let options = SynthOptions {
         seed: a.seed,
         depth_size: a.depth_size,
@@ -95,7 +109,8 @@ fn write_one(kind: SceneKind, out: &Path, a: &SynthArgs, bar: &ProgressBar) -> a
     // The exact truth as an export-style result folder, so `eval --result DIR/truth`
     // scores the metrics' zero and tests have a known-perfect prediction.
     let truth_dir = out.join("truth");
-    std::fs::create_dir_all(&truth_dir).with_context(|| format!("creating {}", truth_dir.display()))?;
+    std::fs::create_dir_all(&truth_dir)
+        .with_context(|| format!("creating {}", truth_dir.display()))?;
     let pelvis: Vec<[f32; 3]> = s
         .motion
         .poses
@@ -111,7 +126,11 @@ fn write_one(kind: SceneKind, out: &Path, a: &SynthArgs, bar: &ProgressBar) -> a
             .motion
             .poses
             .iter()
-            .flat_map(|p| p.position.iter().map(|q| [q.x as f32, q.y as f32, q.z as f32]))
+            .flat_map(|p| {
+                p.position
+                    .iter()
+                    .map(|q| [q.x as f32, q.y as f32, q.z as f32])
+            })
             .collect(),
         vertices: s
             .motion
@@ -126,10 +145,12 @@ fn write_one(kind: SceneKind, out: &Path, a: &SynthArgs, bar: &ProgressBar) -> a
     };
     human.write(&truth_dir.join("human.npz"))?;
     let p0 = &s.motion.poses[s.motion.poses.len() / 2].position[0];
-    let mesh = terrain_mesh(&s.motion.terrain, [p0.x, p0.y], 8.0);
+    let mesh = terrain_mesh(&s.motion.terrain, [p0.x, p0.y], 14.0);
     std::fs::write(
         truth_dir.join("terrain.obj"),
-        mesh.to_obj(&format!("MeshMimic synthetic scene {kind}: true terrain, export frame (z up, metres)")),
+        mesh.to_obj(&format!(
+            "MeshMimic synthetic scene {kind}: true terrain, export frame (z up, metres)"
+        )),
     )
     .with_context(|| format!("writing {}", truth_dir.join("terrain.obj").display()))?;
     let write_ms = t1.elapsed().as_secs_f64() * 1e3;
@@ -175,7 +196,11 @@ pub fn run(a: &SynthArgs) -> anyhow::Result<()> {
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let mut summary = Vec::new();
     for kind in kinds {
-        let out = if a.scene == "all" { a.out.join(kind.name()) } else { a.out.clone() };
+        let out = if a.scene == "all" {
+            a.out.join(kind.name())
+        } else {
+            a.out.clone()
+        };
         let s = write_one(kind, &out, a, &bar)?;
         bar.inc(1);
         if !a.json {

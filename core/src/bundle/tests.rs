@@ -941,7 +941,12 @@ fn random_byte_damage_never_panics() {
     for file in files {
         let p = dir.join(file);
         let good = std::fs::read(&p).unwrap();
-        for seed in 0..12u64 {
+        // MESHMIMIC_FUZZ_SEEDS=2000 for a longer manual run.
+        let seeds: u64 = std::env::var("MESHMIMIC_FUZZ_SEEDS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(12);
+        for seed in 0..seeds {
             let mut rng = ChaCha8Rng::seed_from_u64(seed * 1000 + file.len() as u64);
             let mut bad = good.clone();
             if seed % 4 == 3 {

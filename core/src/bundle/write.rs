@@ -1,7 +1,7 @@
 //! Writing a clip bundle. The clip is validated first with the reader's own checks
 //! ([`validate_clip`]), so a written bundle always reads back.
 //!
-//! Compression: masks (0/1 bytes), faces, vertex parts and the small arrays are deflated;
+//! Compression: masks (0/1 bytes), faces, vertex parts and cam_to_world are deflated;
 //! the big float arrays (depth, conf, vertices, joints) are stored. Float data from π³ and
 //! SAM-3D-Body compresses poorly (their low mantissa bits are noise) while deflate costs far
 //! more time than the bytes it saves. Measured (`bundle_write_speed`, dev profile, T = 300,
@@ -73,7 +73,6 @@ pub fn write_bundle(
     }
     std::fs::create_dir_all(dir).map_err(io_err("clip bundle folder", "create", dir))?;
 
-    write_toml(dir, clip)?;
     write_scene(dir, clip)?;
     write_masks(dir, clip)?;
     write_human(dir, clip)?;
@@ -90,7 +89,8 @@ pub fn write_bundle(
         // What the reader will check (every frame present, first frame's size).
         find_frames(dir, meta)?;
     }
-    Ok(())
+    // Last: a bundle whose write failed part-way has no (new) clip.toml.
+    write_toml(dir, clip)
 }
 
 fn check_rgb(

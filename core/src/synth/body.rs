@@ -315,7 +315,11 @@ fn parts(rest: &[Point3<f64>; NUM_BODY_JOINTS]) -> Vec<Part> {
             start: rest[wrist],
             end: rest[wrist] + Vector3::new(0.0, 0.0, -HAND_LENGTH_M),
             front: lateral,
-            profile: vec![(0.0, HAND_HALF_THICKNESS_M, 0.04), (0.5, HAND_HALF_THICKNESS_M, 0.046), (1.0, 0.015, 0.04)],
+            profile: vec![
+                (0.0, HAND_HALF_THICKNESS_M, 0.04),
+                (0.5, HAND_HALF_THICKNESS_M, 0.046),
+                (1.0, 0.015, 0.04),
+            ],
             caps: (0.12, 0.2),
             exponent: 3.0,
             rings: 16,
@@ -522,7 +526,12 @@ mod tests {
     fn soles_and_palms_are_labelled() {
         let b = BodyModel::new();
         let count = |p: VertexPart| b.vertex_part.iter().filter(|&&v| v == p as u8).count();
-        for p in [VertexPart::LeftFoot, VertexPart::RightFoot, VertexPart::LeftHand, VertexPart::RightHand] {
+        for p in [
+            VertexPart::LeftFoot,
+            VertexPart::RightFoot,
+            VertexPart::LeftHand,
+            VertexPart::RightHand,
+        ] {
             assert!(count(p) >= 20, "{p:?}: {}", count(p));
         }
         // Soles lie on the ground in the rest pose.
@@ -531,9 +540,17 @@ mod tests {
                 assert!(v.z.abs() < 0.012, "sole vertex at z = {}", v.z);
             }
         }
-        let min_z = b.rest_vertices.iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+        let min_z = b
+            .rest_vertices
+            .iter()
+            .map(|v| v.z)
+            .fold(f64::INFINITY, f64::min);
         assert!(min_z.abs() < 1e-3, "lowest vertex at {min_z}");
-        let max_z = b.rest_vertices.iter().map(|v| v.z).fold(f64::NEG_INFINITY, f64::max);
+        let max_z = b
+            .rest_vertices
+            .iter()
+            .map(|v| v.z)
+            .fold(f64::NEG_INFINITY, f64::max);
         assert!((1.65..1.80).contains(&max_z), "height {max_z}");
     }
 

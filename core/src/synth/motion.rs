@@ -90,7 +90,10 @@ fn smoothstep(x: f64) -> f64 {
 /// Cubic Hermite (Catmull-Rom tangents) through `(t, value)` keys; clamps outside.
 fn spline<V>(keys: &[(f64, V)], t: f64) -> V
 where
-    V: Copy + std::ops::Add<Output = V> + std::ops::Sub<Output = V> + std::ops::Mul<f64, Output = V>,
+    V: Copy
+        + std::ops::Add<Output = V>
+        + std::ops::Sub<Output = V>
+        + std::ops::Mul<f64, Output = V>,
 {
     if t <= keys[0].0 || keys.len() == 1 {
         return keys[0].1;
@@ -117,7 +120,10 @@ where
     let m1 = tangent(i + 1) * h;
     let s = (t - t0) / h;
     let (s2, s3) = (s * s, s * s * s);
-    p0 * (2.0 * s3 - 3.0 * s2 + 1.0) + m0 * (s3 - 2.0 * s2 + s) + p1 * (-2.0 * s3 + 3.0 * s2) + m1 * (s3 - s2)
+    p0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+        + m0 * (s3 - 2.0 * s2 + s)
+        + p1 * (-2.0 * s3 + 3.0 * s2)
+        + m1 * (s3 - s2)
 }
 
 fn spline_point(keys: &[(f64, Point3<f64>)], t: f64) -> Point3<f64> {
@@ -185,10 +191,20 @@ fn swing_height(a: &Contact, b: &Contact, terrain: &Terrain, lift: f64, footprin
 
 /// Analytic two-bone IK: returns (middle joint, end joint) for a chain rooted at `root`
 /// reaching for `target`, bending towards `hint`.
-fn two_bone(root: Point3<f64>, target: Point3<f64>, l1: f64, l2: f64, hint: Vector3<f64>) -> (Point3<f64>, Point3<f64>) {
+fn two_bone(
+    root: Point3<f64>,
+    target: Point3<f64>,
+    l1: f64,
+    l2: f64,
+    hint: Vector3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
     let d = target - root;
     let dist = d.norm().clamp((l1 - l2).abs() + 1e-3, (l1 + l2) * 0.9995);
-    let u = if d.norm() > 1e-9 { d / d.norm() } else { -Vector3::z() };
+    let u = if d.norm() > 1e-9 {
+        d / d.norm()
+    } else {
+        -Vector3::z()
+    };
     let mut h = hint - u * hint.dot(&u);
     if h.norm() < 1e-9 {
         h = u.cross(&Vector3::y()).cross(&u);
@@ -218,13 +234,21 @@ fn clear_bend(
     let mut best = (f64::NEG_INFINITY, preferred);
     for k in 0..13u32 {
         // 0, +0.3, −0.3, +0.6, … radians.
-        let angle = if k == 0 { 0.0 } else { (k.div_ceil(2)) as f64 * 0.3 * if k % 2 == 1 { 1.0 } else { -1.0 } };
+        let angle = if k == 0 {
+            0.0
+        } else {
+            (k.div_ceil(2)) as f64 * 0.3 * if k % 2 == 1 { 1.0 } else { -1.0 }
+        };
         let hint = Rotation3::from_axis_angle(&axis, angle) * preferred;
         let (knee, ankle) = two_bone(hip, target, l1, l2, hint);
         let clearance = [0.5, 0.8, 1.0]
             .iter()
             .map(|s| terrain.distance(&(hip + (knee - hip) * *s)) - 0.085)
-            .chain([0.0, 0.3, 0.6].iter().map(|s| terrain.distance(&(knee + (ankle - knee) * *s)) - 0.06))
+            .chain(
+                [0.0, 0.3, 0.6]
+                    .iter()
+                    .map(|s| terrain.distance(&(knee + (ankle - knee) * *s)) - 0.06),
+            )
             .fold(f64::INFINITY, f64::min);
         if clearance >= 0.005 {
             return hint;
@@ -248,7 +272,12 @@ fn frame(bone: Vector3<f64>, front: Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// Rotation taking the rest bone (with rest front) onto the posed bone (with posed front).
-fn bone_rotation(rest_bone: Vector3<f64>, rest_front: Vector3<f64>, bone: Vector3<f64>, front: Vector3<f64>) -> Matrix3<f64> {
+fn bone_rotation(
+    rest_bone: Vector3<f64>,
+    rest_front: Vector3<f64>,
+    bone: Vector3<f64>,
+    front: Vector3<f64>,
+) -> Matrix3<f64> {
     frame(bone, front) * frame(rest_bone, rest_front).transpose()
 }
 
@@ -297,7 +326,8 @@ fn upper_body(rig: &Rig, pelvis: Point3<f64>, yaw: f64, lean: f64) -> Upper {
 /// Wrist target for a palm resting at `point` with the fingers along `yaw`.
 fn wrist_on_surface(point: Point3<f64>, yaw: f64) -> Point3<f64> {
     let (s, c) = yaw.sin_cos();
-    point + Vector3::new(0.0, 0.0, HAND_HALF_THICKNESS_M) - Vector3::new(c, s, 0.0) * (HAND_LENGTH_M * 0.5)
+    point + Vector3::new(0.0, 0.0, HAND_HALF_THICKNESS_M)
+        - Vector3::new(c, s, 0.0) * (HAND_LENGTH_M * 0.5)
 }
 
 fn running_max(x: &[f64], radius: usize) -> Vec<f64> {
@@ -316,7 +346,10 @@ fn running_extreme(x: &[f64], radius: usize) -> Vec<f64> {
         .map(|i| {
             let a = i.saturating_sub(radius);
             let b = (i + radius + 1).min(x.len());
-            x[a..b].iter().copied().fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m })
+            x[a..b]
+                .iter()
+                .copied()
+                .fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m })
         })
         .collect()
 }
@@ -324,7 +357,9 @@ fn running_extreme(x: &[f64], radius: usize) -> Vec<f64> {
 /// Gaussian smoothing with σ in frames, support ±3σ, edges renormalised.
 fn smooth(x: &[f64], sigma: f64) -> Vec<f64> {
     let r = (3.0 * sigma).ceil() as isize;
-    let w: Vec<f64> = (-r..=r).map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp()).collect();
+    let w: Vec<f64> = (-r..=r)
+        .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
+        .collect();
     (0..x.len() as isize)
         .map(|i| {
             let (mut s, mut ws) = (0.0, 0.0);
@@ -342,7 +377,12 @@ fn smooth(x: &[f64], sigma: f64) -> Vec<f64> {
 }
 
 /// Turns a script into per-frame poses at `fps`.
-pub fn animate(script: &Script, terrain: &Terrain, rest: [Point3<f64>; NUM_BODY_JOINTS], fps: f64) -> Animation {
+pub fn animate(
+    script: &Script,
+    terrain: &Terrain,
+    rest: [Point3<f64>; NUM_BODY_JOINTS],
+    fps: f64,
+) -> Animation {
     use joint::*;
     let rig = Rig::new(rest);
     let n = (script.duration_s * fps).round() as usize;
@@ -398,15 +438,24 @@ pub fn animate(script: &Script, terrain: &Terrain, rest: [Point3<f64>; NUM_BODY_
         }
         let reach = (rig.upper_arm + rig.forearm) * 0.97;
         // Smallest pelvis drop first, then the smallest lean change (either way).
-        let mut leans: Vec<f64> = (-12..=26).map(|k| k as f64 * 0.05).collect();
+        let mut leans: Vec<f64> = (-12..=30).map(|k| k as f64 * 0.05).collect();
         leans.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
         let mut found = false;
         'search: for drop_i in 0..=25 {
             let drop = drop_i as f64 * 0.02;
             for &extra in &leans {
-                let up = upper_body(&rig, pelvis - Vector3::new(0.0, 0.0, drop), yaw, lean + extra);
+                let up = upper_body(
+                    &rig,
+                    pelvis - Vector3::new(0.0, 0.0, drop),
+                    yaw,
+                    lean + extra,
+                );
                 let ok = targets.iter().all(|(s, w)| {
-                    let sh = if *s == 0 { up.pos[L_SHOULDER] } else { up.pos[R_SHOULDER] };
+                    let sh = if *s == 0 {
+                        up.pos[L_SHOULDER]
+                    } else {
+                        up.pos[R_SHOULDER]
+                    };
                     (w - sh).norm() <= reach
                 });
                 if ok {
@@ -437,13 +486,17 @@ pub fn animate(script: &Script, terrain: &Terrain, rest: [Point3<f64>; NUM_BODY_
                 continue;
             }
             let hip = if s == 0 { up.pos[L_HIP] } else { up.pos[R_HIP] };
-            let dxy = ((hip.x - ankle.x).powi(2) + (hip.y - ankle.y).powi(2)).sqrt().min(leg * 0.95);
+            let dxy = ((hip.x - ankle.x).powi(2) + (hip.y - ankle.y).powi(2))
+                .sqrt()
+                .min(leg * 0.95);
             let max_hip_z = ankle.z + (leg * leg - dxy * dxy).sqrt();
             ceiling[i] = ceiling[i].min(pelvis.z + (max_hip_z - hip.z));
         }
     }
     let planned_z: Vec<f64> = (0..n).map(|i| plan[i].0.z - extra_drop[i]).collect();
-    let lowered: Vec<f64> = (0..n).map(|i| (planned_z[i] - ceiling[i]).max(0.0)).collect();
+    let lowered: Vec<f64> = (0..n)
+        .map(|i| (planned_z[i] - ceiling[i]).max(0.0))
+        .collect();
     let lowered = smooth(&running_max(&lowered, 6), 2.0);
 
     // Pass 2: poses.
@@ -506,18 +559,30 @@ pub fn animate(script: &Script, terrain: &Terrain, rest: [Point3<f64>; NUM_BODY_
                 // through the surface.
                 Some(c) => {
                     let on = wrist_on_surface(c.point, c.yaw);
-                    let mut p = free + (on - free) * w;
-                    p.z = p.z.max(on.z + 0.25 * (1.0 - w));
+                    // Up first, then across: the horizontal blend lags the vertical one.
+                    let mut p = free + (on - free) * (w * w);
+                    p.z = (free.z + (on.z - free.z) * w).max(on.z + 0.3 * (1.0 - w));
                     p
                 }
                 None => free,
             };
             let elbow_hint = -fwd + lateral * 0.4;
-            let (e, wr) = two_bone(pos[shoulder], target, rig.upper_arm, rig.forearm, elbow_hint);
+            let (e, wr) = two_bone(
+                pos[shoulder],
+                target,
+                rig.upper_arm,
+                rig.forearm,
+                elbow_hint,
+            );
             pos[elbow] = e;
             pos[wrist] = wr;
             let arm_front = fwd - lateral * 0.4;
-            rot[shoulder] = bone_rotation(rig.off(elbow, shoulder), Vector3::x(), e - pos[shoulder], arm_front);
+            rot[shoulder] = bone_rotation(
+                rig.off(elbow, shoulder),
+                Vector3::x(),
+                e - pos[shoulder],
+                arm_front,
+            );
             rot[elbow] = bone_rotation(rig.off(wrist, elbow), Vector3::x(), wr - e, arm_front);
             rot[wrist] = match c {
                 Some(c) if w > 0.0 => {
@@ -532,7 +597,10 @@ pub fn animate(script: &Script, terrain: &Terrain, rest: [Point3<f64>; NUM_BODY_
                 _ => rot[elbow],
             };
         }
-        poses.push(Pose { rotation: rot, position: pos });
+        poses.push(Pose {
+            rotation: rot,
+            position: pos,
+        });
         contacts.push(flags);
     }
     Animation { poses, contacts }
@@ -577,9 +645,10 @@ impl<'a> ScriptBuilder<'a> {
         let m = self.foot[0].0 + (self.foot[1].0 - self.foot[0].0) * 0.5;
         let z = self.foot[0].0.z.max(self.foot[1].0.z);
         let (s, c) = self.yaw.sin_cos();
-        self.script
-            .pelvis
-            .push((self.t, Point3::new(m.x + c * dx, m.y + s * dx, z + self.stand_height + dz)));
+        self.script.pelvis.push((
+            self.t,
+            Point3::new(m.x + c * dx, m.y + s * dx, z + self.stand_height + dz),
+        ));
     }
 
     /// Pelvis key at an explicit position.
@@ -641,7 +710,11 @@ impl<'a> ScriptBuilder<'a> {
         let lateral = Vector3::new(-s, c, 0.0);
         let along = |p: &Point3<f64>| p.x * c + p.y * s;
         let centre = self.foot[0].0 + (self.foot[1].0 - self.foot[0].0) * 0.5;
-        let mut side = if along(&self.foot[0].0) <= along(&self.foot[1].0) { 0 } else { 1 };
+        let mut side = if along(&self.foot[0].0) <= along(&self.foot[1].0) {
+            0
+        } else {
+            1
+        };
         loop {
             let lead = along(&self.foot[1 - side].0);
             let remaining = x_end - lead;
@@ -769,7 +842,12 @@ mod tests {
 
     #[test]
     fn bone_rotation_maps_bone_and_is_proper() {
-        let r = bone_rotation(-Vector3::z(), Vector3::x(), Vector3::new(0.3, 0.2, -0.9), Vector3::new(1.0, 0.1, 0.0));
+        let r = bone_rotation(
+            -Vector3::z(),
+            Vector3::x(),
+            Vector3::new(0.3, 0.2, -0.9),
+            Vector3::new(1.0, 0.1, 0.0),
+        );
         let mapped = r * -Vector3::z();
         assert!((mapped - Vector3::new(0.3, 0.2, -0.9).normalize()).norm() < 1e-12);
         assert!((r.determinant() - 1.0).abs() < 1e-12);

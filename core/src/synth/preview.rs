@@ -36,11 +36,23 @@ pub fn contact_sheet(clip: &Clip, rgb: &[Vec<u8>], rows: usize) -> RgbImage {
         rows as u32 * dh32 + (rows as u32 + 1) * gap,
         Rgb([24, 24, 28]),
     );
-    let valid: Vec<f32> = clip.scene.depth.iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
-    let (lo, hi) = valid.iter().fold((f32::INFINITY, 0f32), |(a, b), &d| (a.min(d), b.max(d)));
+    let valid: Vec<f32> = clip
+        .scene
+        .depth
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    let (lo, hi) = valid
+        .iter()
+        .fold((f32::INFINITY, 0f32), |(a, b), &d| (a.min(d), b.max(d)));
     let hi = hi.min(lo * 6.0).max(lo + 1e-6);
     for r in 0..rows {
-        let f = if rows > 1 { r * (n - 1) / (rows - 1) } else { 0 };
+        let f = if rows > 1 {
+            r * (n - 1) / (rows - 1)
+        } else {
+            0
+        };
         let y0 = gap + r as u32 * (dh32 + gap);
         let mut col = 0u32;
         let mut place = |img: &RgbImage, sheet: &mut RgbImage| {
@@ -60,7 +72,11 @@ pub fn contact_sheet(clip: &Clip, rgb: &[Vec<u8>], rows: usize) -> RgbImage {
         let mut mimg = RgbImage::new(dw32, dh32);
         for (i, (&d, &m)) in depth.iter().zip(mask).enumerate() {
             let (x, y) = ((i % dw) as u32, (i / dw) as u32);
-            let c = if d.is_finite() && d > 0.0 { colormap((d - lo) / (hi - lo)) } else { [0, 0, 0] };
+            let c = if d.is_finite() && d > 0.0 {
+                colormap((d - lo) / (hi - lo))
+            } else {
+                [0, 0, 0]
+            };
             dimg.put_pixel(x, y, Rgb(c));
             let g = c.map(|v| v / 3);
             mimg.put_pixel(x, y, Rgb(if m == 1 { [255, 90, 60] } else { g }));

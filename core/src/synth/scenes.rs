@@ -63,11 +63,15 @@ impl SceneKind {
             Self::Walk1 => "walk on a flat plane",
             Self::Jb1 => "jump onto a 40 cm box",
             Self::Jb2 => "running single-leg jump onto a 40 cm box and drop down",
-            Self::Cb1 => "climb onto a 50 cm box, walk to the edge, descend with single-hand support",
+            Self::Cb1 => {
+                "climb onto a 50 cm box, walk to the edge, descend with single-hand support"
+            }
             Self::Cb2 => "side climb onto a 60 cm box",
             Self::Sv1 => "single-hand safety vault over a 40 cm box",
             Self::Sv2 => "double-hand safety vault over a 40 cm box",
-            Self::Jcd1 => "jump onto a 20 cm box, climb onto a 60 cm box, descend with single-hand support",
+            Self::Jcd1 => {
+                "jump onto a 20 cm box, climb onto a 60 cm box, descend with single-hand support"
+            }
         }
     }
 
@@ -170,10 +174,10 @@ fn descend_one_hand(b: &mut ScriptBuilder<'_>, edge_x: f64, top: f64) {
 fn vault(b: &mut ScriptBuilder<'_>, front_x: f64, back_x: f64, top: f64, hands: &[usize]) {
     let t = b.t;
     let mid = 0.5 * (front_x + back_x);
-    b.hands_on(hands, mid - 0.05, 0.17, t + 0.2, t + 0.6);
+    b.hands_on(hands, mid + 0.1, 0.17, t + 0.15, t + 0.45);
     b.t = t + 0.1;
-    b.key_lean(0.5);
-    b.key_pelvis_over_feet(0.05, -0.15);
+    b.key_lean(0.6);
+    b.key_pelvis_over_feet(0.05, -0.1);
     b.t = t + 0.22;
     b.lift(0);
     b.lift(1);
@@ -261,7 +265,11 @@ pub fn build(kind: SceneKind) -> (Terrain, Script) {
         SceneKind::Sv1 | SceneKind::Sv2 => {
             b.hold(0.5, 0.0);
             b.walk_to(2.55, js, jsw, jd, -0.05);
-            let hands: &[usize] = if kind == SceneKind::Sv1 { &[0] } else { &[0, 1] };
+            let hands: &[usize] = if kind == SceneKind::Sv1 {
+                &[0]
+            } else {
+                &[0, 1]
+            };
             vault(&mut b, 3.0, 3.6, 0.4, hands);
             b.walk_to(6.2, js, jsw, jd, -0.05);
         }
@@ -305,7 +313,11 @@ mod tests {
         for k in SceneKind::ALL {
             let (_, s) = build(k);
             println!("{k}: {:.2} s", s.duration_s);
-            assert!((5.0..=12.0).contains(&s.duration_s), "{k}: {} s", s.duration_s);
+            assert!(
+                (5.0..=12.0).contains(&s.duration_s),
+                "{k}: {} s",
+                s.duration_s
+            );
         }
     }
 }

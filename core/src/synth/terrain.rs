@@ -132,7 +132,11 @@ impl Terrain {
     }
 
     /// Nearest hit along the ray `o + t d`, t > 0.
-    pub fn ray(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>, TerrainHit)> {
+    pub fn ray(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+    ) -> Option<(f64, Vector3<f64>, TerrainHit)> {
         let mut best: Option<(f64, Vector3<f64>, TerrainHit)> = None;
         if d.z < -1e-12 && o.z > 0.0 {
             best = Some((-o.z / d.z, Vector3::z(), TerrainHit::Ground));
