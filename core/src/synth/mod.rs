@@ -39,8 +39,8 @@ use crate::skeleton::{BODY_JOINT_NAMES, NUM_BODY_JOINTS, joint};
 use body::{BodyModel, Pose};
 use motion::animate;
 use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
-use parry3d::query::{Ray, RayCast};
-use parry3d::shape::{FeatureId, TriMesh};
+use parry3d::query::Ray;
+use parry3d::shape::TriMesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -289,18 +289,18 @@ impl Renderer<'_> {
                     parry3d::math::Vector::new(o.x as f32, o.y as f32, o.z as f32),
                     parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
                 );
-                if let Some(hit) =
-                    mesh.cast_local_ray_and_get_normal(&ray, best.depth.min(1e4) as f32, true)
-                {
+                // The composite-shape query reports which triangle was hit (→ body part).
+                let hit = parry3d::shape::CompositeShapeRef(mesh).cast_local_ray_and_get_normal(
+                    &ray,
+                    best.depth.min(1e4) as f32,
+                    true,
+                );
+                if let Some((triangle, hit)) = hit {
                     let t = f64::from(hit.time_of_impact);
                     if t < best.depth {
-                        let part = match hit.feature {
-                            FeatureId::Face(f) => {
-                                let f = (f as usize) % faces.len();
-                                part_of_vertex[faces[f][0] as usize]
-                            }
-                            _ => 0,
-                        };
+                        let part = faces
+                            .get(triangle as usize)
+                            .map_or(0, |f| part_of_vertex[f[0] as usize]);
                         let n = Vector3::new(
                             f64::from(hit.normal.x),
                             f64::from(hit.normal.y),
