@@ -1,5 +1,11 @@
 //! End-to-end tests of the `meshmimic` binary on generated clips with ground truth.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a failure is a test failure"
+)]
+
 use std::path::Path;
 use std::process::Command;
 

@@ -252,9 +252,12 @@ struct Hit {
 }
 
 /// Ray casts one view of the terrain and (optionally) the body.
+/// The posed body for ray casting: its BVH mesh, the part of each vertex, the faces.
+type BodyMesh<'a> = (TriMesh, &'a [u8], &'a [[u32; 3]]);
+
 struct Renderer<'a> {
     terrain: &'a Terrain,
-    mesh: Option<(TriMesh, &'a [u8], &'a [[u32; 3]])>,
+    mesh: Option<BodyMesh<'a>>,
     /// Pixel rectangle where the body can appear (u0, v0, u1, v1), at the render size.
     body_rect: Option<[f64; 4]>,
 }
@@ -283,36 +286,39 @@ impl Renderer<'_> {
                 surface: Surface::Terrain(what),
             };
         }
-        if let (Some((mesh, part_of_vertex, faces)), Some(rect)) = (&self.mesh, self.body_rect) {
-            if u >= rect[0] && u <= rect[2] && v >= rect[1] && v <= rect[3] {
-                let ray = Ray::new(
-                    parry3d::math::Vector::new(o.x as f32, o.y as f32, o.z as f32),
-                    parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
-                );
-                // The composite-shape query reports which triangle was hit (→ body part).
-                let hit = parry3d::shape::CompositeShapeRef(mesh).cast_local_ray_and_get_normal(
-                    &ray,
-                    best.depth.min(1e4) as f32,
-                    true,
-                );
-                if let Some((triangle, hit)) = hit {
-                    let t = f64::from(hit.time_of_impact);
-                    if t < best.depth {
-                        let part = faces
-                            .get(triangle as usize)
-                            .map_or(0, |f| part_of_vertex[f[0] as usize]);
-                        let n = Vector3::new(
-                            f64::from(hit.normal.x),
-                            f64::from(hit.normal.y),
-                            f64::from(hit.normal.z),
-                        );
-                        best = Hit {
-                            depth: t,
-                            normal: n,
-                            point: o + d * t,
-                            surface: Surface::Body(part),
-                        };
-                    }
+        if let (Some((mesh, part_of_vertex, faces)), Some(rect)) = (&self.mesh, self.body_rect)
+            && u >= rect[0]
+            && u <= rect[2]
+            && v >= rect[1]
+            && v <= rect[3]
+        {
+            let ray = Ray::new(
+                parry3d::math::Vector::new(o.x as f32, o.y as f32, o.z as f32),
+                parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
+            );
+            // The composite-shape query reports which triangle was hit (→ body part).
+            let hit = parry3d::shape::CompositeShapeRef(mesh).cast_local_ray_and_get_normal(
+                &ray,
+                best.depth.min(1e4) as f32,
+                true,
+            );
+            if let Some((triangle, hit)) = hit {
+                let t = f64::from(hit.time_of_impact);
+                if t < best.depth {
+                    let part = faces
+                        .get(triangle as usize)
+                        .map_or(0, |f| part_of_vertex[f[0] as usize]);
+                    let n = Vector3::new(
+                        f64::from(hit.normal.x),
+                        f64::from(hit.normal.y),
+                        f64::from(hit.normal.z),
+                    );
+                    best = Hit {
+                        depth: t,
+                        normal: n,
+                        point: o + d * t,
+                        surface: Surface::Body(part),
+                    };
                 }
             }
         }
@@ -577,9 +583,9 @@ pub fn generate(kind: SceneKind, options: &SynthOptions) -> SynthClip {
     let mut keypoints = Vec::with_capacity(n * NUM_BODY_JOINTS * 3);
     let kp_noise = Gauss(2.0 * iw as f64 / 640.0);
     let kp_outlier = Gauss(25.0 * iw as f64 / 640.0);
-    for i in 0..n {
+    for (i, cam) in cams.iter().enumerate() {
         let t = i as f64 / FPS;
-        let cam_from_world = cams[i].try_inverse().unwrap_or_else(Matrix4::identity);
+        let cam_from_world = cam.try_inverse().unwrap_or_else(Matrix4::identity);
         let to_cam =
             |p: &Point3<f64>| -> Vector3<f64> { (cam_from_world * p.to_homogeneous()).xyz() };
         let pelvis_c = to_cam(&motion.poses[i].position[joint::PELVIS]);
@@ -746,6 +752,8 @@ pub struct MotionCheck {
     pub hand_gap_max_m: f64,
     /// Max penetration of any vertex, excluding the labelled vertices in contact, m.
     pub penetration_max_m: f64,
+    /// Frame and body part (index into the body's part list) of that deepest vertex.
+    pub penetration_at: (usize, u8),
     /// Frames with at least one planned hand contact.
     pub hand_contact_frames: usize,
 }
@@ -757,7 +765,7 @@ pub fn check_motion(motion: &SceneMotion, body: &BodyModel) -> MotionCheck {
     for (f, verts) in motion.vertices.iter().enumerate() {
         let flags = motion.contacts[f];
         let mut lowest = [f64::INFINITY; 4];
-        for (v, &part) in verts.iter().zip(&body.vertex_part) {
+        for (k, (v, &part)) in verts.iter().zip(&body.vertex_part).enumerate() {
             let d = motion.terrain.distance(v);
             let slot = match VertexPart::from_u8(part) {
                 Some(VertexPart::LeftFoot) => Some(0),
@@ -772,7 +780,10 @@ pub fn check_motion(motion: &SceneMotion, body: &BodyModel) -> MotionCheck {
                     continue;
                 }
             }
-            out.penetration_max_m = out.penetration_max_m.max(-d);
+            if -d > out.penetration_max_m {
+                out.penetration_max_m = -d;
+                out.penetration_at = (f, body.part_of_vertex[k]);
+            }
         }
         for s in 0..4 {
             if flags[s] {
@@ -810,9 +821,9 @@ mod tests {
                 assert!(c.hand_contact_frames > 5, "{kind}: no hand contact");
                 assert!(c.hand_gap_max_m < 0.01, "{kind}: hands {c:?}");
             }
-            // Measured: ≤ 1 cm everywhere but cb2 (5.6 cm, a hand on its way to the box
-            // edge) and sv1 (20 cm, the free arm crossing the box): see the synth notes.
-            assert!(c.penetration_max_m < 0.21, "{kind}: penetration {c:?}");
+            // Measured: 0 in walk1 jb1 jb2 cb1 jcd1, ≈ 1 cm in sv1 sv2 (forearm on the
+            // box top), 1.7 cm in cb2 (thigh on the box edge during the side climb).
+            assert!(c.penetration_max_m < 0.02, "{kind}: penetration {c:?}");
         }
     }
 }

@@ -22,6 +22,28 @@ use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 /// Time over which a hand blends into and out of a contact, seconds.
 pub const HAND_BLEND_S: f64 = 0.3;
 
+/// Height a free (not supporting) wrist keeps above the terrain under it, metres.
+const FREE_HAND_CLEARANCE_M: f64 = 0.2;
+
+/// Highest terrain within a hand's length of the wrist (horizontally).
+fn terrain_under_hand(terrain: &Terrain, wrist: &Point3<f64>) -> f64 {
+    let r = HAND_LENGTH_M;
+    [
+        (0.0, 0.0),
+        (r, 0.0),
+        (-r, 0.0),
+        (0.0, r),
+        (0.0, -r),
+        (0.7 * r, 0.7 * r),
+        (0.7 * r, -0.7 * r),
+        (-0.7 * r, 0.7 * r),
+        (-0.7 * r, -0.7 * r),
+    ]
+    .iter()
+    .map(|(dx, dy)| terrain.height_at(wrist.x + dx, wrist.y + dy))
+    .fold(0.0, f64::max)
+}
+
 /// A limb resting on a surface from `t0` to `t1` (seconds).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Contact {
@@ -480,8 +502,7 @@ pub fn animate(
         let (pelvis, yaw, lean) = plan[i];
         let pelvis = pelvis - Vector3::new(0.0, 0.0, extra_drop[i]);
         let up = upper_body(&rig, pelvis, yaw, lean + extra_lean[i]);
-        for s in 0..2 {
-            let (ankle, _, w) = feet[i][s];
+        for (s, &(ankle, _, w)) in feet[i].iter().enumerate() {
             if w < 1.0 {
                 continue;
             }
@@ -551,7 +572,12 @@ pub fn animate(
             // Free arm: swings opposite to the other leg, hanging from the shoulder.
             let other_ankle = pos[if s == 0 { R_ANKLE } else { L_ANKLE }];
             let swing = ((other_ankle - pelvis).dot(&fwd) * 0.55).clamp(-0.3, 0.3);
-            let free = pos[shoulder] + fwd * swing + lateral * 0.07 + Vector3::new(0.0, 0.0, -0.52);
+            let mut free =
+                pos[shoulder] + fwd * swing + lateral * 0.07 + Vector3::new(0.0, 0.0, -0.52);
+            // A hanging hand stays above the terrain under it (fingers included).
+            free.z = free
+                .z
+                .max(terrain_under_hand(terrain, &free) + FREE_HAND_CLEARANCE_M);
             let (w, c) = hand_weight(s, t);
             flags[2 + s] = w >= 1.0;
             let target = match c {
@@ -561,7 +587,14 @@ pub fn animate(
                     let on = wrist_on_surface(c.point, c.yaw);
                     // Up first, then across: the horizontal blend lags the vertical one.
                     let mut p = free + (on - free) * (w * w);
-                    p.z = (free.z + (on.z - free.z) * w).max(on.z + 0.3 * (1.0 - w));
+                    let clearance = FREE_HAND_CLEARANCE_M * (1.0 - w) + HAND_HALF_THICKNESS_M * w;
+                    p.z = (free.z + (on.z - free.z) * w)
+                        .max(on.z + 0.3 * (1.0 - w))
+                        .max(
+                            terrain_under_hand(terrain, &p) * (1.0 - w)
+                                + terrain.height_at(p.x, p.y) * w
+                                + clearance,
+                        );
                     p
                 }
                 None => free,

@@ -60,11 +60,11 @@ pub fn contact_sheet(clip: &Clip, rgb: &[Vec<u8>], rows: usize) -> RgbImage {
             imageops::overlay(sheet, img, i64::from(x0), i64::from(y0));
             col += 1;
         };
-        if !rgb.is_empty() {
-            if let Some(frame) = RgbImage::from_raw(iw as u32, ih as u32, rgb[f].clone()) {
-                let small = imageops::resize(&frame, dw32, dh32, imageops::FilterType::Triangle);
-                place(&small, &mut sheet);
-            }
+        if !rgb.is_empty()
+            && let Some(frame) = RgbImage::from_raw(iw as u32, ih as u32, rgb[f].clone())
+        {
+            let small = imageops::resize(&frame, dw32, dh32, imageops::FilterType::Triangle);
+            place(&small, &mut sheet);
         }
         let depth = &clip.scene.depth[f * dw * dh..(f + 1) * dw * dh];
         let mask = &clip.masks.person[f * dw * dh..(f + 1) * dw * dh];

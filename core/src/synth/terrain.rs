@@ -142,10 +142,10 @@ impl Terrain {
             best = Some((-o.z / d.z, Vector3::z(), TerrainHit::Ground));
         }
         for (i, b) in self.boxes.iter().enumerate() {
-            if let Some((t, n)) = b.ray(o, d) {
-                if best.is_none_or(|(bt, _, _)| t < bt) {
-                    best = Some((t, n, TerrainHit::Box(i)));
-                }
+            if let Some((t, n)) = b.ray(o, d)
+                && best.is_none_or(|(bt, _, _)| t < bt)
+            {
+                best = Some((t, n, TerrainHit::Box(i)));
             }
         }
         best
