@@ -1,7 +1,7 @@
 //! Scoring a result folder (or the naive input) against a clip's ground truth
 //! (DESIGN.md "Evaluation protocol").
 
-use crate::bundle::Clip;
+use crate::bundle::{Clip, GroundTruth};
 use crate::geometry::{IcpOptions, Similarity};
 use crate::mesh::{ObjError, TriangleMesh};
 use crate::metrics::{
@@ -9,6 +9,7 @@ use crate::metrics::{
 };
 use crate::npz::{Compression, Dim, NpzError, NpzReader, NpzWriter};
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Spacing of the samples taken on a predicted terrain mesh, metres (finer than the 2 cm voxel).
@@ -212,46 +213,7 @@ pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metri
                 .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
                 .collect();
             let moved = pred.scene_initial_alignment.apply_all(points);
-            // "Within the region the cameras saw": keep the predicted samples that project
-            // into at least one of the clip's cameras (every 5th frame), placed in the
-            // export frame with the true scale and rigid transform, no further than the
-            // ground-truth scan reaches ([`SCAN_RANGE_M`]).
-            let world_from_pi3 = mat4(&gt.world_from_pi3);
-            let cams: Vec<(usize, Matrix4<f64>)> = (0..clip.meta.frames)
-                .step_by(5)
-                .filter_map(|t| {
-                    let mut m = mat4(&clip.scene.world_from_camera[t]);
-                    for r in 0..3 {
-                        m[(r, 3)] *= gt.scale;
-                    }
-                    (world_from_pi3 * m).try_inverse().map(|c| (t, c))
-                })
-                .collect();
-            let k = clip.scene.intrinsics;
-            let (w, h) = (clip.meta.depth_w(), clip.meta.depth_h());
-            // Seen = in front of a camera, inside its image, within the scan range, and not
-            // behind the surface that camera's depth map shows there (3 % + 5 cm slack for
-            // depth noise). Person pixels hide nothing of the terrain for this purpose.
-            let seen = |p: &Vector3<f64>| {
-                cams.iter().any(|(t, cam_from_world)| {
-                    let q = cam_from_world.transform_point(&Point3::from(*p));
-                    if q.z <= 0.05 || q.z > SCAN_RANGE_M {
-                        return false;
-                    }
-                    let u = (k[0][0] * q.x / q.z + k[0][2]).round();
-                    let v = (k[1][1] * q.y / q.z + k[1][2]).round();
-                    if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-                        return false;
-                    }
-                    let i = t * w * h + v as usize * w + u as usize;
-                    if clip.masks.person[i] != 0 {
-                        return true;
-                    }
-                    let d = f64::from(clip.scene.depth[i]) * gt.scale;
-                    d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
-                })
-            };
-            let cropped: Vec<Vector3<f64>> = moved.into_iter().filter(|p| seen(p)).collect();
+            let cropped = seen_by_cameras(clip, gt, moved);
             if cropped.is_empty() {
                 None
             } else {
@@ -273,6 +235,55 @@ pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metri
         wa_mpjpe_mm: wa,
         chamfer_m,
     })
+}
+
+/// The points (export frame, metres) that the clip's cameras saw: DESIGN.md's "within the
+/// region the cameras saw", used to crop a predicted terrain before Chamfer.
+pub fn seen_by_cameras(
+    clip: &Clip,
+    gt: &GroundTruth,
+    points: Vec<Vector3<f64>>,
+) -> Vec<Vector3<f64>> {
+    // "Within the region the cameras saw": keep the predicted samples that project
+    // into at least one of the clip's cameras (every 5th frame), placed in the
+    // export frame with the true scale and rigid transform, no further than the
+    // ground-truth scan reaches ([`SCAN_RANGE_M`]).
+    let world_from_pi3 = mat4(&gt.world_from_pi3);
+    let cams: Vec<(usize, Matrix4<f64>)> = (0..clip.meta.frames)
+        .step_by(5)
+        .filter_map(|t| {
+            let mut m = mat4(&clip.scene.world_from_camera[t]);
+            for r in 0..3 {
+                m[(r, 3)] *= gt.scale;
+            }
+            (world_from_pi3 * m).try_inverse().map(|c| (t, c))
+        })
+        .collect();
+    let k = clip.scene.intrinsics;
+    let (w, h) = (clip.meta.depth_w(), clip.meta.depth_h());
+    // Seen = in front of a camera, inside its image, within the scan range, and not
+    // behind the surface that camera's depth map shows there (3 % + 5 cm slack for
+    // depth noise). Person pixels hide nothing of the terrain for this purpose.
+    let seen = |p: &Vector3<f64>| {
+        cams.iter().any(|(t, cam_from_world)| {
+            let q = cam_from_world.transform_point(&Point3::from(*p));
+            if q.z <= 0.05 || q.z > SCAN_RANGE_M {
+                return false;
+            }
+            let u = (k[0][0] * q.x / q.z + k[0][2]).round();
+            let v = (k[1][1] * q.y / q.z + k[1][2]).round();
+            if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+                return false;
+            }
+            let i = t * w * h + v as usize * w + u as usize;
+            if clip.masks.person[i] != 0 {
+                return true;
+            }
+            let d = f64::from(clip.scene.depth[i]) * gt.scale;
+            d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
+        })
+    };
+    points.into_par_iter().filter(|p| seen(p)).collect()
 }
 
 /// Checks that a result folder exists and has a `human.npz`.

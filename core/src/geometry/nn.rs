@@ -81,6 +81,35 @@ impl PointIndex {
         Some((self.points[k], n))
     }
 
+    /// Indices (into the caller's slice) of the `k` nearest points, nearest first.
+    pub fn nearest_n(&self, query: &Vector3<f64>, k: usize) -> Vec<usize> {
+        let Some(k) = std::num::NonZero::new(k) else {
+            return Vec::new();
+        };
+        if self.points.is_empty() || !query.iter().all(|c| c.is_finite()) {
+            return Vec::new();
+        }
+        self.tree
+            .nearest_n::<SquaredEuclidean>(&to_tree(&self.frame, query), k)
+            .into_iter()
+            .filter_map(|n| usize::try_from(n.item).ok())
+            .map(|i| self.source_index[i])
+            .collect()
+    }
+
+    /// Indices (into the caller's slice) of the points within `radius` of `query`.
+    pub fn within(&self, query: &Vector3<f64>, radius: f64) -> Vec<usize> {
+        if self.points.is_empty() || !query.iter().all(|c| c.is_finite()) {
+            return Vec::new();
+        }
+        self.tree
+            .within_unsorted::<SquaredEuclidean>(&to_tree(&self.frame, query), radius * radius)
+            .into_iter()
+            .filter_map(|n| usize::try_from(n.item).ok())
+            .map(|i| self.source_index[i])
+            .collect()
+    }
+
     fn nearest_stored(&self, query: &Vector3<f64>) -> Option<(usize, Neighbour)> {
         if self.points.is_empty() || !query.iter().all(|c| c.is_finite()) {
             return None;

@@ -1,0 +1,510 @@
+//! Planar polygon primitives from the background points, the up axis and the ground, box
+//! solids, and the export frame.
+//!
+//! 1. **Segmentation** by region growing over the k-nearest-neighbour graph: seeds in order
+//!    of normal coherence; a neighbour joins when its normal is within
+//!    [`FitOptions::normal_angle_deg`] of the region's plane normal and it lies within
+//!    [`FitOptions::plane_distance_voxels`] of the plane (refitted by PCA as it grows).
+//!    Region growing rather than RANSAC because it keeps coplanar but separate surfaces
+//!    (two box tops at one height, ground on both sides of a box) apart by connectivity.
+//! 2. **Merging** of near-duplicates: similar normals, plane offsets and touching points.
+//! 3. **Outlines**: inliers projected into the plane, rasterised, closed, the outer boundary
+//!    traced and simplified — concave where the data is concave; holes are not kept.
+//! 4. **Up and ground**: the largest region whose normal is within
+//!    [`FitOptions::up_max_deg`] of the cameras' mean "up" (−y of the OpenCV cameras) is
+//!    the ground; its normal is the up axis.
+//! 5. **Solids**: a horizontal polygon above the ground with at least one wall along its
+//!    outline is a box: it is made exactly horizontal and extruded down to the ground
+//!    (replacing the fitted walls), so it exports closed.
+//!
+//! All lengths are relative to the point cloud's voxel size, so the fit works in π³'s
+//! arbitrary units.
+
+use super::points::ScenePoints;
+use super::polygon::outline_of_disks;
+use super::primitives::{PlanarPolygon, PrimitiveEdit, PrimitiveId, PrimitiveSet, SurfaceKind};
+use crate::geometry::PointIndex;
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Settings of the primitive fit (lengths in voxels of the point cloud).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FitOptions {
+    /// Neighbours in the region-growing graph.
+    pub neighbours: usize,
+    /// Max angle between a point's normal and its region's normal, degrees.
+    pub normal_angle_deg: f64,
+    /// Max distance of a point to its region's plane, voxels.
+    pub plane_distance_voxels: f64,
+    /// Smallest region kept, points.
+    pub min_region_points: usize,
+    /// Regions merge when their normals are within this angle, degrees …
+    pub merge_angle_deg: f64,
+    /// … their planes within this distance, voxels, and their points touch.
+    pub merge_offset_voxels: f64,
+    /// Raster cell of the outline, voxels.
+    pub outline_cell_voxels: f64,
+    /// Morphological closing of the outline raster, cells.
+    pub outline_close_cells: usize,
+    /// Douglas–Peucker tolerance of the outline, voxels.
+    pub simplify_voxels: f64,
+    /// The ground's normal must be within this angle of the cameras' up, degrees.
+    pub up_max_deg: f64,
+    /// Horizontal / vertical tolerance for classifying tops and walls, degrees.
+    pub orientation_tolerance_deg: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            neighbours: 10,
+            normal_angle_deg: 15.0,
+            plane_distance_voxels: 1.5,
+            min_region_points: 60,
+            merge_angle_deg: 8.0,
+            merge_offset_voxels: 2.5,
+            outline_cell_voxels: 2.0,
+            outline_close_cells: 2,
+            simplify_voxels: 1.5,
+            up_max_deg: 30.0,
+            orientation_tolerance_deg: 15.0,
+        }
+    }
+}
+
+/// A fitted plane region.
+#[derive(Clone, Debug)]
+pub struct Region {
+    pub points: Vec<usize>,
+    pub centroid: Vector3<f64>,
+    pub normal: Vector3<f64>,
+}
+
+/// The result of the fit, in π³ world units.
+#[derive(Clone, Debug)]
+pub struct SceneFit {
+    pub primitives: PrimitiveSet,
+    /// Unit up axis (π³ world).
+    pub up: Vector3<f64>,
+    /// `up · x` on the ground plane.
+    pub ground_offset: f64,
+    /// The ground polygon, if one was found.
+    pub ground: Option<PrimitiveId>,
+    /// Regions behind the polygons (before solids were rebuilt), for diagnostics.
+    pub regions: Vec<Region>,
+}
+
+fn fit_plane(
+    points: &[Vector3<f64>],
+    idx: &[usize],
+    normals: &[Vector3<f64>],
+) -> (Vector3<f64>, Vector3<f64>) {
+    let c = idx.iter().fold(Vector3::zeros(), |s, &i| s + points[i]) / idx.len().max(1) as f64;
+    let mut cov = Matrix3::zeros();
+    for &i in idx {
+        let d = points[i] - c;
+        cov += d * d.transpose();
+    }
+    let eig = SymmetricEigen::new(cov);
+    let k = (0..3)
+        .min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+        .unwrap_or(0);
+    let mut n: Vector3<f64> = eig.eigenvectors.column(k).into_owned();
+    let agree: f64 = idx.iter().map(|&i| normals[i].dot(&n)).sum();
+    if agree < 0.0 {
+        n = -n;
+    }
+    (c, n)
+}
+
+/// Region growing (see the module docs).
+pub fn segment_planes(cloud: &ScenePoints, opt: &FitOptions) -> Vec<Region> {
+    let pts = &cloud.points;
+    let nrm = &cloud.normals;
+    let n = pts.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let index = PointIndex::new(pts);
+    let graph: Vec<Vec<usize>> = pts
+        .par_iter()
+        .map(|p| index.nearest_n(p, opt.neighbours + 1))
+        .collect();
+    let coherence: Vec<f64> = (0..n)
+        .map(|i| {
+            graph[i]
+                .iter()
+                .map(|&j| nrm[i].dot(&nrm[j]).abs())
+                .sum::<f64>()
+                / graph[i].len().max(1) as f64
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| coherence[b].total_cmp(&coherence[a]));
+    let cos_t = opt.normal_angle_deg.to_radians().cos();
+    let dist_t = opt.plane_distance_voxels * cloud.voxel;
+    let mut label = vec![usize::MAX; n];
+    const SMALL: usize = usize::MAX - 1;
+    let mut regions = Vec::new();
+    for &seed in &order {
+        if label[seed] != usize::MAX {
+            continue;
+        }
+        let id = regions.len();
+        let mut members = vec![seed];
+        label[seed] = id;
+        let (mut c, mut nr) = (pts[seed], nrm[seed]);
+        let mut queue = VecDeque::from([seed]);
+        let mut since_refit = 0;
+        while let Some(i) = queue.pop_front() {
+            for &j in &graph[i] {
+                if label[j] != usize::MAX {
+                    continue;
+                }
+                if nrm[j].dot(&nr).abs() >= cos_t && (pts[j] - c).dot(&nr).abs() <= dist_t {
+                    label[j] = id;
+                    members.push(j);
+                    queue.push_back(j);
+                    since_refit += 1;
+                    if since_refit >= members.len().max(20) / 2 {
+                        (c, nr) = fit_plane(pts, &members, nrm);
+                        since_refit = 0;
+                    }
+                }
+            }
+        }
+        if members.len() < opt.min_region_points {
+            for &m in &members {
+                label[m] = SMALL;
+            }
+            continue;
+        }
+        let (c, nr) = fit_plane(pts, &members, nrm);
+        regions.push(Region {
+            points: members,
+            centroid: c,
+            normal: nr,
+        });
+    }
+    merge_regions(cloud, regions, opt)
+}
+
+fn merge_regions(cloud: &ScenePoints, mut regions: Vec<Region>, opt: &FitOptions) -> Vec<Region> {
+    let cos_m = opt.merge_angle_deg.to_radians().cos();
+    let off = opt.merge_offset_voxels * cloud.voxel;
+    let touch = 3.0 * cloud.voxel;
+    loop {
+        let mut merged = false;
+        'outer: for a in 0..regions.len() {
+            for b in (a + 1)..regions.len() {
+                let (ra, rb) = (&regions[a], &regions[b]);
+                if ra.normal.dot(&rb.normal) < cos_m
+                    || (rb.centroid - ra.centroid).dot(&ra.normal).abs() > off
+                    || (ra.centroid - rb.centroid).dot(&rb.normal).abs() > off
+                {
+                    continue;
+                }
+                let pa: Vec<Vector3<f64>> = ra.points.iter().map(|&i| cloud.points[i]).collect();
+                let ia = PointIndex::new(&pa);
+                let step = (rb.points.len() / 400).max(1);
+                let touches = rb.points.iter().step_by(step).any(|&i| {
+                    ia.nearest(&cloud.points[i])
+                        .is_some_and(|nb| nb.distance <= touch)
+                });
+                if !touches {
+                    continue;
+                }
+                let mut pts = regions[a].points.clone();
+                pts.extend_from_slice(&regions[b].points);
+                let (c, n) = fit_plane(&cloud.points, &pts, &cloud.normals);
+                regions[a] = Region {
+                    points: pts,
+                    centroid: c,
+                    normal: n,
+                };
+                regions.remove(b);
+                merged = true;
+                break 'outer;
+            }
+        }
+        if !merged {
+            return regions;
+        }
+    }
+}
+
+/// Fits the primitives. `camera_up` is the cameras' mean up direction in π³ world
+/// (−y of the OpenCV cameras); it picks the ground and orients the up axis.
+pub fn fit_primitives(cloud: &ScenePoints, camera_up: Vector3<f64>, opt: &FitOptions) -> SceneFit {
+    let regions = segment_planes(cloud, opt);
+    let cam_up = camera_up.normalize();
+    let cos_up = opt.up_max_deg.to_radians().cos();
+    // Ground: the largest near-horizontal region.
+    let ground_region = regions
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.normal.dot(&cam_up).abs() >= cos_up)
+        .max_by_key(|(_, r)| r.points.len())
+        .map(|(i, _)| i);
+    let up = match ground_region {
+        Some(g) => {
+            let n = regions[g].normal;
+            if n.dot(&cam_up) < 0.0 { -n } else { n }
+        }
+        None => cam_up,
+    };
+    let ground_offset = ground_region.map_or_else(
+        || {
+            cloud
+                .points
+                .iter()
+                .map(|p| p.dot(&up))
+                .fold(f64::INFINITY, f64::min)
+        },
+        |g| regions[g].centroid.dot(&up),
+    );
+    let tol = opt.orientation_tolerance_deg.to_radians();
+    let mut set = PrimitiveSet::new();
+    let mut ground = None;
+    let mut tops = Vec::new();
+    let mut walls = Vec::new();
+    for (ri, r) in regions.iter().enumerate() {
+        let horizontal = r.normal.dot(&up).abs() >= tol.cos();
+        let vertical = r.normal.dot(&up).abs() <= tol.sin();
+        // Horizontal planes: normal exactly up (regularised); u along a fixed direction.
+        let (normal, u_hint) = if horizontal {
+            (up, any_perpendicular(&up))
+        } else {
+            (r.normal, up.cross(&r.normal))
+        };
+        let height = r.centroid.dot(&up) - ground_offset;
+        let mut origin = Point3::from(r.centroid);
+        if horizontal {
+            origin -= up
+                * (r.centroid.dot(&up)
+                    - r.points
+                        .iter()
+                        .map(|&i| cloud.points[i].dot(&up))
+                        .sum::<f64>()
+                        / r.points.len() as f64);
+        }
+        let id = set.allocate_id();
+        let mut poly = PlanarPolygon::new(
+            id,
+            origin,
+            normal,
+            u_hint,
+            super::polygon::Polygon2::default(),
+        );
+        let flat: Vec<[f64; 2]> = r
+            .points
+            .iter()
+            .map(|&i| poly.to_plane(&Point3::from(cloud.points[i])))
+            .collect();
+        // Splat radius: 0.75 × the distance to the 4th nearest region point (local spacing).
+        let members: Vec<Vector3<f64>> = r.points.iter().map(|&i| cloud.points[i]).collect();
+        let local = PointIndex::new(&members);
+        let radii: Vec<f64> = members
+            .par_iter()
+            .map(|p| {
+                local
+                    .nearest_n(p, 5)
+                    .last()
+                    .map_or(0.0, |&j| 0.75 * (members[j] - p).norm())
+            })
+            .collect();
+        let Some(outline) = outline_of_disks(
+            &flat,
+            &radii,
+            opt.outline_cell_voxels * cloud.voxel,
+            opt.outline_close_cells,
+            opt.simplify_voxels * cloud.voxel,
+        ) else {
+            continue;
+        };
+        poly.outline = outline;
+        poly.kind =
+            if Some(ri) == ground_region || (horizontal && height.abs() <= 2.5 * cloud.voxel) {
+                SurfaceKind::Ground
+            } else if horizontal {
+                SurfaceKind::Top
+            } else if vertical {
+                SurfaceKind::Wall
+            } else {
+                SurfaceKind::Other
+            };
+        if Some(ri) == ground_region {
+            ground = Some(id);
+        }
+        match poly.kind {
+            SurfaceKind::Top => tops.push((id, ri, height)),
+            SurfaceKind::Wall => walls.push((id, ri)),
+            _ => {}
+        }
+        if set.insert(poly).is_err() {
+            continue;
+        }
+    }
+    // Boxes: a top with a wall along its outline becomes a prism down to the ground.
+    for (top_id, _, height) in tops {
+        let Some(top) = set.get(top_id).cloned() else {
+            continue;
+        };
+        let near = 3.0 * cloud.voxel;
+        let adjacent: Vec<PrimitiveId> = walls
+            .iter()
+            .filter(|(wid, wr)| {
+                set.get(*wid).is_some()
+                    && {
+                        let r = &regions[*wr];
+                        let max_h = r
+                            .points
+                            .iter()
+                            .map(|&i| cloud.points[i].dot(&up))
+                            .fold(f64::NEG_INFINITY, f64::max)
+                            - ground_offset;
+                        (max_h - height).abs() <= near
+                    }
+                    && {
+                        // Most of the wall's top points run along the top's outline.
+                        let r = &regions[*wr];
+                        let upper: Vec<&usize> = r
+                            .points
+                            .iter()
+                            .filter(|&&i| {
+                                cloud.points[i].dot(&up) - ground_offset
+                                    > height - 4.0 * cloud.voxel
+                            })
+                            .collect();
+                        !upper.is_empty()
+                            && upper
+                                .iter()
+                                .filter(|&&&i| {
+                                    top.outline.boundary_distance(
+                                        top.to_plane(&Point3::from(cloud.points[i])),
+                                    ) <= near
+                                })
+                                .count()
+                                * 2
+                                >= upper.len()
+                    }
+            })
+            .map(|(w, _)| *w)
+            .collect();
+        if adjacent.is_empty() || height <= 0.0 {
+            continue;
+        }
+        let mut edits: Vec<PrimitiveEdit> = adjacent
+            .iter()
+            .map(|w| PrimitiveEdit::Delete { id: *w })
+            .collect();
+        edits.push(PrimitiveEdit::Extrude {
+            id: top_id,
+            depth: height,
+        });
+        let _ = set.apply(&PrimitiveEdit::Batch(edits));
+    }
+    SceneFit {
+        primitives: set,
+        up,
+        ground_offset,
+        ground,
+        regions,
+    }
+}
+
+fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
+    let a = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    (a - n * a.dot(n)).normalize()
+}
+
+/// The cameras' mean up direction (−y of each OpenCV camera) in π³ world.
+pub fn camera_up(scene: &crate::bundle::SceneArrays) -> Vector3<f64> {
+    let s = scene
+        .world_from_camera
+        .iter()
+        .fold(Vector3::zeros(), |s, m| {
+            s - Vector3::new(m[0][1], m[1][1], m[2][1])
+        });
+    if s.norm() > 0.0 {
+        s.normalize()
+    } else {
+        Vector3::z()
+    }
+}
+
+/// From π³ world to the export frame: `x_export = scale · (R x + t)` — z up, ground at
+/// z = 0, x along a heading, origin on the ground under a chosen point, metres once
+/// `scale` is the metric scale α. The rigid part is fixed by the fit; α can change freely.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExportFrame {
+    pub rotation: Matrix3<f64>,
+    /// π³ units, applied after the rotation.
+    pub translation: Vector3<f64>,
+    pub scale: f64,
+}
+
+impl ExportFrame {
+    /// Up axis and ground from the fit; `heading` (π³ world, projected on the ground) is
+    /// the export x; `origin` (π³ world) is projected on the ground to become (0, 0, 0).
+    pub fn new(
+        up: Vector3<f64>,
+        ground_offset: f64,
+        heading: Vector3<f64>,
+        origin: Point3<f64>,
+        scale: f64,
+    ) -> Self {
+        let z = up.normalize();
+        let mut x = heading - z * heading.dot(&z);
+        if x.norm() < 1e-9 {
+            x = any_perpendicular(&z);
+        }
+        let x = x.normalize();
+        let y = z.cross(&x);
+        let rotation = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+        let on_ground = origin.coords - z * (origin.coords.dot(&z) - ground_offset);
+        Self {
+            rotation,
+            translation: -(rotation * on_ground),
+            scale,
+        }
+    }
+
+    /// The same frame at another scale.
+    pub fn with_scale(&self, scale: f64) -> Self {
+        Self {
+            scale,
+            ..self.clone()
+        }
+    }
+
+    pub fn point(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::from((self.rotation * p.coords + self.translation) * self.scale)
+    }
+
+    pub fn vector(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * v
+    }
+
+    /// The primitives expressed in the export frame (outlines scaled).
+    pub fn primitives(&self, set: &PrimitiveSet) -> PrimitiveSet {
+        let mut out = set.clone();
+        for p in &mut out.polygons {
+            p.origin = self.point(&p.origin);
+            p.u = self.vector(&p.u);
+            p.v = self.vector(&p.v);
+            for q in &mut p.outline.points {
+                q[0] *= self.scale;
+                q[1] *= self.scale;
+            }
+        }
+        out
+    }
+}

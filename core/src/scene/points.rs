@@ -1,0 +1,280 @@
+//! Background points: every frame's depth back-projected with K and `cam_to_world`, minus
+//! invalid, low-confidence, depth-edge and person pixels, voxel-downsampled, with oriented
+//! normals.
+
+use crate::bundle::{ClipMeta, MaskArrays, SceneArrays};
+use crate::geometry::PointIndex;
+use nalgebra::{Matrix3, Matrix4, Point3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Where a point came from: the frame and pixel of a representative sample of its voxel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelRef {
+    pub frame: u32,
+    pub u: u16,
+    pub v: u16,
+}
+
+/// Settings of the back-projection. Lengths are relative to the scene's median depth, so
+/// they work in π³'s arbitrary units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PointOptions {
+    /// Use every `stride`-th pixel in u and v.
+    pub stride: usize,
+    /// Drop pixels whose confidence is below this (when the bundle has `conf`).
+    pub min_conf: f32,
+    /// A pixel is a depth edge when the second difference of inverse depth across it (in
+    /// u or v), relative to its own inverse depth, exceeds this (a plane gives 0; 1 %
+    /// depth noise gives σ ≈ 2.4 %).
+    pub edge_relative_jump: f64,
+    /// … or when the normals left/right or above/below it differ by more than this (°).
+    pub edge_normal_deg: f64,
+    /// Dilation of the person mask before dropping it, pixels.
+    pub mask_dilate_px: usize,
+    /// Voxel size as a fraction of the median depth.
+    pub voxel_relative: f64,
+    /// Neighbours used to estimate a normal.
+    pub normal_neighbours: usize,
+}
+
+impl Default for PointOptions {
+    fn default() -> Self {
+        Self {
+            stride: 2,
+            min_conf: 1.0,
+            edge_relative_jump: 0.07,
+            edge_normal_deg: 60.0,
+            mask_dilate_px: 3,
+            voxel_relative: 1.0 / 150.0,
+            normal_neighbours: 12,
+        }
+    }
+}
+
+/// The background point cloud in π³ world units.
+#[derive(Clone, Debug, Default)]
+pub struct ScenePoints {
+    pub points: Vec<Vector3<f64>>,
+    /// Unit normals, oriented towards the camera that saw the point.
+    pub normals: Vec<Vector3<f64>>,
+    pub source: Vec<PixelRef>,
+    /// Median valid depth (π³ units): the length scale of the clip.
+    pub median_depth: f64,
+    /// Voxel size used, π³ units.
+    pub voxel: f64,
+}
+
+/// A kept pixel: world point, the camera centre that saw it, the pixel.
+type Sample = (Vector3<f64>, Vector3<f64>, PixelRef);
+/// A voxel: sum of its points, their count, the first sample's camera and pixel.
+type Cell = (Vector3<f64>, usize, Vector3<f64>, PixelRef);
+
+pub(crate) fn mat4(m: &[[f64; 4]; 4]) -> Matrix4<f64> {
+    Matrix4::from_fn(|r, c| m[r][c])
+}
+
+fn dilate(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<bool> {
+    // Separable square dilation.
+    let mut tmp = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (x.saturating_sub(r), (x + r).min(w - 1));
+            tmp[y * w + x] = (a..=b).any(|xx| mask[y * w + xx] != 0);
+        }
+    }
+    let mut out = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (y.saturating_sub(r), (y + r).min(h - 1));
+            out[y * w + x] = (a..=b).any(|yy| tmp[yy * w + x]);
+        }
+    }
+    out
+}
+
+/// Back-projects, filters, downsamples and orients the background points of a clip.
+pub fn background_points(
+    meta: &ClipMeta,
+    scene: &SceneArrays,
+    masks: &MaskArrays,
+    opt: &PointOptions,
+) -> ScenePoints {
+    let (w, h) = (meta.depth_w(), meta.depth_h());
+    let k = scene.intrinsics;
+    let (fx, fy, cx, cy) = (k[0][0], k[1][1], k[0][2], k[1][2]);
+    let stride = opt.stride.max(1);
+    let mut depths: Vec<f32> = scene
+        .depth
+        .iter()
+        .step_by(97)
+        .copied()
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    depths.sort_by(f32::total_cmp);
+    let median_depth = depths.get(depths.len() / 2).map_or(1.0, |d| f64::from(*d));
+    let voxel = median_depth * opt.voxel_relative;
+    let cos_edge = opt.edge_normal_deg.to_radians().cos();
+
+    // Per frame: kept samples (world point, camera centre, pixel).
+    let per_frame: Vec<Vec<Sample>> = (0..meta.frames)
+        .into_par_iter()
+        .map(|t| {
+            let depth = &scene.depth[t * w * h..(t + 1) * w * h];
+            let person = dilate(
+                &masks.person[t * w * h..(t + 1) * w * h],
+                w,
+                h,
+                opt.mask_dilate_px,
+            );
+            let conf = scene.conf.as_ref().map(|c| &c[t * w * h..(t + 1) * w * h]);
+            let m = mat4(&scene.world_from_camera[t]);
+            let centre = m.fixed_view::<3, 1>(0, 3).into_owned();
+            let valid = |x: usize, y: usize| {
+                let d = depth[y * w + x];
+                d.is_finite() && d > 0.0
+            };
+            let cam_point = |x: usize, y: usize| {
+                let d = f64::from(depth[y * w + x]);
+                Vector3::new((x as f64 - cx) / fx * d, (y as f64 - cy) / fy * d, d)
+            };
+            let mut out = Vec::new();
+            for y in (1..h.saturating_sub(1)).step_by(stride) {
+                for x in (1..w.saturating_sub(1)).step_by(stride) {
+                    let i = y * w + x;
+                    if !valid(x, y) || person[i] || conf.is_some_and(|c| c[i] < opt.min_conf) {
+                        continue;
+                    }
+                    let d = f64::from(depth[i]);
+                    // Depth edge: inverse depth is affine in the pixel coordinates on a
+                    // plane, so its second difference across the pixel (in u and in v),
+                    // relative to the pixel's own inverse depth, is ~0 on any surface —
+                    // including ground seen at a grazing angle — and large across a jump.
+                    let mut edge = false;
+                    for (a, b) in [((x - 1, y), (x + 1, y)), ((x, y - 1), (x, y + 1))] {
+                        if !valid(a.0, a.1) || !valid(b.0, b.1) {
+                            edge = true;
+                            break;
+                        }
+                        let ia = 1.0 / f64::from(depth[a.1 * w + a.0]);
+                        let ib = 1.0 / f64::from(depth[b.1 * w + b.0]);
+                        if (ia - 2.0 / d + ib).abs() * d > opt.edge_relative_jump {
+                            edge = true;
+                            break;
+                        }
+                    }
+                    if edge {
+                        continue;
+                    }
+                    // Normal discontinuity: one-sided normals on opposite sides disagree.
+                    let p = cam_point(x, y);
+                    let (l, r, u, dn) = (
+                        cam_point(x - 1, y),
+                        cam_point(x + 1, y),
+                        cam_point(x, y - 1),
+                        cam_point(x, y + 1),
+                    );
+                    let n1 = (r - p).cross(&(dn - p));
+                    let n2 = (l - p).cross(&(u - p));
+                    if n1.norm() > 0.0
+                        && n2.norm() > 0.0
+                        && n1.normalize().dot(&n2.normalize()) < cos_edge
+                    {
+                        continue;
+                    }
+                    let pw = (m * p.push(1.0)).xyz();
+                    out.push((
+                        pw,
+                        centre,
+                        PixelRef {
+                            frame: t as u32,
+                            u: x as u16,
+                            v: y as u16,
+                        },
+                    ));
+                }
+            }
+            out
+        })
+        .collect();
+
+    // Voxel downsample: centroid per voxel; its first sample is the source pixel.
+    let mut cells: HashMap<(i64, i64, i64), Cell> = HashMap::new();
+    for frame in &per_frame {
+        for (p, c, src) in frame {
+            let key = (
+                (p.x / voxel).floor() as i64,
+                (p.y / voxel).floor() as i64,
+                (p.z / voxel).floor() as i64,
+            );
+            let e = cells.entry(key).or_insert((Vector3::zeros(), 0, *c, *src));
+            e.0 += p;
+            e.1 += 1;
+        }
+    }
+    let mut keyed: Vec<_> = cells.into_iter().collect();
+    keyed.sort_by_key(|(k, _)| *k);
+    let mut points = Vec::with_capacity(keyed.len());
+    let mut cams = Vec::with_capacity(keyed.len());
+    let mut source = Vec::with_capacity(keyed.len());
+    for (_, (sum, n, c, src)) in keyed {
+        // A voxel seen by a single sample is most likely a floater.
+        if n < 2 {
+            continue;
+        }
+        points.push(sum / n as f64);
+        cams.push(c);
+        source.push(src);
+    }
+    let normals = estimate_normals(&points, &cams, opt.normal_neighbours);
+    ScenePoints {
+        points,
+        normals,
+        source,
+        median_depth,
+        voxel,
+    }
+}
+
+/// PCA normals over `k` nearest neighbours, oriented towards `towards[i]`.
+pub fn estimate_normals(
+    points: &[Vector3<f64>],
+    towards: &[Vector3<f64>],
+    k: usize,
+) -> Vec<Vector3<f64>> {
+    let index = PointIndex::new(points);
+    points
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let nb = index.nearest_n(p, k.max(3));
+            let mean = nb.iter().fold(Vector3::zeros(), |s, j| s + points[*j]) / nb.len() as f64;
+            let mut cov = Matrix3::zeros();
+            for j in &nb {
+                let d = points[*j] - mean;
+                cov += d * d.transpose();
+            }
+            let eig = SymmetricEigen::new(cov);
+            let (mut imin, mut vmin) = (0, f64::INFINITY);
+            for (c, &ev) in eig.eigenvalues.iter().enumerate() {
+                if ev < vmin {
+                    vmin = ev;
+                    imin = c;
+                }
+            }
+            let mut n: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
+            if n.dot(&(towards[i] - p)) < 0.0 {
+                n = -n;
+            }
+            n
+        })
+        .collect()
+}
+
+/// The camera centre of frame `t`, π³ world.
+pub fn camera_centre(scene: &SceneArrays, t: usize) -> Point3<f64> {
+    let m = mat4(&scene.world_from_camera[t]);
+    Point3::from(m.fixed_view::<3, 1>(0, 3).into_owned())
+}
