@@ -122,3 +122,57 @@ fn bad_input_fails_with_a_one_line_reason() {
         "{err}"
     );
 }
+
+#[test]
+fn scene_stage_recovers_the_box_and_writes_the_terrain_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("jb1");
+    let d = clip.to_str().unwrap();
+    let (ok, _, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        "jb1",
+        "--out",
+        d,
+        "--seed",
+        "2",
+        "--depth-size",
+        "160x120",
+        "--image-size",
+        "160x120",
+        "--no-frames",
+    ]);
+    assert!(ok, "{err}");
+    let out = tmp.path().join("scene");
+    let (ok, stdout, err) = meshmimic(&[
+        "scene",
+        d,
+        "--out",
+        out.to_str().unwrap(),
+        "--scale",
+        "truth",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let r = json(&stdout);
+    let tops = r["top_heights"].as_array().unwrap();
+    assert_eq!(tops.len(), 1, "{r}");
+    assert!((tops[0].as_f64().unwrap() - 0.4).abs() < 0.02, "{r}");
+    assert_eq!(r["solids"], 1, "{r}");
+    assert!(r["metrics"]["up_error_deg"].as_f64().unwrap() < 1.0, "{r}");
+    assert!(r["metrics"]["chamfer_m"].as_f64().unwrap() < 0.05, "{r}");
+    for f in [
+        "terrain.obj",
+        "terrain.stl",
+        "terrain.xml",
+        "primitives.json",
+        "scene_report.json",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let prims = json(&std::fs::read_to_string(out.join("primitives.json")).unwrap());
+    assert!(prims["primitives"]["polygons"].as_array().unwrap().len() >= 6);
+    // A bad scale is refused with a reason.
+    let (ok, _, err) = meshmimic(&["scene", d, "--out", out.to_str().unwrap(), "--scale=-2"]);
+    assert!(!ok && err.contains("positive"), "{err}");
+}

@@ -366,6 +366,29 @@ impl Tsdf {
     pub fn from_mesh(mesh: &TriangleMesh, voxel_size: f64, band: f64, margin: f64) -> Self {
         let triangles = MeshTriangles::new(mesh);
         let (min, max) = bounds(triangles.tris.iter().flat_map(|t| [&t.a, &t.b, &t.c]));
+        Self::from_triangles(triangles, min, max, voxel_size, band, margin)
+    }
+
+    /// As [`Tsdf::from_mesh`], over the given box only (a terrain's ground polygon may
+    /// reach far beyond the region where distances are queried).
+    pub fn from_mesh_in_box(
+        mesh: &TriangleMesh,
+        voxel_size: f64,
+        band: f64,
+        min: Vector3<f64>,
+        max: Vector3<f64>,
+    ) -> Self {
+        Self::from_triangles(MeshTriangles::new(mesh), min, max, voxel_size, band, 0.0)
+    }
+
+    fn from_triangles(
+        triangles: MeshTriangles,
+        min: Vector3<f64>,
+        max: Vector3<f64>,
+        voxel_size: f64,
+        band: f64,
+        margin: f64,
+    ) -> Self {
         let mut tsdf = Self::covering(min, max, voxel_size, margin, band);
         if triangles.tris.is_empty() {
             return tsdf;

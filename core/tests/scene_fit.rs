@@ -1,5 +1,11 @@
 //! The scene stage on the synthetic scenes: planes found, box heights recovered.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a failure is a test failure"
+)]
+
 use meshmimic_core::eval::seen_by_cameras;
 use meshmimic_core::metrics::{ChamferAlignment, chamfer};
 use meshmimic_core::scene::SurfaceKind;

@@ -1,6 +1,7 @@
 //! Command-line parsing and dispatch (DESIGN.md "◆ Headless command line").
 
 mod eval;
+mod scene;
 mod synth;
 
 use clap::{Parser, Subcommand};
@@ -23,6 +24,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Score a result folder (or the naive input) against the clip's ground truth.
     Eval(eval::EvalArgs),
+    /// Run the scene stage alone: planar polygon primitives, export frame, TSDFs, terrain files.
+    Scene(scene::SceneArgs),
     /// Check a clip bundle and print what it holds.
     Inspect {
         /// The clip bundle folder.
@@ -38,6 +41,7 @@ pub fn run() -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Synth(a)) => synth::run(&a),
         Some(Command::Eval(a)) => eval::run(&a),
+        Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
         None => {
             // The studio GUI is not built yet; say so instead of silently exiting.

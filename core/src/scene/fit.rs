@@ -10,9 +10,10 @@
 //! 2. **Merging** of near-duplicates: similar normals, plane offsets and touching points.
 //! 3. **Outlines**: inliers projected into the plane, rasterised, closed, the outer boundary
 //!    traced and simplified — concave where the data is concave; holes are not kept.
-//! 4. **Up and ground**: the largest region whose normal is within
-//!    [`FitOptions::up_max_deg`] of the cameras' mean "up" (−y of the OpenCV cameras) is
-//!    the ground; its normal is the up axis.
+//! 4. **Up and ground**: of the regions whose normal is within
+//!    [`FitOptions::up_max_deg`] of the cameras' mean "up" (−y of the OpenCV cameras), the
+//!    lowest one with at least a third of the largest one's points is the ground; its
+//!    normal is the up axis.
 //! 5. **Solids**: a horizontal polygon above the ground with at least one wall along its
 //!    outline is a box: it is made exactly horizontal and extruded down to the ground
 //!    (replacing the fitted walls), so it exports closed.
@@ -68,7 +69,7 @@ impl Default for FitOptions {
             merge_offset_voxels: 2.5,
             outline_cell_voxels: 2.0,
             outline_close_cells: 2,
-            simplify_voxels: 1.5,
+            simplify_voxels: 2.5,
             up_max_deg: 30.0,
             orientation_tolerance_deg: 15.0,
         }
@@ -242,13 +243,26 @@ pub fn fit_primitives(cloud: &ScenePoints, camera_up: Vector3<f64>, opt: &FitOpt
     let regions = segment_planes(cloud, opt);
     let cam_up = camera_up.normalize();
     let cos_up = opt.up_max_deg.to_radians().cos();
-    // Ground: the largest near-horizontal region.
-    let ground_region = regions
+    // Ground: the lowest of the substantial near-horizontal regions (at least a third of
+    // the largest one's points) — the floor, not a table or a box top.
+    let horizontal: Vec<usize> = (0..regions.len())
+        .filter(|&i| regions[i].normal.dot(&cam_up).abs() >= cos_up)
+        .collect();
+    let largest = horizontal
         .iter()
-        .enumerate()
-        .filter(|(_, r)| r.normal.dot(&cam_up).abs() >= cos_up)
-        .max_by_key(|(_, r)| r.points.len())
-        .map(|(i, _)| i);
+        .map(|&i| regions[i].points.len())
+        .max()
+        .unwrap_or(0);
+    let ground_region = horizontal
+        .iter()
+        .copied()
+        .filter(|&i| regions[i].points.len() * 3 >= largest)
+        .min_by(|&a, &b| {
+            regions[a]
+                .centroid
+                .dot(&cam_up)
+                .total_cmp(&regions[b].centroid.dot(&cam_up))
+        });
     let up = match ground_region {
         Some(g) => {
             let n = regions[g].normal;
@@ -327,7 +341,7 @@ pub fn fit_primitives(cloud: &ScenePoints, camera_up: Vector3<f64>, opt: &FitOpt
         };
         poly.outline = outline;
         poly.kind =
-            if Some(ri) == ground_region || (horizontal && height.abs() <= 2.5 * cloud.voxel) {
+            if Some(ri) == ground_region || (horizontal && height.abs() <= 5.0 * cloud.voxel) {
                 SurfaceKind::Ground
             } else if horizontal {
                 SurfaceKind::Top

@@ -6,9 +6,11 @@ pub mod export;
 pub mod fit;
 pub mod points;
 pub mod polygon;
+pub mod preview;
 pub mod primitives;
 
 pub use polygon::Polygon2;
 pub use primitives::{
     EditError, PlanarPolygon, PrimitiveEdit, PrimitiveId, PrimitiveSet, Solid, SolidId, SurfaceKind,
 };
+pub mod stage;

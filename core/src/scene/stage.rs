@@ -1,0 +1,195 @@
+//! The whole scene stage on a clip: points → primitives → export frame → TSDFs, with
+//! timings. Pure function of (clip, settings); no file IO.
+
+use super::fit::{ExportFrame, FitOptions, SceneFit, camera_up, fit_primitives};
+use super::points::{PointOptions, ScenePoints, background_points, mat4};
+use super::primitives::SurfaceKind;
+use crate::bundle::Clip;
+use crate::skeleton::joint;
+use crate::tsdf::Tsdf;
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Settings of the scene stage.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SceneSettings {
+    pub points: PointOptions,
+    pub fit: FitOptions,
+    pub tsdf: TsdfOptions,
+}
+
+/// TSDF settings, relative to the point cloud's voxel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TsdfOptions {
+    /// TSDF voxel, in point-cloud voxels.
+    pub voxel_scale: f64,
+    /// Truncation band, in TSDF voxels.
+    pub truncation_voxels: f64,
+    /// The grids cover the cameras and the person, expanded by this fraction of the
+    /// median depth.
+    pub region_margin_depths: f64,
+}
+
+impl Default for TsdfOptions {
+    fn default() -> Self {
+        Self {
+            voxel_scale: 1.5,
+            truncation_voxels: 4.0,
+            region_margin_depths: 0.6,
+        }
+    }
+}
+
+/// Milliseconds per step.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneTimings {
+    pub points_ms: f64,
+    pub fit_ms: f64,
+    pub tsdf_points_ms: f64,
+    pub tsdf_mesh_ms: f64,
+}
+
+/// Everything the scene stage produces (π³ world units; the export frame maps to metres
+/// for any α without refitting).
+pub struct SceneStage {
+    pub cloud: ScenePoints,
+    pub fit: SceneFit,
+    /// Export frame at α = 1 (use [`ExportFrame::with_scale`]).
+    pub frame: ExportFrame,
+    /// KinectFusion-style TSDF of the background points and normals.
+    pub tsdf_points: Tsdf,
+    /// Exact narrow-band TSDF of the polygon mesh.
+    pub tsdf_mesh: Tsdf,
+    pub timings: SceneTimings,
+}
+
+/// The person's mean facing direction and first pelvis in π³ world, from the bundle's
+/// (unoptimised) humans placed with the π³ cameras.
+pub fn human_heading_and_origin(
+    clip: &Clip,
+    up: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Point3<f64>)> {
+    let j = clip.meta.joint_names.len();
+    if clip.meta.frames == 0 || clip.human.joints.len() < clip.meta.frames * j * 3 {
+        return None;
+    }
+    let joint_w = |t: usize, k: usize| {
+        let m = mat4(&clip.scene.world_from_camera[t]);
+        let i = (t * j + k) * 3;
+        let c = &clip.human.joints[i..i + 3];
+        m.transform_point(&Point3::new(
+            f64::from(c[0]),
+            f64::from(c[1]),
+            f64::from(c[2]),
+        ))
+    };
+    let mut facing = Vector3::zeros();
+    for t in 0..clip.meta.frames {
+        let across = (joint_w(t, joint::L_HIP) - joint_w(t, joint::R_HIP))
+            + (joint_w(t, joint::L_SHOULDER) - joint_w(t, joint::R_SHOULDER));
+        facing += across.cross(up);
+    }
+    (facing.norm() > 0.0).then(|| (facing, joint_w(0, joint::PELVIS)))
+}
+
+/// Runs the scene stage.
+pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
+    let t0 = Instant::now();
+    let cloud = background_points(&clip.meta, &clip.scene, &clip.masks, &settings.points);
+    let points_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = Instant::now();
+    let fit = fit_primitives(&cloud, camera_up(&clip.scene), &settings.fit);
+    let fit_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let (heading, origin) = human_heading_and_origin(clip, &fit.up).unwrap_or_else(|| {
+        // No person: x along the first camera's view, origin under it.
+        let m = mat4(&clip.scene.world_from_camera[0]);
+        (
+            m.fixed_view::<3, 1>(0, 2).into_owned(),
+            Point3::from(m.fixed_view::<3, 1>(0, 3).into_owned()),
+        )
+    });
+    let frame = ExportFrame::new(fit.up, fit.ground_offset, heading, origin, 1.0);
+
+    // The TSDF region: cameras and person, expanded.
+    let margin = settings.tsdf.region_margin_depths * cloud.median_depth;
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for t in 0..clip.meta.frames {
+        let m = mat4(&clip.scene.world_from_camera[t]);
+        let c = m.fixed_view::<3, 1>(0, 3).into_owned();
+        lo = lo.inf(&c);
+        hi = hi.sup(&c);
+        let p = &clip.human.transl[t];
+        let pw = m.transform_point(&Point3::new(
+            f64::from(p[0]),
+            f64::from(p[1]),
+            f64::from(p[2]),
+        ));
+        lo = lo.inf(&pw.coords);
+        hi = hi.sup(&pw.coords);
+    }
+    let (lo, hi) = (lo - Vector3::repeat(margin), hi + Vector3::repeat(margin));
+    let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
+        .points
+        .iter()
+        .zip(&cloud.normals)
+        .filter(|(p, _)| inside(p))
+        .map(|(p, n)| (*p, *n))
+        .unzip();
+    let voxel = cloud.voxel * settings.tsdf.voxel_scale;
+    let trunc = voxel * settings.tsdf.truncation_voxels;
+    let t2 = Instant::now();
+    let tsdf_points = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
+    let tsdf_points_ms = t2.elapsed().as_secs_f64() * 1e3;
+    // The mesh TSDF over the same region: clip the ground polygon's far parts away by
+    // building from the mesh restricted to triangles touching the region.
+    let t3 = Instant::now();
+    let mesh = super::export::terrain_mesh(&fit.primitives);
+    // Only the triangles touching the region (the ground may reach much further).
+    let local = crate::mesh::TriangleMesh {
+        vertices: mesh.vertices.clone(),
+        faces: mesh
+            .faces
+            .iter()
+            .copied()
+            .filter(|f| {
+                let [a, b, c] = f.map(|i| mesh.vertices[i as usize].coords);
+                let (tl, th) = (a.inf(&b).inf(&c), a.sup(&b).sup(&c));
+                (0..3).all(|k| th[k] >= lo[k] && tl[k] <= hi[k])
+            })
+            .collect(),
+    };
+    let tsdf_mesh = Tsdf::from_mesh_in_box(&local, voxel, trunc, lo, hi);
+    let tsdf_mesh_ms = t3.elapsed().as_secs_f64() * 1e3;
+    SceneStage {
+        cloud,
+        fit,
+        frame,
+        tsdf_points,
+        tsdf_mesh,
+        timings: SceneTimings {
+            points_ms,
+            fit_ms,
+            tsdf_points_ms,
+            tsdf_mesh_ms,
+        },
+    }
+}
+
+/// Heights above the ground of the horizontal non-ground polygons (box tops, steps), in
+/// the units of `frame`.
+pub fn top_heights(stage: &SceneStage, frame: &ExportFrame) -> Vec<f64> {
+    let set = frame.primitives(&stage.fit.primitives);
+    let mut h: Vec<f64> = set
+        .polygons
+        .iter()
+        .filter(|p| p.kind == SurfaceKind::Top)
+        .map(|p| p.origin.z)
+        .collect();
+    h.sort_by(f64::total_cmp);
+    h
+}
