@@ -9,6 +9,7 @@ pub mod mesh;
 pub mod metrics;
 pub mod npz;
 pub mod quality;
+pub mod recon;
 pub mod scene;
 pub mod skeleton;
 pub mod synth;

@@ -1,6 +1,7 @@
 //! Command-line parsing and dispatch (DESIGN.md "◆ Headless command line").
 
 mod eval;
+mod run;
 mod scene;
 mod synth;
 
@@ -22,6 +23,8 @@ struct Cli {
 enum Command {
     /// Write a synthetic clip bundle with ground truth (the paper's eight scenes).
     Synth(synth::SynthArgs),
+    /// The whole pipeline on one clip: scene → contacts → alignment → consistency.
+    Run(run::RunArgs),
     /// Score a result folder (or the naive input) against the clip's ground truth.
     Eval(eval::EvalArgs),
     /// Run the scene stage alone: planar polygon primitives, export frame, TSDFs, terrain files.
@@ -41,6 +44,7 @@ pub fn run() -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Synth(a)) => synth::run(&a),
         Some(Command::Eval(a)) => eval::run(&a),
+        Some(Command::Run(a)) => run::run(&a),
         Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
         None => {

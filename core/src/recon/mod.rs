@@ -1,0 +1,8 @@
+//! Human–scene reconstruction (paper §3.2): contacts, metric-scale alignment, kinematic
+//! consistency.
+
+pub mod banded;
+pub mod contacts;
+pub mod settings;
+pub mod solver;
+pub mod pipeline;

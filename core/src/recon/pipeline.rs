@@ -1,0 +1,235 @@
+//! The reconstruction pipeline on one clip: scene → alignment → contacts → consistency,
+//! and what it exports (the metric human in the export frame, quality figures).
+
+use super::contacts::{BandEdits, ContactPairs, ContactSettings, PartOverrides, contact_candidates, pair_contacts};
+use super::settings::ReconSettings;
+use super::solver::{ContactPair, Problem, Snapshot, Solver, Stage, State, world_joints, world_vertices};
+use crate::bundle::Clip;
+use crate::geometry::SignedDistance;
+use crate::quality::{self, QualityFigures};
+use crate::scene::fit::ExportFrame;
+use crate::scene::stage::{SceneSettings, SceneStage, run_scene_stage};
+use crate::skeleton::VertexPart;
+use crate::tsdf::Tsdf;
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// All settings of a run (the settings file's layout).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunSettings {
+    pub recon: ReconSettings,
+    pub contacts: ContactSettings,
+    pub scene: SceneSettings,
+    /// Which TSDF drives L_p and L_fs.
+    pub tsdf_source: TsdfSource,
+}
+
+/// The TSDF the optimiser queries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TsdfSource {
+    /// The exact distance to the fitted polygon primitives (noise-free surfaces).
+    #[default]
+    Primitives,
+    /// The fusion of the background points and normals (the paper's TSDF).
+    Points,
+}
+
+/// The user's edits that the reconstruction takes as input.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ReconEdits {
+    pub band: BandEdits,
+    pub parts: PartOverrides,
+}
+
+/// Per-stage wall times, ms.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunTimings {
+    pub scene_ms: f64,
+    pub problem_ms: f64,
+    pub alignment_ms: f64,
+    pub contacts_ms: f64,
+    pub consistency_ms: f64,
+    pub consistency_iterations: usize,
+    pub consistency_step_ms_median: f64,
+}
+
+/// A finished reconstruction.
+pub struct Reconstruction {
+    pub scene: SceneStage,
+    pub state: State,
+    pub contacts: ContactPairs,
+    pub alignment: Vec<Snapshot>,
+    pub consistency: Vec<Snapshot>,
+    pub timings: RunTimings,
+    /// Export frame at the recovered α.
+    pub frame: ExportFrame,
+}
+
+/// Signed distance in the export frame over a π³-unit TSDF.
+pub struct ExportSdf<'a> {
+    pub tsdf: &'a Tsdf,
+    pub frame: ExportFrame,
+}
+
+impl SignedDistance for ExportSdf<'_> {
+    fn signed_distance(&self, p: &Vector3<f64>) -> f64 {
+        let x = self.frame.rotation.transpose() * (p / self.frame.scale - self.frame.translation);
+        self.frame.scale * self.tsdf.distance(&x)
+    }
+}
+
+/// Pairs the candidates with the current estimate and returns the solver's contacts.
+pub fn contacts_for_state(
+    clip: &Clip,
+    candidates: &[Vec<super::contacts::Candidate>],
+    state: &State,
+    settings: &ContactSettings,
+    overrides: &PartOverrides,
+) -> (ContactPairs, Vec<Vec<ContactPair>>) {
+    let parts = clip.human.vertex_part.clone().unwrap_or_else(|| vec![VertexPart::OtherContact as u8; clip.human.num_vertices]);
+    let world = |t: usize| -> Vec<Vector3<f64>> { world_vertices(clip, t, state).into_iter().map(|p| p.coords).collect() };
+    let pairs = pair_contacts(candidates, &world, state.alpha, &parts, settings, overrides);
+    let nv = clip.human.num_vertices;
+    let solver_pairs = pairs
+        .pairs
+        .iter()
+        .enumerate()
+        .map(|(t, ps)| {
+            ps.iter()
+                .map(|p| {
+                    let o = (t * nv + p.vertex as usize) * 3;
+                    let v = &clip.human.vertices[o..o + 3];
+                    ContactPair {
+                        vertex_c: Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])),
+                        point: p.point,
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    (pairs, solver_pairs)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the whole reconstruction. `progress(stage, fraction)` is called as it goes.
+pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, progress: &mut dyn FnMut(&str, f64)) -> Reconstruction {
+    let mut timings = RunTimings::default();
+    progress("scene", 0.0);
+    let t0 = Instant::now();
+    let scene = run_scene_stage(clip, &settings.scene);
+    timings.scene_ms = t0.elapsed().as_secs_f64() * 1e3;
+    progress("alignment", 0.2);
+    let t1 = Instant::now();
+    let mut problem = Arc::new(Problem::new(clip, problem_tsdf(&scene, settings), &settings.recon));
+    timings.problem_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let t2 = Instant::now();
+    let initial = problem.initial_state();
+    let mut align = Solver::new(problem.clone(), settings.recon.clone(), Stage::Alignment, initial);
+    let alignment = align.run();
+    let aligned = align.state.clone();
+    drop(align);
+    timings.alignment_ms = t2.elapsed().as_secs_f64() * 1e3;
+    progress("contacts", 0.5);
+    let t3 = Instant::now();
+    let candidates = contact_candidates(clip, &settings.contacts, &edits.band);
+    let (contacts, pairs) = contacts_for_state(clip, &candidates, &aligned, &settings.contacts, &edits.parts);
+    if let Some(p) = Arc::get_mut(&mut problem) {
+        p.set_contacts(pairs);
+    }
+    timings.contacts_ms = t3.elapsed().as_secs_f64() * 1e3;
+    progress("consistency", 0.6);
+    let t4 = Instant::now();
+    let mut cons = Solver::new(problem, settings.recon.clone(), Stage::Consistency, aligned);
+    let mut consistency = Vec::new();
+    let mut step_ms = Vec::new();
+    let max = settings.recon.max_iterations.max(1.0) as usize;
+    for i in 0..max {
+        let ts = Instant::now();
+        let s = cons.step();
+        step_ms.push(ts.elapsed().as_secs_f64() * 1e3);
+        let done = s.converged;
+        consistency.push(s);
+        progress("consistency", 0.6 + 0.4 * (i + 1) as f64 / max as f64);
+        if done {
+            break;
+        }
+    }
+    timings.consistency_ms = t4.elapsed().as_secs_f64() * 1e3;
+    timings.consistency_iterations = consistency.len();
+    timings.consistency_step_ms_median = median(step_ms);
+    progress("done", 1.0);
+    let frame = scene.frame.with_scale(cons.state.alpha);
+    Reconstruction {
+        scene,
+        state: cons.state.clone(),
+        contacts,
+        alignment,
+        consistency,
+        timings,
+        frame,
+    }
+}
+
+fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
+    Arc::new(match settings.tsdf_source {
+        TsdfSource::Primitives => scene.tsdf_mesh.clone(),
+        TsdfSource::Points => scene.tsdf_points.clone(),
+    })
+}
+
+/// The human of a state in the export frame: joints (T·J) and vertices (T·V).
+pub fn export_human(clip: &Clip, state: &State, frame: &ExportFrame) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    // v_export = R v_w + α t (v_w metric in π³ axes).
+    let to_export = |p: &Point3<f64>| Point3::from(frame.rotation * p.coords + frame.translation * frame.scale);
+    let joints = (0..clip.meta.frames)
+        .flat_map(|t| world_joints(clip, t, state).iter().map(to_export).collect::<Vec<_>>())
+        .collect();
+    let vertices = (0..clip.meta.frames)
+        .into_par_iter()
+        .flat_map_iter(|t| world_vertices(clip, t, state).iter().map(to_export).collect::<Vec<_>>())
+        .collect();
+    (joints, vertices)
+}
+
+/// DESIGN.md's quality figures of an exported human against the terrain SDF.
+pub fn human_quality(clip: &Clip, joints: &[Point3<f64>], vertices: &[Point3<f64>], contacts: &ContactPairs, sdf: &dyn SignedDistance) -> QualityFigures {
+    let nv = clip.human.num_vertices;
+    let nj = clip.meta.joint_names.len();
+    let t = clip.meta.frames;
+    let frames: Vec<Vec<Vector3<f64>>> = (0..t).map(|f| vertices[f * nv..(f + 1) * nv].iter().map(|p| p.coords).collect()).collect();
+    let pen = quality::penetration(&frames, sdf);
+    // Feet: every 4th sole vertex of each foot as a track.
+    let parts = clip.human.vertex_part.clone().unwrap_or_default();
+    let tracks: Vec<Vec<Vector3<f64>>> = parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
+        .map(|(i, _)| i)
+        .step_by(4)
+        .map(|i| (0..t).map(|f| vertices[f * nv + i].coords).collect())
+        .collect();
+    let skate = quality::foot_skate(&tracks, sdf);
+    let contact_points: Vec<Vector3<f64>> = contacts
+        .pairs
+        .iter()
+        .enumerate()
+        .flat_map(|(f, ps)| ps.iter().map(move |p| vertices[f * nv + p.vertex as usize].coords))
+        .collect();
+    let contact = quality::contact_distance_m(contact_points.iter(), sdf);
+    let jframes: Vec<Vec<Vector3<f64>>> = (0..t).map(|f| joints[f * nj..(f + 1) * nj].iter().map(|p| p.coords).collect()).collect();
+    let jitter = quality::jitter(&jframes, clip.meta.fps);
+    QualityFigures::new(&pen, &skate, contact, &jitter)
+}

@@ -1,0 +1,697 @@
+//! The alignment and consistency optimisation as a steppable Levenberg–Marquardt solver.
+//!
+//! Variables: one translation δ_t per frame (metres, camera frame, added to every vertex of
+//! that frame: pose and shape stay fixed, so a frame's body moves rigidly) and the scene
+//! scale α. A metric human vertex in the π³-aligned metric world is
+//! `v_w = R_t (v_c + δ_t) + α p_t`; a scene point x (π³ units) sits at α x; the TSDF built
+//! once in π³ units answers `d_α(x) = α d₁(x/α)`.
+//!
+//! Why Gauss–Newton/LM on a banded system rather than a first-order method: every term but
+//! smoothness touches one frame (and α), smoothness touches three consecutive frames, so
+//! the normal matrix is block-banded (3×3 blocks, bandwidth 2) with one dense border for α.
+//! Its factorisation costs O(T) — for 300 frames far less than evaluating the residuals —
+//! and GN converges in a handful of steps where gradient descent needs hundreds, which is
+//! what makes "change a weight, watch it converge" possible at 60 Hz.
+//!
+//! Everything per frame that does not depend on (δ, α) is precomputed in [`Problem`]:
+//! camera-frame vertices of the penetration subset and the feet, camera-facing vertices and
+//! person depth points (with k-d trees in their own frames, so correspondences are found
+//! without rebuilding anything), keypoint joints. Nearest-neighbour correspondences and the
+//! penetration active set are refreshed every [`ReconSettings::refresh_every`] steps.
+
+use super::banded::BandedSystem;
+use super::settings::ReconSettings;
+use crate::bundle::Clip;
+use crate::geometry::PointIndex;
+use crate::scene::points::mat4;
+use crate::skeleton::VertexPart;
+use crate::tsdf::Tsdf;
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// A scene contact: a human vertex (camera frame, metres) paired with a scene point (π³
+/// world units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactPair {
+    pub vertex_c: Vector3<f64>,
+    pub point: Vector3<f64>,
+}
+
+/// Per-frame data of the problem, independent of (δ, α).
+struct Frame {
+    rot: Matrix3<f64>,
+    pos: Vector3<f64>,
+    transl: Vector3<f64>,
+    /// (camera-frame joint, observed pixel, confidence).
+    keypoints: Vec<(Vector3<f64>, [f64; 2], f64)>,
+    facing: Vec<Vector3<f64>>,
+    facing_index: PointIndex,
+    person: Vec<Vector3<f64>>,
+    person_index: PointIndex,
+    pen: Vec<Vector3<f64>>,
+    feet: [Vec<Vector3<f64>>; 2],
+    contacts: Vec<ContactPair>,
+}
+
+/// Everything the optimiser needs, precomputed once per clip.
+pub struct Problem {
+    frames: Vec<Frame>,
+    fps: f64,
+    k_image: [f64; 4],
+    tsdf: Arc<Tsdf>,
+}
+
+/// The variables.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub delta: Vec<Vector3<f64>>,
+    pub alpha: f64,
+}
+
+/// Each term's value (unweighted, as the paper defines it) and the weighted total.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Losses {
+    pub j2d: f64,
+    pub depth: f64,
+    pub contact: f64,
+    pub penetration: f64,
+    pub smooth: f64,
+    pub foot_snap: f64,
+    pub total: f64,
+}
+
+/// What a step reports.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Snapshot {
+    pub iteration: usize,
+    pub losses: Losses,
+    pub alpha: f64,
+    /// The step was accepted (the loss went down).
+    pub accepted: bool,
+    pub converged: bool,
+    pub damping: f64,
+}
+
+/// Which terms a stage uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Stage {
+    /// L_align only (the metric-scale alignment).
+    Alignment,
+    /// All five terms.
+    Consistency,
+}
+
+fn sample<T: Clone>(v: &[T], n: usize) -> Vec<T> {
+    if v.len() <= n || n == 0 {
+        return v.to_vec();
+    }
+    let step = v.len() as f64 / n as f64;
+    (0..n).map(|i| v[(i as f64 * step) as usize].clone()).collect()
+}
+
+/// Farthest-point sampling of `n` indices (deterministic, starting at vertex 0).
+pub fn farthest_point_subset(points: &[Vector3<f64>], n: usize) -> Vec<usize> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let n = n.min(points.len());
+    let mut chosen = vec![0usize];
+    let mut d: Vec<f64> = points.iter().map(|p| (p - points[0]).norm_squared()).collect();
+    while chosen.len() < n {
+        let (i, _) = d
+            .iter()
+            .enumerate()
+            .fold((0, -1.0), |b, (i, &x)| if x > b.1 { (i, x) } else { b });
+        chosen.push(i);
+        for (k, p) in points.iter().enumerate() {
+            d[k] = d[k].min((p - points[i]).norm_squared());
+        }
+    }
+    chosen
+}
+
+impl Problem {
+    /// Precomputes the per-frame data of a clip. `tsdf` is in π³ units.
+    pub fn new(clip: &Clip, tsdf: Arc<Tsdf>, settings: &ReconSettings) -> Self {
+        let meta = &clip.meta;
+        let nv = clip.human.num_vertices;
+        let nj = meta.joint_names.len();
+        let (dw, dh) = (meta.depth_w(), meta.depth_h());
+        let k = clip.scene.intrinsics;
+        let (sx, sy) = (meta.image_size[0] as f64 / dw as f64, meta.image_size[1] as f64 / dh as f64);
+        let k_image = [k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy];
+        let parts = clip.human.vertex_part.clone().unwrap_or_else(|| vec![0; nv]);
+        let vert = |t: usize, i: usize| {
+            let o = (t * nv + i) * 3;
+            let v = &clip.human.vertices[o..o + 3];
+            Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
+        };
+        // Penetration subset: farthest points of frame 0 plus every 4th contact vertex.
+        let frame0: Vec<Vector3<f64>> = (0..nv).map(|i| vert(0, i)).collect();
+        let mut pen_idx = farthest_point_subset(&frame0, settings.penetration_vertices as usize);
+        pen_idx.extend((0..nv).filter(|&i| parts[i] != 0).step_by(4));
+        pen_idx.sort_unstable();
+        pen_idx.dedup();
+        let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot]
+            .map(|p| sample(&(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(), 24));
+        let cos_facing = settings.facing_angle_deg.to_radians().cos();
+        let faces = &clip.human.faces;
+        let frames = (0..meta.frames)
+            .into_par_iter()
+            .map(|t| {
+                let m = mat4(&clip.scene.world_from_camera[t]);
+                let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+                let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
+                let tr = clip.human.transl[t];
+                let transl = Vector3::new(f64::from(tr[0]), f64::from(tr[1]), f64::from(tr[2]));
+                let keypoints = meta
+                    .keypoint_joints
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(kk, &j)| {
+                        let o = (t * meta.keypoint_joints.len() + kk) * 3;
+                        let kp = &clip.human.keypoints_2d[o..o + 3];
+                        let conf = f64::from(kp[2]);
+                        (conf >= settings.j2d_min_confidence && j < nj).then(|| {
+                            let jo = (t * nj + j) * 3;
+                            let jc = &clip.human.joints[jo..jo + 3];
+                            (
+                                Vector3::new(f64::from(jc[0]), f64::from(jc[1]), f64::from(jc[2])),
+                                [f64::from(kp[0]), f64::from(kp[1])],
+                                conf,
+                            )
+                        })
+                    })
+                    .collect();
+                // Camera-facing vertices: vertex normal within the angle of the view ray.
+                let verts: Vec<Vector3<f64>> = (0..nv).map(|i| vert(t, i)).collect();
+                let mut normals = vec![Vector3::zeros(); nv];
+                for f in faces {
+                    let [a, b, c] = f.map(|i| i as usize);
+                    let n = (verts[b] - verts[a]).cross(&(verts[c] - verts[a]));
+                    normals[a] += n;
+                    normals[b] += n;
+                    normals[c] += n;
+                }
+                let facing_all: Vec<Vector3<f64>> = verts
+                    .iter()
+                    .zip(&normals)
+                    .filter(|(v, n)| n.norm() > 0.0 && (-v.normalize()).dot(&n.normalize()) >= cos_facing)
+                    .map(|(v, _)| *v)
+                    .collect();
+                let facing = sample(&facing_all, settings.depth_vertices_per_frame as usize);
+                // Person depth points (camera frame, π³ units), mask eroded by one pixel.
+                let depth = &clip.scene.depth[t * dw * dh..(t + 1) * dw * dh];
+                let mask = &clip.masks.person[t * dw * dh..(t + 1) * dw * dh];
+                let mut person_all = Vec::new();
+                for v in 1..dh.saturating_sub(1) {
+                    for u in 1..dw.saturating_sub(1) {
+                        let i = v * dw + u;
+                        let inner = mask[i] != 0 && mask[i - 1] != 0 && mask[i + 1] != 0 && mask[i - dw] != 0 && mask[i + dw] != 0;
+                        let d = f64::from(depth[i]);
+                        if inner && d.is_finite() && d > 0.0 {
+                            person_all.push(Vector3::new((u as f64 - k[0][2]) / k[0][0] * d, (v as f64 - k[1][2]) / k[1][1] * d, d));
+                        }
+                    }
+                }
+                let person = sample(&person_all, settings.depth_points_per_frame as usize);
+                Frame {
+                    rot,
+                    pos,
+                    transl,
+                    keypoints,
+                    facing_index: PointIndex::new(&facing),
+                    facing,
+                    person_index: PointIndex::new(&person),
+                    person,
+                    pen: pen_idx.iter().map(|&i| verts[i]).collect(),
+                    feet: [feet_idx[0].iter().map(|&i| verts[i]).collect(), feet_idx[1].iter().map(|&i| verts[i]).collect()],
+                    contacts: Vec::new(),
+                }
+            })
+            .collect();
+        Self {
+            frames,
+            fps: meta.fps,
+            k_image,
+            tsdf,
+        }
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Replaces the scene contacts of every frame (camera-frame vertex, π³ world point).
+    pub fn set_contacts(&mut self, contacts: Vec<Vec<ContactPair>>) {
+        for (f, c) in self.frames.iter_mut().zip(contacts) {
+            f.contacts = c;
+        }
+    }
+
+    /// The initial state: δ = 0 and α from the depth of the person's points against the
+    /// body (median ratio of body depth to point depth), so the alignment starts near.
+    pub fn initial_state(&self) -> State {
+        let mut ratios: Vec<f64> = self
+            .frames
+            .iter()
+            .filter_map(|f| {
+                let zb: f64 = f.facing.iter().map(|v| v.z).sum::<f64>() / f.facing.len().max(1) as f64;
+                let zp: f64 = f.person.iter().map(|v| v.z).sum::<f64>() / f.person.len().max(1) as f64;
+                (f.facing.len() > 5 && f.person.len() > 5 && zp > 0.0).then_some(zb / zp)
+            })
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        let alpha = ratios.get(ratios.len() / 2).copied().unwrap_or(1.0);
+        State {
+            delta: vec![Vector3::zeros(); self.frames.len()],
+            alpha,
+        }
+    }
+
+    /// World (π³-aligned, metric) position of a camera-frame point of frame `t`.
+    pub fn world(&self, t: usize, v_c: &Vector3<f64>, s: &State) -> Vector3<f64> {
+        let f = &self.frames[t];
+        f.rot * (v_c + s.delta[t]) + f.pos * s.alpha
+    }
+
+    /// The pelvis trajectory (π³-aligned metric world).
+    pub fn pelvis_world(&self, s: &State) -> Vec<Vector3<f64>> {
+        (0..self.frames.len()).map(|t| self.world(t, &self.frames[t].transl, s)).collect()
+    }
+}
+
+/// Correspondences and active sets, refreshed every few steps.
+#[derive(Default)]
+struct Cache {
+    /// Per frame: (facing vertex index, person point index) pairs, both directions.
+    depth_pairs: Vec<Vec<(usize, usize)>>,
+    /// Per frame: indices of penetration-subset vertices near or inside the terrain.
+    pen_active: Vec<Vec<usize>>,
+}
+
+/// Accumulates one residual into the normal equations. `jac` lists (frame, d×3 Jacobian
+/// rows as a Matrix3 with unused rows zero); `ja` the α column.
+#[inline]
+fn accumulate(sys: &mut BandedSystem, jac: &[(usize, Matrix3<f64>)], ja: Vector3<f64>, r: Vector3<f64>, w: f64) {
+    sys.add_residual_jacobian::<3>(jac, Some(&ja), &r, w);
+}
+
+fn huber_weight(r: f64, delta: f64) -> f64 {
+    if r <= delta { 1.0 } else { delta / r }
+}
+
+fn huber(r: f64, delta: f64) -> f64 {
+    if r <= delta { 0.5 * r * r } else { delta * (r - 0.5 * delta) }
+}
+
+/// The steppable solver.
+pub struct Solver {
+    problem: Arc<Problem>,
+    pub settings: ReconSettings,
+    pub stage: Stage,
+    pub state: State,
+    damping: f64,
+    iteration: usize,
+    cache: Cache,
+    cycle_start: Option<f64>,
+    converged: bool,
+    system: BandedSystem,
+}
+
+impl Solver {
+    pub fn new(problem: Arc<Problem>, settings: ReconSettings, stage: Stage, state: State) -> Self {
+        let n = problem.frames();
+        let mut s = Self {
+            problem,
+            settings,
+            stage,
+            state,
+            damping: 1e-3,
+            iteration: 0,
+            cache: Cache::default(),
+            cycle_start: None,
+            converged: false,
+            system: BandedSystem::new(n),
+        };
+        s.refresh();
+        s
+    }
+
+    /// Warm restart after an edit: keep the state, forget convergence and caches.
+    pub fn restart(&mut self, settings: ReconSettings, stage: Stage) {
+        self.settings = settings;
+        self.stage = stage;
+        self.converged = false;
+        self.cycle_start = None;
+        self.damping = 1e-3;
+        self.refresh();
+    }
+
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    pub fn is_converged(&self) -> bool {
+        self.converged
+    }
+
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    fn uses(&self, term: &str) -> bool {
+        match self.stage {
+            Stage::Alignment => matches!(term, "j2d" | "depth"),
+            Stage::Consistency => true,
+        }
+    }
+
+    fn refresh(&mut self) {
+        let p = &self.problem;
+        let s = &self.state;
+        let active_m = self.settings.penetration_active_m;
+        let tsdf = &p.tsdf;
+        let (pairs, active): (Vec<_>, Vec<_>) = (0..p.frames())
+            .into_par_iter()
+            .map(|t| {
+                let f = &p.frames[t];
+                let mut pairs = Vec::with_capacity(f.facing.len() + f.person.len());
+                for (i, v) in f.facing.iter().enumerate() {
+                    // Body vertex → nearest person point (index in π³ camera units).
+                    if let Some(nb) = f.person_index.nearest(&((v + s.delta[t]) / s.alpha)) {
+                        pairs.push((i, nb.index));
+                    }
+                }
+                for (j, q) in f.person.iter().enumerate() {
+                    if let Some(nb) = f.facing_index.nearest(&(q * s.alpha - s.delta[t])) {
+                        pairs.push((nb.index, j));
+                    }
+                }
+                let active: Vec<usize> = f
+                    .pen
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| {
+                        let x = f.rot * (*v + s.delta[t]) + f.pos * s.alpha;
+                        s.alpha * tsdf.distance(&(x / s.alpha)) < active_m
+                    })
+                    .map(|(i, _)| i)
+                    .collect();
+                (pairs, active)
+            })
+            .unzip();
+        self.cache.depth_pairs = pairs;
+        self.cache.pen_active = active;
+    }
+
+    /// Evaluates the losses at `s`; with `sys`, also accumulates the normal equations.
+    fn evaluate(&self, s: &State, mut sys: Option<&mut BandedSystem>) -> Losses {
+        let p = &self.problem;
+        let st = &self.settings;
+        let n = p.frames();
+        let mut l = Losses::default();
+        let [fx, fy, cx, cy] = p.k_image;
+        let counts = |v: usize| v.max(1) as f64;
+        let n_kp: usize = p.frames.iter().map(|f| f.keypoints.len()).sum();
+        let n_depth: usize = self.cache.depth_pairs.iter().map(Vec::len).sum();
+        let n_contacts: usize = p.frames.iter().map(|f| f.contacts.len()).sum();
+        let n_pen: usize = p.frames.iter().map(|f| f.pen.len()).sum();
+        let zero = Vector3::zeros();
+        let wa = st.lambda_align;
+        for t in 0..n {
+            let f = &p.frames[t];
+            let d = s.delta[t];
+            // L_J2d: reprojection, in metres at the joint's depth (Huber).
+            if self.uses("j2d") && st.lambda_j2d > 0.0 {
+                let w0 = wa * st.lambda_j2d / counts(n_kp);
+                for (jc, uv, conf) in &f.keypoints {
+                    let x = jc + d;
+                    if x.z <= 1e-3 {
+                        continue;
+                    }
+                    // The pixel error times z/f, i.e. the offset at the joint's depth from
+                    // the observed ray: r = (x − a z, y − b z) with (a, b) the normalised
+                    // keypoint — linear in δ, so GN is exact for it.
+                    let (a, b) = ((uv[0] - cx) / fx, (uv[1] - cy) / fy);
+                    let r = Vector3::new(x.x - a * x.z, x.y - b * x.z, 0.0);
+                    let rn = r.norm();
+                    l.j2d += conf * huber(rn, st.j2d_huber_m) * 2.0 / counts(n_kp);
+                    if let Some(sys) = sys.as_deref_mut() {
+                        let j = Matrix3::new(1.0, 0.0, -a, 0.0, 1.0, -b, 0.0, 0.0, 0.0);
+                        accumulate(sys, &[(t, j)], zero, r, w0 * conf * huber_weight(rn, st.j2d_huber_m));
+                    }
+                }
+            }
+            // L_d: symmetric Chamfer, body (v + δ) vs α q, on cached correspondences.
+            if self.uses("depth") && st.lambda_depth > 0.0 {
+                let w0 = wa * st.lambda_depth / counts(n_depth);
+                for &(i, j) in &self.cache.depth_pairs[t] {
+                    let q = f.person[j];
+                    let r = f.facing[i] + d - q * s.alpha;
+                    let rn = r.norm();
+                    l.depth += huber(rn, st.depth_huber_m) * 2.0 / counts(n_depth);
+                    if let Some(sys) = sys.as_deref_mut() {
+                        accumulate(sys, &[(t, Matrix3::identity())], -q, r, w0 * huber_weight(rn, st.depth_huber_m));
+                    }
+                }
+            }
+            if self.stage == Stage::Alignment {
+                continue;
+            }
+            // L_c: contact vertex ↔ α·c.
+            if st.lambda_contact > 0.0 {
+                let w0 = st.lambda_contact / counts(n_contacts);
+                for c in &f.contacts {
+                    let x = f.rot * (c.vertex_c + d) + f.pos * s.alpha;
+                    let r = x - c.point * s.alpha;
+                    l.contact += r.norm_squared() / counts(n_contacts);
+                    if let Some(sys) = sys.as_deref_mut() {
+                        accumulate(sys, &[(t, f.rot)], f.pos - c.point, r, w0);
+                    }
+                }
+            }
+            // L_p: Huber(max(0, −(d + τ))) over the (active) penetration subset.
+            if st.lambda_penetration > 0.0 {
+                // ½: L_p is a plain mean of Huber values (no factor 2, as in the paper), so
+                // its Gauss–Newton half-gradient carries half the weight.
+                let w0 = 0.5 * st.lambda_penetration / counts(n_pen);
+                for &i in &self.cache.pen_active[t] {
+                    let x = f.rot * (f.pen[i] + d) + f.pos * s.alpha;
+                    let y = x / s.alpha;
+                    let (d1, g) = p.tsdf.distance_and_gradient(&y);
+                    let dist = s.alpha * d1;
+                    let pen = -(dist + st.penetration_slack_m);
+                    if pen <= 0.0 {
+                        continue;
+                    }
+                    l.penetration += huber(pen, st.penetration_huber_m) / counts(n_pen);
+                    if let Some(sys) = sys.as_deref_mut() {
+                        // r = pen = −(α d₁(x/α) + τ); ∂/∂δ = −gᵀR, ∂/∂α = −(d₁ + g·(p − y)).
+                        let jd = -(f.rot.transpose() * g);
+                        let ja = -(d1 + g.dot(&(f.pos - y)));
+                        let j = Matrix3::from_rows(&[jd.transpose(), Vector3::zeros().transpose(), Vector3::zeros().transpose()]);
+                        accumulate(sys, &[(t, j)], Vector3::new(ja, 0.0, 0.0), Vector3::new(pen, 0.0, 0.0), w0 * huber_weight(pen, st.penetration_huber_m));
+                    }
+                }
+            }
+            // L_fs: feet within 0 < d ≤ τ_contact pulled onto the surface.
+            if st.lambda_foot_snap > 0.0 {
+                let w0 = st.lambda_foot_snap / counts(n * 2);
+                for foot in &f.feet {
+                    if foot.is_empty() {
+                        continue;
+                    }
+                    // The foot's lowest sole point stands for the foot.
+                    let (mut best, mut best_d) = (None, f64::INFINITY);
+                    for v in foot {
+                        let x = f.rot * (v + d) + f.pos * s.alpha;
+                        let dd = s.alpha * p.tsdf.distance(&(x / s.alpha));
+                        if dd < best_d {
+                            best_d = dd;
+                            best = Some(*v);
+                        }
+                    }
+                    let Some(v) = best else { continue };
+                    if !(best_d > 0.0 && best_d <= st.foot_snap_band_m) {
+                        continue;
+                    }
+                    l.foot_snap += best_d * best_d / counts(n * 2);
+                    if let Some(sys) = sys.as_deref_mut() {
+                        let x = f.rot * (v + d) + f.pos * s.alpha;
+                        let y = x / s.alpha;
+                        let (d1, g) = p.tsdf.distance_and_gradient(&y);
+                        let jd = f.rot.transpose() * g;
+                        let ja = d1 + g.dot(&(f.pos - y));
+                        let j = Matrix3::from_rows(&[jd.transpose(), Vector3::zeros().transpose(), Vector3::zeros().transpose()]);
+                        accumulate(sys, &[(t, j)], Vector3::new(ja, 0.0, 0.0), Vector3::new(s.alpha * d1, 0.0, 0.0), w0);
+                    }
+                }
+            }
+        }
+        // L_sm: velocity² and |acceleration| of the global (pelvis) trajectory, × fps.
+        if self.stage == Stage::Consistency && st.lambda_smooth > 0.0 && n >= 3 {
+            let fps = p.fps;
+            let pw = p.pelvis_world(s);
+            let wv = st.lambda_smooth / (n - 1) as f64;
+            for t in 0..n - 1 {
+                let r = (pw[t + 1] - pw[t]) * fps;
+                l.smooth += r.norm_squared() / (n - 1) as f64;
+                if let Some(sys) = sys.as_deref_mut() {
+                    let (a, b) = (&p.frames[t], &p.frames[t + 1]);
+                    accumulate(sys, &[(t, -a.rot * fps), (t + 1, b.rot * fps)], (b.pos - a.pos) * fps, r, wv);
+                }
+            }
+            let wacc = st.lambda_smooth / (n - 2) as f64;
+            for t in 0..n - 2 {
+                let r = (pw[t + 2] - pw[t + 1] * 2.0 + pw[t]) * fps * fps;
+                let rn = r.norm();
+                l.smooth += rn / (n - 2) as f64;
+                if let Some(sys) = sys.as_deref_mut() {
+                    let (a, b, c) = (&p.frames[t], &p.frames[t + 1], &p.frames[t + 2]);
+                    let f2 = fps * fps;
+                    // IRLS for the (non-squared) norm: w = 1 / (2 max(|r|, ε)).
+                    let w = wacc / (2.0 * rn.max(1e-2));
+                    accumulate(
+                        sys,
+                        &[(t, a.rot * f2), (t + 1, -b.rot * (2.0 * f2)), (t + 2, c.rot * f2)],
+                        (c.pos - b.pos * 2.0 + a.pos) * f2,
+                        r,
+                        w,
+                    );
+                }
+            }
+        }
+        l.total = st.lambda_align * (st.lambda_j2d * l.j2d + st.lambda_depth * l.depth);
+        if self.stage == Stage::Consistency {
+            l.total += st.lambda_contact * l.contact
+                + st.lambda_penetration * l.penetration
+                + st.lambda_smooth * l.smooth
+                + st.lambda_foot_snap * l.foot_snap;
+        }
+        l
+    }
+
+    /// Gradient of the total loss at the current state with the current correspondences
+    /// and active sets (−2 × the Gauss–Newton right-hand side): (∂/∂δ_t, ∂/∂α).
+    pub fn gradient(&self) -> (Vec<Vector3<f64>>, f64) {
+        let mut sys = BandedSystem::new(self.problem.frames());
+        self.evaluate(&self.state, Some(&mut sys));
+        (sys.rhs().iter().map(|g| -2.0 * g).collect(), -2.0 * sys.rhs_alpha())
+    }
+
+    /// The total loss at another state with the current correspondences and active sets.
+    pub fn total_at(&self, state: &State) -> f64 {
+        self.evaluate(state, None).total
+    }
+
+    /// The current losses.
+    pub fn losses(&self) -> Losses {
+        self.evaluate(&self.state, None)
+    }
+
+    /// One Levenberg–Marquardt step (tries up to a few dampings until the loss drops).
+    pub fn step(&mut self) -> Snapshot {
+        let refresh = self.settings.refresh_every.max(1.0) as usize;
+        let mut cycle_end = false;
+        if self.iteration > 0 && self.iteration.is_multiple_of(refresh) {
+            self.refresh();
+            cycle_end = true;
+        }
+        self.iteration += 1;
+        let mut sys = std::mem::replace(&mut self.system, BandedSystem::new(0));
+        sys.clear();
+        let current = self.evaluate(&self.state, Some(&mut sys));
+        let mut accepted = false;
+        let mut losses = current;
+        let mut delta = vec![Vector3::zeros(); self.problem.frames()];
+        for _ in 0..6 {
+            let Some(da) = sys.solve(self.damping, &mut delta) else {
+                self.damping *= 10.0;
+                continue;
+            };
+            let trial = State {
+                delta: self.state.delta.iter().zip(&delta).map(|(a, b)| a + b).collect(),
+                alpha: (self.state.alpha + da).max(1e-6),
+            };
+            let l = self.evaluate(&trial, None);
+            if l.total <= current.total {
+                self.state = trial;
+                self.damping = (self.damping / 3.0).max(1e-9);
+                accepted = true;
+                losses = l;
+                break;
+            }
+            self.damping *= 4.0;
+        }
+        // Converged when a whole refresh cycle (correspondences and active sets renewed)
+        // lowered the loss by less than the tolerance, or no step could lower it.
+        if cycle_end || refresh == 1 {
+            if let Some(prev) = self.cycle_start {
+                let rel = (prev - losses.total) / prev.max(1e-300);
+                self.converged = rel < self.settings.relative_tolerance;
+            }
+            self.cycle_start = Some(losses.total);
+        }
+        if !accepted && cycle_end {
+            self.converged = true;
+        }
+        self.system = sys;
+        Snapshot {
+            iteration: self.iteration,
+            losses,
+            alpha: self.state.alpha,
+            accepted,
+            converged: self.converged,
+            damping: self.damping,
+        }
+    }
+
+    /// Steps until converged or `max_iterations`; returns the snapshots.
+    pub fn run(&mut self) -> Vec<Snapshot> {
+        let mut out = Vec::new();
+        let max = self.settings.max_iterations.max(1.0) as usize;
+        for _ in 0..max {
+            let s = self.step();
+            let done = s.converged;
+            out.push(s);
+            if done {
+                break;
+            }
+        }
+        out
+    }
+}
+
+/// Vertex positions of frame `t` in the π³-aligned metric world for a state.
+pub fn world_vertices(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
+    let nv = clip.human.num_vertices;
+    let m = mat4(&clip.scene.world_from_camera[t]);
+    let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
+    (0..nv)
+        .map(|i| {
+            let o = (t * nv + i) * 3;
+            let v = &clip.human.vertices[o..o + 3];
+            Point3::from(rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])) + s.delta[t]) + pos * s.alpha)
+        })
+        .collect()
+}
+
+/// Joint positions (all J) of frame `t` in the π³-aligned metric world.
+pub fn world_joints(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
+    let nj = clip.meta.joint_names.len();
+    let m = mat4(&clip.scene.world_from_camera[t]);
+    let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
+    (0..nj)
+        .map(|j| {
+            let o = (t * nj + j) * 3;
+            let v = &clip.human.joints[o..o + 3];
+            Point3::from(rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])) + s.delta[t]) + pos * s.alpha)
+        })
+        .collect()
+}
