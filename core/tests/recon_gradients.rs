@@ -1,16 +1,27 @@
 //! Finite-difference checks of every analytic gradient of the reconstruction energy.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failure is a test failure")]
+#![allow(clippy::needless_range_loop, reason = "indices are frames and axes")]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a failure is a test failure"
+)]
 
 use meshmimic_core::recon::settings::ReconSettings;
-use meshmimic_core::recon::solver::{ContactPair, Problem, Solver, Stage, State};
+use meshmimic_core::recon::solver::{ContactPair, Problem, Solver, Stage};
 use meshmimic_core::scene::stage::{SceneSettings, run_scene_stage};
 use meshmimic_core::synth::{self, SceneKind, SynthOptions};
 use nalgebra::Vector3;
 use std::sync::Arc;
 
 fn check(stage: Stage, only: Option<&str>) {
-    let s = synth::generate(SceneKind::Jb1, &SynthOptions { frames: false, ..SynthOptions::small(4) });
+    let s = synth::generate(
+        SceneKind::Jb1,
+        &SynthOptions {
+            frames: false,
+            ..SynthOptions::small(4)
+        },
+    );
     let clip = &s.clip;
     let scene = run_scene_stage(clip, &SceneSettings::default());
     let mut settings = ReconSettings {
@@ -18,7 +29,14 @@ fn check(stage: Stage, only: Option<&str>) {
         ..Default::default()
     };
     if let Some(term) = only {
-        for name in ["lambda_j2d", "lambda_depth", "lambda_contact", "lambda_penetration", "lambda_smooth", "lambda_foot_snap"] {
+        for name in [
+            "lambda_j2d",
+            "lambda_depth",
+            "lambda_contact",
+            "lambda_penetration",
+            "lambda_smooth",
+            "lambda_foot_snap",
+        ] {
             if name != term {
                 settings.set(name, 0.0);
             }
@@ -35,7 +53,10 @@ fn check(stage: Stage, only: Option<&str>) {
                     let o = (t * nv + i) * 3;
                     let v = &clip.human.vertices[o..o + 3];
                     let vc = Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-                    ContactPair { vertex_c: vc, point: Vector3::new(0.3, -0.2, 2.0 + 0.01 * k as f64) }
+                    ContactPair {
+                        vertex_c: vc,
+                        point: Vector3::new(0.3, -0.2, 2.0 + 0.01 * k as f64),
+                    }
                 })
                 .collect()
         })
@@ -45,7 +66,11 @@ fn check(stage: Stage, only: Option<&str>) {
     let mut state = problem.initial_state();
     // Push the body around so every term is active somewhere (some frames into the ground).
     for (t, d) in state.delta.iter_mut().enumerate() {
-        *d = Vector3::new(0.03 * ((t as f64) * 0.7).sin(), 0.06 * ((t as f64) * 0.3).cos(), 0.02 * ((t as f64) * 1.1).sin());
+        *d = Vector3::new(
+            0.03 * ((t as f64) * 0.7).sin(),
+            0.06 * ((t as f64) * 0.3).cos(),
+            0.02 * ((t as f64) * 1.1).sin(),
+        );
     }
     state.alpha *= 1.01;
     let solver = Solver::new(problem, settings, stage, state.clone());
@@ -62,7 +87,11 @@ fn check(stage: Stage, only: Option<&str>) {
             let fd = (solver.total_at(&a) - solver.total_at(&b)) / (2.0 * h);
             let err = (fd - grad[t][k]).abs() / (fd.abs().max(grad[t][k].abs()).max(1e-7));
             worst = worst.max(err);
-            assert!(err < 2e-3, "{stage:?} {only:?}: ∂/∂δ[{t}][{k}] analytic {} vs FD {fd} ({losses:?})", grad[t][k]);
+            assert!(
+                err < 2e-3,
+                "{stage:?} {only:?}: ∂/∂δ[{t}][{k}] analytic {} vs FD {fd} ({losses:?})",
+                grad[t][k]
+            );
         }
     }
     let mut a = state.clone();
@@ -71,8 +100,13 @@ fn check(stage: Stage, only: Option<&str>) {
     b.alpha -= h;
     let fd = (solver.total_at(&a) - solver.total_at(&b)) / (2.0 * h);
     let err = (fd - grad_alpha).abs() / fd.abs().max(grad_alpha.abs()).max(1e-7);
-    assert!(err < 2e-3, "{stage:?} {only:?}: ∂/∂α analytic {grad_alpha} vs FD {fd}");
-    println!("{stage:?} {only:?}: worst relative error {worst:.2e}, α {err:.2e}; losses {losses:?}");
+    assert!(
+        err < 2e-3,
+        "{stage:?} {only:?}: ∂/∂α analytic {grad_alpha} vs FD {fd}"
+    );
+    println!(
+        "{stage:?} {only:?}: worst relative error {worst:.2e}, α {err:.2e}; losses {losses:?}"
+    );
 }
 
 #[test]
@@ -82,7 +116,14 @@ fn alignment_gradient_matches_finite_differences() {
 
 #[test]
 fn every_consistency_term_gradient_matches_finite_differences() {
-    for term in ["lambda_j2d", "lambda_depth", "lambda_contact", "lambda_penetration", "lambda_smooth", "lambda_foot_snap"] {
+    for term in [
+        "lambda_j2d",
+        "lambda_depth",
+        "lambda_contact",
+        "lambda_penetration",
+        "lambda_smooth",
+        "lambda_foot_snap",
+    ] {
         check(Stage::Consistency, Some(term));
     }
     check(Stage::Consistency, None);

@@ -6,7 +6,9 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
-use meshmimic_core::recon::pipeline::{ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct};
+use meshmimic_core::recon::pipeline::{
+    ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct,
+};
 use meshmimic_core::scene::export::{terrain_mesh, write_obj, write_stl};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -35,16 +37,19 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let clip = read_bundle(&a.clip)?;
     let settings: RunSettings = match &a.settings {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             toml::from_str(&text).with_context(|| format!("settings file {}", p.display()))?
         }
         None => RunSettings::default(),
     };
     let edits: ReconEdits = match &a.edits {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             if p.extension().is_some_and(|e| e == "json") {
-                serde_json::from_str(&text).with_context(|| format!("edits file {}", p.display()))?
+                serde_json::from_str(&text)
+                    .with_context(|| format!("edits file {}", p.display()))?
             } else {
                 toml::from_str(&text).with_context(|| format!("edits file {}", p.display()))?
             }
@@ -73,12 +78,21 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         num_vertices: clip.human.num_vertices,
         faces: clip.human.faces.clone(),
         scale: rec.state.alpha,
-        translations: (0..clip.meta.frames).map(|t| f32x3(&joints[t * nj])).collect(),
+        translations: (0..clip.meta.frames)
+            .map(|t| f32x3(&joints[t * nj]))
+            .collect(),
     };
     human.write(&a.out.join("human.npz"))?;
     let set = rec.frame.primitives(&rec.scene.fit.primitives);
     let mesh = terrain_mesh(&set);
-    write_obj(&a.out.join("terrain.obj"), &mesh, &format!("MeshMimic terrain of {}: export frame, z up, metres", clip.meta.name))?;
+    write_obj(
+        &a.out.join("terrain.obj"),
+        &mesh,
+        &format!(
+            "MeshMimic terrain of {}: export frame, z up, metres",
+            clip.meta.name
+        ),
+    )?;
     write_stl(&a.out.join("terrain.stl"), &mesh)?;
     let sdf = ExportSdf {
         tsdf: &rec.scene.tsdf_mesh,
@@ -86,7 +100,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     };
     let quality = human_quality(&clip, &joints, &vertices, &rec.contacts, &sdf);
     // Left foot, right foot, left hand, right hand.
-    let frames_in_contact: Vec<usize> = (0..4).map(|k| rec.contacts.state.iter().filter(|s| s[k]).count()).collect();
+    let frames_in_contact: Vec<usize> = (0..4)
+        .map(|k| rec.contacts.state.iter().filter(|s| s[k]).count())
+        .collect();
     let mut report = serde_json::json!({
         "clip": clip.meta.name,
         "fps": clip.meta.fps,
@@ -114,12 +130,20 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         "settings": settings,
         "quality": { "human": quality },
     });
-    std::fs::write(a.out.join("report.json"), serde_json::to_string_pretty(&report)?).context("writing report.json")?;
+    std::fs::write(
+        a.out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )
+    .context("writing report.json")?;
     if clip.ground_truth.is_some() {
         let pred = read_result(&a.out)?;
         let metrics = evaluate(&a.clip, &clip, &pred)?;
         report["metrics"] = serde_json::to_value(metrics)?;
-        std::fs::write(a.out.join("report.json"), serde_json::to_string_pretty(&report)?).context("writing report.json")?;
+        std::fs::write(
+            a.out.join("report.json"),
+            serde_json::to_string_pretty(&report)?,
+        )
+        .context("writing report.json")?;
     }
     bar.finish_and_clear();
     if a.json {
@@ -134,8 +158,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             rec.consistency.len(),
             quality.penetration_max_m,
             quality.foot_skate_m,
-            m["w_mpjpe_mm"].as_f64().map_or("n/a".into(), |v| format!("{v:.1}")),
-            m["wa_mpjpe_mm"].as_f64().map_or("n/a".into(), |v| format!("{v:.1}")),
+            m["w_mpjpe_mm"]
+                .as_f64()
+                .map_or("n/a".into(), |v| format!("{v:.1}")),
+            m["wa_mpjpe_mm"]
+                .as_f64()
+                .map_or("n/a".into(), |v| format!("{v:.1}")),
             a.out.display()
         );
     }

@@ -817,6 +817,26 @@ mod tests {
         for u in 21..=42 {
             assert!(!e[20 * W + u] && !e[21 * W + u], "edge at ({u}, 20/21)");
         }
+        // 1 % depth noise on the floor gives (almost) no edges; the jumps stay.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut noisy = d.clone();
+        for x in &mut noisy {
+            // xorshift, then a sum of 4 uniforms: ≈ N(0, 1/3) per unit.
+            let mut g = 0.0;
+            for _ in 0..4 {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                g += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            }
+            *x *= (1.0 + 0.01 * g * 3f64.sqrt()) as f32;
+        }
+        let en = depth_edge_map(&noisy, W, H, 0.07);
+        let floor_edges = (0..W * H)
+            .filter(|&i| i / W >= 24 && (i % W) > 0 && (i % W) < W - 1 && en[i])
+            .count();
+        assert!(floor_edges <= 2, "{floor_edges} noise edges on the floor");
+        assert!(en[10 * W + 20] && en[10 * W + 19] && en[3 * W + 30]);
         // Invalid depth is an edge.
         let mut d2 = d.clone();
         d2[30 * W + 10] = 0.0;
@@ -1259,200 +1279,6 @@ mod tests {
         let sc = synthetic_agreement(crate::synth::SceneKind::Jb1);
         for (k, (a, _, _)) in sc.iter().take(2).enumerate() {
             assert!(*a >= 0.8, "foot {k}: agreement {a}");
-        }
-    }
-}
-
-#[cfg(test)]
-#[allow(clippy::unwrap_used, clippy::expect_used)]
-mod scratch {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn dump() {
-        use crate::synth::{SceneKind, SynthOptions, generate};
-        let s = generate(
-            SceneKind::Jb1,
-            &SynthOptions {
-                frames: false,
-                ..SynthOptions::small(0)
-            },
-        );
-        let c = &s.clip;
-        let (w, h) = (c.meta.depth_w(), c.meta.depth_h());
-        let st = ContactSettings::default();
-        let gt = c.ground_truth.clone().unwrap();
-        let winv = mat4(&gt.world_from_pi3).try_inverse().unwrap();
-        let parts = c.human.vertex_part.clone().unwrap();
-        let cands = contact_candidates(c, &st, &BandEdits::default());
-        let mut tot_edge = 0usize;
-        let mut tot_bg = 0usize;
-        for t in 0..c.meta.frames {
-            let n = w * h;
-            let depth = &c.scene.depth[t * n..(t + 1) * n];
-            let mask = &c.masks.person[t * n..(t + 1) * n];
-            let e = depth_edge_map(depth, w, h, st.edge_relative_jump);
-            for i in 0..n {
-                if mask[i] == 0 && depth[i] > 0.0 {
-                    tot_bg += 1;
-                    if e[i] {
-                        tot_edge += 1;
-                    }
-                }
-            }
-            let band = contact_band(&c.meta, &c.scene, &c.masks, t, &st, &BandEdits::default());
-            let bd = silhouette_boundary(mask, w, h);
-            // min distance of each foot to candidates
-            let verts: Vec<Vector3<f64>> = s.motion.vertices[t]
-                .iter()
-                .map(|p| (winv * p.to_homogeneous()).xyz())
-                .collect();
-            let mut md = [f64::INFINITY; 2];
-            for cd in &cands[t] {
-                let q = cd.point * gt.scale;
-                for (i, v) in verts.iter().enumerate() {
-                    let k = parts[i];
-                    if k == 1 || k == 2 {
-                        md[(k - 1) as usize] = md[(k - 1) as usize].min((v - q).norm());
-                    }
-                }
-            }
-            if t % 10 == 0 {
-                println!(
-                    "t {t}: planned {:?} band {} boundary {} cands {} mindist lf {:.3} rf {:.3}",
-                    s.motion.contacts[t],
-                    band.iter().filter(|b| **b).count(),
-                    bd.iter().filter(|b| **b).count(),
-                    cands[t].len(),
-                    md[0],
-                    md[1]
-                );
-                let mut img = image::RgbImage::new(w as u32, h as u32);
-                for y in 0..h {
-                    for x in 0..w {
-                        let i = y * w + x;
-                        let g = (255.0
-                            * (1.0 - (depth[i] / (3.0 * depth[n / 2]).max(1e-6)).min(1.0)))
-                            as u8;
-                        let mut px = [g, g, g];
-                        if mask[i] != 0 {
-                            px = [g / 2 + 60, g / 2, g / 2];
-                        }
-                        if bd[i] {
-                            px = [255, 255, 0];
-                        }
-                        if band[i] {
-                            px = [0, 255, 0];
-                        }
-                        if e[i] {
-                            px = [0, 0, 255];
-                        }
-                        img.put_pixel(x as u32, y as u32, image::Rgb(px));
-                    }
-                }
-                let img = image::imageops::crop_imm(
-                    &img,
-                    (w / 4) as u32,
-                    (h / 3) as u32,
-                    (w / 2) as u32,
-                    (h * 2 / 3) as u32,
-                )
-                .to_image();
-                let img = image::imageops::resize(
-                    &img,
-                    (w * 4) as u32,
-                    (h * 16 / 3) as u32,
-                    image::imageops::FilterType::Nearest,
-                );
-                img.save(format!("/tmp/cband_{t:03}.png")).unwrap();
-            }
-        }
-        println!("edge fraction of bg {}", tot_edge as f64 / tot_bg as f64);
-    }
-}
-
-#[cfg(test)]
-#[allow(clippy::unwrap_used, clippy::expect_used)]
-mod sweep {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn sweep() {
-        use crate::synth::{SceneKind, SynthOptions, generate};
-        let big = std::env::var("BIG").is_ok();
-        for kind in [SceneKind::Jb1, SceneKind::Walk1, SceneKind::Cb1] {
-            let opt = if big {
-                SynthOptions {
-                    frames: false,
-                    ..SynthOptions::default()
-                }
-            } else {
-                SynthOptions {
-                    frames: false,
-                    ..SynthOptions::small(0)
-                }
-            };
-            let s = generate(kind, &opt);
-            let c = &s.clip;
-            let gt = c.ground_truth.clone().unwrap();
-            let winv = mat4(&gt.world_from_pi3).try_inverse().unwrap();
-            let parts = c.human.vertex_part.clone().unwrap();
-            let verts: Vec<Vec<Vector3<f64>>> = s
-                .motion
-                .vertices
-                .iter()
-                .map(|v| {
-                    v.iter()
-                        .map(|p| (winv * p.to_homogeneous()).xyz())
-                        .collect()
-                })
-                .collect();
-            for ed in [2usize, 3] {
-                for bdl in [1usize] {
-                    for jump in [0.07] {
-                        let st = ContactSettings {
-                            edge_dilate_px: ed,
-                            band_dilate_px: bdl,
-                            edge_relative_jump: jump,
-                            ..ContactSettings::default()
-                        };
-                        let cands = contact_candidates(c, &st, &BandEdits::default());
-                        let out = pair_contacts(
-                            &cands,
-                            &|t| verts[t].clone(),
-                            gt.scale,
-                            &parts,
-                            &st,
-                            &PartOverrides::default(),
-                        );
-                        let mut line = format!(
-                            "{kind} ed {ed} bd {bdl} j {jump}: cands {:.0}",
-                            cands.iter().map(Vec::len).sum::<usize>() as f64 / cands.len() as f64
-                        );
-                        for k in 0..4 {
-                            let (mut tp, mut fp, mut fnn, mut ag) = (0, 0, 0, 0);
-                            for (s0, p) in out.state.iter().zip(&s.motion.contacts) {
-                                match (s0[k], p[k]) {
-                                    (true, true) => tp += 1,
-                                    (true, false) => fp += 1,
-                                    (false, true) => fnn += 1,
-                                    _ => {}
-                                }
-                                if s0[k] == p[k] {
-                                    ag += 1;
-                                }
-                            }
-                            line += &format!(
-                                " | a {:.2} p {:.2} r {:.2}",
-                                ag as f64 / out.state.len() as f64,
-                                tp as f64 / (tp + fp).max(1) as f64,
-                                tp as f64 / (tp + fnn).max(1) as f64
-                            );
-                        }
-                        println!("{line}");
-                    }
-                }
-            }
         }
     }
 }

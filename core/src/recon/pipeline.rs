@@ -1,9 +1,13 @@
 //! The reconstruction pipeline on one clip: scene → alignment → contacts → consistency,
 //! and what it exports (the metric human in the export frame, quality figures).
 
-use super::contacts::{BandEdits, ContactPairs, ContactSettings, PartOverrides, contact_candidates, pair_contacts};
+use super::contacts::{
+    BandEdits, ContactPairs, ContactSettings, PartOverrides, contact_candidates, pair_contacts,
+};
 use super::settings::ReconSettings;
-use super::solver::{ContactPair, Problem, Snapshot, Solver, Stage, State, world_joints, world_vertices};
+use super::solver::{
+    ContactPair, Problem, Snapshot, Solver, Stage, State, world_joints, world_vertices,
+};
 use crate::bundle::Clip;
 use crate::geometry::SignedDistance;
 use crate::quality::{self, QualityFigures};
@@ -92,8 +96,17 @@ pub fn contacts_for_state(
     settings: &ContactSettings,
     overrides: &PartOverrides,
 ) -> (ContactPairs, Vec<Vec<ContactPair>>) {
-    let parts = clip.human.vertex_part.clone().unwrap_or_else(|| vec![VertexPart::OtherContact as u8; clip.human.num_vertices]);
-    let world = |t: usize| -> Vec<Vector3<f64>> { world_vertices(clip, t, state).into_iter().map(|p| p.coords).collect() };
+    let parts = clip
+        .human
+        .vertex_part
+        .clone()
+        .unwrap_or_else(|| vec![VertexPart::OtherContact as u8; clip.human.num_vertices]);
+    let world = |t: usize| -> Vec<Vector3<f64>> {
+        world_vertices(clip, t, state)
+            .into_iter()
+            .map(|p| p.coords)
+            .collect()
+    };
     let pairs = pair_contacts(candidates, &world, state.alpha, &parts, settings, overrides);
     let nv = clip.human.num_vertices;
     let solver_pairs = pairs
@@ -125,7 +138,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the whole reconstruction. `progress(stage, fraction)` is called as it goes.
-pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, progress: &mut dyn FnMut(&str, f64)) -> Reconstruction {
+pub fn reconstruct(
+    clip: &Clip,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Reconstruction {
     let mut timings = RunTimings::default();
     progress("scene", 0.0);
     let t0 = Instant::now();
@@ -133,11 +151,20 @@ pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, prog
     timings.scene_ms = t0.elapsed().as_secs_f64() * 1e3;
     progress("alignment", 0.2);
     let t1 = Instant::now();
-    let mut problem = Arc::new(Problem::new(clip, problem_tsdf(&scene, settings), &settings.recon));
+    let mut problem = Arc::new(Problem::new(
+        clip,
+        problem_tsdf(&scene, settings),
+        &settings.recon,
+    ));
     timings.problem_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
     let initial = problem.initial_state();
-    let mut align = Solver::new(problem.clone(), settings.recon.clone(), Stage::Alignment, initial);
+    let mut align = Solver::new(
+        problem.clone(),
+        settings.recon.clone(),
+        Stage::Alignment,
+        initial,
+    );
     let alignment = align.run();
     let aligned = align.state.clone();
     drop(align);
@@ -145,7 +172,13 @@ pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, prog
     progress("contacts", 0.5);
     let t3 = Instant::now();
     let candidates = contact_candidates(clip, &settings.contacts, &edits.band);
-    let (contacts, pairs) = contacts_for_state(clip, &candidates, &aligned, &settings.contacts, &edits.parts);
+    let (contacts, pairs) = contacts_for_state(
+        clip,
+        &candidates,
+        &aligned,
+        &settings.contacts,
+        &edits.parts,
+    );
     if let Some(p) = Arc::get_mut(&mut problem) {
         p.set_contacts(pairs);
     }
@@ -171,7 +204,9 @@ pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, prog
     timings.consistency_iterations = consistency.len();
     timings.consistency_step_ms_median = median(step_ms);
     progress("done", 1.0);
-    let frame = scene.frame.with_scale(cons.state.alpha);
+    // The export frame from the optimised human: x along its mean facing direction,
+    // origin on the ground under its first pelvis (DESIGN.md), metres at the recovered α.
+    let frame = optimised_frame(clip, &scene, &cons.state);
     Reconstruction {
         scene,
         state: cons.state.clone(),
@@ -183,6 +218,26 @@ pub fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits, prog
     }
 }
 
+/// The export frame of a state: the fit's up and ground, x along the state's mean facing
+/// direction (hips and shoulders), origin under its first pelvis, scale α.
+pub fn optimised_frame(clip: &Clip, scene: &SceneStage, state: &State) -> ExportFrame {
+    use crate::skeleton::joint;
+    let up = scene.fit.up;
+    let mut facing = Vector3::zeros();
+    for t in 0..clip.meta.frames {
+        let j = world_joints(clip, t, state);
+        let across =
+            (j[joint::L_HIP] - j[joint::R_HIP]) + (j[joint::L_SHOULDER] - j[joint::R_SHOULDER]);
+        facing += across.cross(&up);
+    }
+    let pelvis = world_joints(clip, 0, state)[joint::PELVIS];
+    let origin_pi3 = Point3::from(pelvis.coords / state.alpha);
+    if facing.norm() == 0.0 {
+        return scene.frame.with_scale(state.alpha);
+    }
+    ExportFrame::new(up, scene.fit.ground_offset, facing, origin_pi3, state.alpha)
+}
+
 fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
     Arc::new(match settings.tsdf_source {
         TsdfSource::Primitives => scene.tsdf_mesh.clone(),
@@ -191,25 +246,53 @@ fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
 }
 
 /// The human of a state in the export frame: joints (T·J) and vertices (T·V).
-pub fn export_human(clip: &Clip, state: &State, frame: &ExportFrame) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+pub fn export_human(
+    clip: &Clip,
+    state: &State,
+    frame: &ExportFrame,
+) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
     // v_export = R v_w + α t (v_w metric in π³ axes).
-    let to_export = |p: &Point3<f64>| Point3::from(frame.rotation * p.coords + frame.translation * frame.scale);
+    let to_export =
+        |p: &Point3<f64>| Point3::from(frame.rotation * p.coords + frame.translation * frame.scale);
     let joints = (0..clip.meta.frames)
-        .flat_map(|t| world_joints(clip, t, state).iter().map(to_export).collect::<Vec<_>>())
+        .flat_map(|t| {
+            world_joints(clip, t, state)
+                .iter()
+                .map(to_export)
+                .collect::<Vec<_>>()
+        })
         .collect();
     let vertices = (0..clip.meta.frames)
         .into_par_iter()
-        .flat_map_iter(|t| world_vertices(clip, t, state).iter().map(to_export).collect::<Vec<_>>())
+        .flat_map_iter(|t| {
+            world_vertices(clip, t, state)
+                .iter()
+                .map(to_export)
+                .collect::<Vec<_>>()
+        })
         .collect();
     (joints, vertices)
 }
 
 /// DESIGN.md's quality figures of an exported human against the terrain SDF.
-pub fn human_quality(clip: &Clip, joints: &[Point3<f64>], vertices: &[Point3<f64>], contacts: &ContactPairs, sdf: &dyn SignedDistance) -> QualityFigures {
+pub fn human_quality(
+    clip: &Clip,
+    joints: &[Point3<f64>],
+    vertices: &[Point3<f64>],
+    contacts: &ContactPairs,
+    sdf: &dyn SignedDistance,
+) -> QualityFigures {
     let nv = clip.human.num_vertices;
     let nj = clip.meta.joint_names.len();
     let t = clip.meta.frames;
-    let frames: Vec<Vec<Vector3<f64>>> = (0..t).map(|f| vertices[f * nv..(f + 1) * nv].iter().map(|p| p.coords).collect()).collect();
+    let frames: Vec<Vec<Vector3<f64>>> = (0..t)
+        .map(|f| {
+            vertices[f * nv..(f + 1) * nv]
+                .iter()
+                .map(|p| p.coords)
+                .collect()
+        })
+        .collect();
     let pen = quality::penetration(&frames, sdf);
     // Feet: every 4th sole vertex of each foot as a track.
     let parts = clip.human.vertex_part.clone().unwrap_or_default();
@@ -226,10 +309,20 @@ pub fn human_quality(clip: &Clip, joints: &[Point3<f64>], vertices: &[Point3<f64
         .pairs
         .iter()
         .enumerate()
-        .flat_map(|(f, ps)| ps.iter().map(move |p| vertices[f * nv + p.vertex as usize].coords))
+        .flat_map(|(f, ps)| {
+            ps.iter()
+                .map(move |p| vertices[f * nv + p.vertex as usize].coords)
+        })
         .collect();
     let contact = quality::contact_distance_m(contact_points.iter(), sdf);
-    let jframes: Vec<Vec<Vector3<f64>>> = (0..t).map(|f| joints[f * nj..(f + 1) * nj].iter().map(|p| p.coords).collect()).collect();
+    let jframes: Vec<Vec<Vector3<f64>>> = (0..t)
+        .map(|f| {
+            joints[f * nj..(f + 1) * nj]
+                .iter()
+                .map(|p| p.coords)
+                .collect()
+        })
+        .collect();
     let jitter = quality::jitter(&jframes, clip.meta.fps);
     QualityFigures::new(&pen, &skate, contact, &jitter)
 }

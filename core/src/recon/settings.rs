@@ -77,7 +77,7 @@ settings! {
         /// λc: weight of the contact term L_c (contact vertex ↔ scaled scene contact).
         lambda_contact: "1" = 2.0, [0.0, 100.0], true;
         /// λp: weight of the penetration term L_p (TSDF below −τ, Huber).
-        lambda_penetration: "1" = 20.0, [0.0, 1000.0], true;
+        lambda_penetration: "1" = 500.0, [0.0, 5000.0], true;
         /// λsm: weight of the trajectory smoothness L_sm (velocity² + |acceleration|).
         lambda_smooth: "1" = 0.0005, [0.0, 0.1], true;
         /// λfs: weight of foot snapping L_fs (feet within 0 < d ≤ τ_contact pulled onto the surface).
@@ -125,7 +125,11 @@ mod tests {
         for f in ReconSettings::FIELDS {
             assert!(names.insert(f.name), "duplicate {}", f.name);
             assert_eq!(s.get(f.name), Some(f.default), "{}", f.name);
-            assert!(f.min <= f.default && f.default <= f.max, "{} default outside its range", f.name);
+            assert!(
+                f.min <= f.default && f.default <= f.max,
+                "{} default outside its range",
+                f.name
+            );
             assert!(!f.meaning.is_empty());
         }
         let mut t = s.clone();
@@ -147,7 +151,9 @@ mod tests {
         let partial: ReconSettings = toml::from_str("lambda_contact = 7.0").unwrap();
         assert_eq!(partial.lambda_contact, 7.0);
         assert_eq!(partial.lambda_align, 1.0);
-        let bad = toml::from_str::<ReconSettings>("lambda_contct = 7.0").unwrap_err().to_string();
+        let bad = toml::from_str::<ReconSettings>("lambda_contct = 7.0")
+            .unwrap_err()
+            .to_string();
         assert!(bad.contains("lambda_contct"), "{bad}");
     }
 }

@@ -108,7 +108,9 @@ fn sample<T: Clone>(v: &[T], n: usize) -> Vec<T> {
         return v.to_vec();
     }
     let step = v.len() as f64 / n as f64;
-    (0..n).map(|i| v[(i as f64 * step) as usize].clone()).collect()
+    (0..n)
+        .map(|i| v[(i as f64 * step) as usize].clone())
+        .collect()
 }
 
 /// Farthest-point sampling of `n` indices (deterministic, starting at vertex 0).
@@ -118,7 +120,10 @@ pub fn farthest_point_subset(points: &[Vector3<f64>], n: usize) -> Vec<usize> {
     }
     let n = n.min(points.len());
     let mut chosen = vec![0usize];
-    let mut d: Vec<f64> = points.iter().map(|p| (p - points[0]).norm_squared()).collect();
+    let mut d: Vec<f64> = points
+        .iter()
+        .map(|p| (p - points[0]).norm_squared())
+        .collect();
     while chosen.len() < n {
         let (i, _) = d
             .iter()
@@ -140,9 +145,16 @@ impl Problem {
         let nj = meta.joint_names.len();
         let (dw, dh) = (meta.depth_w(), meta.depth_h());
         let k = clip.scene.intrinsics;
-        let (sx, sy) = (meta.image_size[0] as f64 / dw as f64, meta.image_size[1] as f64 / dh as f64);
+        let (sx, sy) = (
+            meta.image_size[0] as f64 / dw as f64,
+            meta.image_size[1] as f64 / dh as f64,
+        );
         let k_image = [k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy];
-        let parts = clip.human.vertex_part.clone().unwrap_or_else(|| vec![0; nv]);
+        let parts = clip
+            .human
+            .vertex_part
+            .clone()
+            .unwrap_or_else(|| vec![0; nv]);
         let vert = |t: usize, i: usize| {
             let o = (t * nv + i) * 3;
             let v = &clip.human.vertices[o..o + 3];
@@ -154,8 +166,12 @@ impl Problem {
         pen_idx.extend((0..nv).filter(|&i| parts[i] != 0).step_by(4));
         pen_idx.sort_unstable();
         pen_idx.dedup();
-        let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot]
-            .map(|p| sample(&(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(), 24));
+        let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot].map(|p| {
+            sample(
+                &(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(),
+                24,
+            )
+        });
         let cos_facing = settings.facing_angle_deg.to_radians().cos();
         let faces = &clip.human.faces;
         let frames = (0..meta.frames)
@@ -198,7 +214,9 @@ impl Problem {
                 let facing_all: Vec<Vector3<f64>> = verts
                     .iter()
                     .zip(&normals)
-                    .filter(|(v, n)| n.norm() > 0.0 && (-v.normalize()).dot(&n.normalize()) >= cos_facing)
+                    .filter(|(v, n)| {
+                        n.norm() > 0.0 && (-v.normalize()).dot(&n.normalize()) >= cos_facing
+                    })
                     .map(|(v, _)| *v)
                     .collect();
                 let facing = sample(&facing_all, settings.depth_vertices_per_frame as usize);
@@ -209,10 +227,18 @@ impl Problem {
                 for v in 1..dh.saturating_sub(1) {
                     for u in 1..dw.saturating_sub(1) {
                         let i = v * dw + u;
-                        let inner = mask[i] != 0 && mask[i - 1] != 0 && mask[i + 1] != 0 && mask[i - dw] != 0 && mask[i + dw] != 0;
+                        let inner = mask[i] != 0
+                            && mask[i - 1] != 0
+                            && mask[i + 1] != 0
+                            && mask[i - dw] != 0
+                            && mask[i + dw] != 0;
                         let d = f64::from(depth[i]);
                         if inner && d.is_finite() && d > 0.0 {
-                            person_all.push(Vector3::new((u as f64 - k[0][2]) / k[0][0] * d, (v as f64 - k[1][2]) / k[1][1] * d, d));
+                            person_all.push(Vector3::new(
+                                (u as f64 - k[0][2]) / k[0][0] * d,
+                                (v as f64 - k[1][2]) / k[1][1] * d,
+                                d,
+                            ));
                         }
                     }
                 }
@@ -227,7 +253,10 @@ impl Problem {
                     person_index: PointIndex::new(&person),
                     person,
                     pen: pen_idx.iter().map(|&i| verts[i]).collect(),
-                    feet: [feet_idx[0].iter().map(|&i| verts[i]).collect(), feet_idx[1].iter().map(|&i| verts[i]).collect()],
+                    feet: [
+                        feet_idx[0].iter().map(|&i| verts[i]).collect(),
+                        feet_idx[1].iter().map(|&i| verts[i]).collect(),
+                    ],
                     contacts: Vec::new(),
                 }
             })
@@ -259,8 +288,10 @@ impl Problem {
             .frames
             .iter()
             .filter_map(|f| {
-                let zb: f64 = f.facing.iter().map(|v| v.z).sum::<f64>() / f.facing.len().max(1) as f64;
-                let zp: f64 = f.person.iter().map(|v| v.z).sum::<f64>() / f.person.len().max(1) as f64;
+                let zb: f64 =
+                    f.facing.iter().map(|v| v.z).sum::<f64>() / f.facing.len().max(1) as f64;
+                let zp: f64 =
+                    f.person.iter().map(|v| v.z).sum::<f64>() / f.person.len().max(1) as f64;
                 (f.facing.len() > 5 && f.person.len() > 5 && zp > 0.0).then_some(zb / zp)
             })
             .collect();
@@ -280,7 +311,9 @@ impl Problem {
 
     /// The pelvis trajectory (π³-aligned metric world).
     pub fn pelvis_world(&self, s: &State) -> Vec<Vector3<f64>> {
-        (0..self.frames.len()).map(|t| self.world(t, &self.frames[t].transl, s)).collect()
+        (0..self.frames.len())
+            .map(|t| self.world(t, &self.frames[t].transl, s))
+            .collect()
     }
 }
 
@@ -296,7 +329,13 @@ struct Cache {
 /// Accumulates one residual into the normal equations. `jac` lists (frame, d×3 Jacobian
 /// rows as a Matrix3 with unused rows zero); `ja` the α column.
 #[inline]
-fn accumulate(sys: &mut BandedSystem, jac: &[(usize, Matrix3<f64>)], ja: Vector3<f64>, r: Vector3<f64>, w: f64) {
+fn accumulate(
+    sys: &mut BandedSystem,
+    jac: &[(usize, Matrix3<f64>)],
+    ja: Vector3<f64>,
+    r: Vector3<f64>,
+    w: f64,
+) {
     sys.add_residual_jacobian::<3>(jac, Some(&ja), &r, w);
 }
 
@@ -305,7 +344,11 @@ fn huber_weight(r: f64, delta: f64) -> f64 {
 }
 
 fn huber(r: f64, delta: f64) -> f64 {
-    if r <= delta { 0.5 * r * r } else { delta * (r - 0.5 * delta) }
+    if r <= delta {
+        0.5 * r * r
+    } else {
+        delta * (r - 0.5 * delta)
+    }
 }
 
 /// The steppable solver.
@@ -442,7 +485,13 @@ impl Solver {
                     l.j2d += conf * huber(rn, st.j2d_huber_m) * 2.0 / counts(n_kp);
                     if let Some(sys) = sys.as_deref_mut() {
                         let j = Matrix3::new(1.0, 0.0, -a, 0.0, 1.0, -b, 0.0, 0.0, 0.0);
-                        accumulate(sys, &[(t, j)], zero, r, w0 * conf * huber_weight(rn, st.j2d_huber_m));
+                        accumulate(
+                            sys,
+                            &[(t, j)],
+                            zero,
+                            r,
+                            w0 * conf * huber_weight(rn, st.j2d_huber_m),
+                        );
                     }
                 }
             }
@@ -455,7 +504,13 @@ impl Solver {
                     let rn = r.norm();
                     l.depth += huber(rn, st.depth_huber_m) * 2.0 / counts(n_depth);
                     if let Some(sys) = sys.as_deref_mut() {
-                        accumulate(sys, &[(t, Matrix3::identity())], -q, r, w0 * huber_weight(rn, st.depth_huber_m));
+                        accumulate(
+                            sys,
+                            &[(t, Matrix3::identity())],
+                            -q,
+                            r,
+                            w0 * huber_weight(rn, st.depth_huber_m),
+                        );
                     }
                 }
             }
@@ -493,8 +548,18 @@ impl Solver {
                         // r = pen = −(α d₁(x/α) + τ); ∂/∂δ = −gᵀR, ∂/∂α = −(d₁ + g·(p − y)).
                         let jd = -(f.rot.transpose() * g);
                         let ja = -(d1 + g.dot(&(f.pos - y)));
-                        let j = Matrix3::from_rows(&[jd.transpose(), Vector3::zeros().transpose(), Vector3::zeros().transpose()]);
-                        accumulate(sys, &[(t, j)], Vector3::new(ja, 0.0, 0.0), Vector3::new(pen, 0.0, 0.0), w0 * huber_weight(pen, st.penetration_huber_m));
+                        let j = Matrix3::from_rows(&[
+                            jd.transpose(),
+                            Vector3::zeros().transpose(),
+                            Vector3::zeros().transpose(),
+                        ]);
+                        accumulate(
+                            sys,
+                            &[(t, j)],
+                            Vector3::new(ja, 0.0, 0.0),
+                            Vector3::new(pen, 0.0, 0.0),
+                            w0 * huber_weight(pen, st.penetration_huber_m),
+                        );
                     }
                 }
             }
@@ -526,8 +591,18 @@ impl Solver {
                         let (d1, g) = p.tsdf.distance_and_gradient(&y);
                         let jd = f.rot.transpose() * g;
                         let ja = d1 + g.dot(&(f.pos - y));
-                        let j = Matrix3::from_rows(&[jd.transpose(), Vector3::zeros().transpose(), Vector3::zeros().transpose()]);
-                        accumulate(sys, &[(t, j)], Vector3::new(ja, 0.0, 0.0), Vector3::new(s.alpha * d1, 0.0, 0.0), w0);
+                        let j = Matrix3::from_rows(&[
+                            jd.transpose(),
+                            Vector3::zeros().transpose(),
+                            Vector3::zeros().transpose(),
+                        ]);
+                        accumulate(
+                            sys,
+                            &[(t, j)],
+                            Vector3::new(ja, 0.0, 0.0),
+                            Vector3::new(s.alpha * d1, 0.0, 0.0),
+                            w0,
+                        );
                     }
                 }
             }
@@ -542,7 +617,13 @@ impl Solver {
                 l.smooth += r.norm_squared() / (n - 1) as f64;
                 if let Some(sys) = sys.as_deref_mut() {
                     let (a, b) = (&p.frames[t], &p.frames[t + 1]);
-                    accumulate(sys, &[(t, -a.rot * fps), (t + 1, b.rot * fps)], (b.pos - a.pos) * fps, r, wv);
+                    accumulate(
+                        sys,
+                        &[(t, -a.rot * fps), (t + 1, b.rot * fps)],
+                        (b.pos - a.pos) * fps,
+                        r,
+                        wv,
+                    );
                 }
             }
             let wacc = st.lambda_smooth / (n - 2) as f64;
@@ -557,7 +638,11 @@ impl Solver {
                     let w = wacc / (2.0 * rn.max(1e-2));
                     accumulate(
                         sys,
-                        &[(t, a.rot * f2), (t + 1, -b.rot * (2.0 * f2)), (t + 2, c.rot * f2)],
+                        &[
+                            (t, a.rot * f2),
+                            (t + 1, -b.rot * (2.0 * f2)),
+                            (t + 2, c.rot * f2),
+                        ],
                         (c.pos - b.pos * 2.0 + a.pos) * f2,
                         r,
                         w,
@@ -580,7 +665,10 @@ impl Solver {
     pub fn gradient(&self) -> (Vec<Vector3<f64>>, f64) {
         let mut sys = BandedSystem::new(self.problem.frames());
         self.evaluate(&self.state, Some(&mut sys));
-        (sys.rhs().iter().map(|g| -2.0 * g).collect(), -2.0 * sys.rhs_alpha())
+        (
+            sys.rhs().iter().map(|g| -2.0 * g).collect(),
+            -2.0 * sys.rhs_alpha(),
+        )
     }
 
     /// The total loss at another state with the current correspondences and active sets.
@@ -614,7 +702,13 @@ impl Solver {
                 continue;
             };
             let trial = State {
-                delta: self.state.delta.iter().zip(&delta).map(|(a, b)| a + b).collect(),
+                delta: self
+                    .state
+                    .delta
+                    .iter()
+                    .zip(&delta)
+                    .map(|(a, b)| a + b)
+                    .collect(),
                 alpha: (self.state.alpha + da).max(1e-6),
             };
             let l = self.evaluate(&trial, None);
@@ -676,7 +770,11 @@ pub fn world_vertices(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
         .map(|i| {
             let o = (t * nv + i) * 3;
             let v = &clip.human.vertices[o..o + 3];
-            Point3::from(rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])) + s.delta[t]) + pos * s.alpha)
+            Point3::from(
+                rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
+                    + s.delta[t])
+                    + pos * s.alpha,
+            )
         })
         .collect()
 }
@@ -691,7 +789,11 @@ pub fn world_joints(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
         .map(|j| {
             let o = (t * nj + j) * 3;
             let v = &clip.human.joints[o..o + 3];
-            Point3::from(rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])) + s.delta[t]) + pos * s.alpha)
+            Point3::from(
+                rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
+                    + s.delta[t])
+                    + pos * s.alpha,
+            )
         })
         .collect()
 }
