@@ -176,3 +176,90 @@ fn scene_stage_recovers_the_box_and_writes_the_terrain_files() {
     let (ok, _, err) = meshmimic(&["scene", d, "--out", out.to_str().unwrap(), "--scale=-2"]);
     assert!(!ok && err.contains("positive"), "{err}");
 }
+
+#[test]
+fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("cb1");
+    let d = clip.to_str().unwrap();
+    let (ok, _, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        "cb1",
+        "--out",
+        d,
+        "--seed",
+        "6",
+        "--depth-size",
+        "160x120",
+        "--image-size",
+        "160x120",
+        "--no-frames",
+    ]);
+    assert!(ok, "{err}");
+    let out = tmp.path().join("export");
+    let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let r = json(&stdout);
+    for f in ["human.npz", "terrain.obj", "terrain.stl", "report.json"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let (ok, naive, err) = meshmimic(&["eval", d, "--naive", "--json"]);
+    assert!(ok, "{err}");
+    let n = &json(&naive)["metrics"];
+    let m = &r["metrics"];
+    assert!(
+        m["w_mpjpe_mm"].as_f64().unwrap() < 0.5 * n["w_mpjpe_mm"].as_f64().unwrap(),
+        "{m} vs naive {n}"
+    );
+    assert!(
+        m["wa_mpjpe_mm"].as_f64().unwrap() < 0.5 * n["wa_mpjpe_mm"].as_f64().unwrap(),
+        "{m} vs naive {n}"
+    );
+    let truth_scale = {
+        let (ok, out, _) = meshmimic(&[
+            "synth",
+            "--scene",
+            "cb1",
+            "--out",
+            tmp.path().join("again").to_str().unwrap(),
+            "--seed",
+            "6",
+            "--depth-size",
+            "160x120",
+            "--image-size",
+            "160x120",
+            "--no-frames",
+            "--json",
+        ]);
+        assert!(ok);
+        json(&out)[0]["scale"].as_f64().unwrap()
+    };
+    let alpha = r["scale"].as_f64().unwrap();
+    assert!(
+        (alpha / truth_scale - 1.0).abs() < 0.03,
+        "α {alpha} vs truth {truth_scale}"
+    );
+    for key in [
+        "penetration_max_m",
+        "penetration_frames",
+        "foot_skate_m",
+        "contact_distance_m",
+        "jitter_m_s2",
+    ] {
+        assert!(
+            r["quality"]["human"][key].is_number(),
+            "quality.human.{key} missing: {r}"
+        );
+    }
+    for key in ["scene", "alignment", "contacts", "consistency"] {
+        assert!(
+            r["timings_ms"][key].as_f64().unwrap() > 0.0,
+            "timings_ms.{key}"
+        );
+    }
+    // The export folder scores the same through `eval`.
+    let (ok, ev, err) = meshmimic(&["eval", d, "--result", out.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    assert_eq!(json(&ev)["metrics"]["w_mpjpe_mm"], m["w_mpjpe_mm"]);
+}

@@ -15,6 +15,14 @@ use nalgebra::Vector3;
 use std::sync::Arc;
 
 fn check(stage: Stage, only: Option<&str>) {
+    check_with(
+        stage,
+        only,
+        ReconSettings::default().contact_tangential_weight,
+    );
+}
+
+fn check_with(stage: Stage, only: Option<&str>, tangential: f64) {
     let s = synth::generate(
         SceneKind::Jb1,
         &SynthOptions {
@@ -26,6 +34,7 @@ fn check(stage: Stage, only: Option<&str>) {
     let scene = run_scene_stage(clip, &SceneSettings::default());
     let mut settings = ReconSettings {
         lambda_smooth: 0.01,
+        contact_tangential_weight: tangential,
         ..Default::default()
     };
     if let Some(term) = only {
@@ -127,4 +136,7 @@ fn every_consistency_term_gradient_matches_finite_differences() {
         check(Stage::Consistency, Some(term));
     }
     check(Stage::Consistency, None);
+    // The paper's point-to-point contact and a blend.
+    check_with(Stage::Consistency, Some("lambda_contact"), 1.0);
+    check_with(Stage::Consistency, Some("lambda_contact"), 0.3);
 }

@@ -89,6 +89,28 @@ impl BandedSystem {
         self.rhs_alpha = 0.0;
     }
 
+    /// Adds another system over the same frames (partial sums from parallel workers).
+    pub fn add_system(&mut self, other: &BandedSystem) {
+        debug_assert_eq!(self.frames, other.frames);
+        for (a, b) in self.diag.iter_mut().zip(&other.diag) {
+            *a += b;
+        }
+        for (a, b) in self.off1.iter_mut().zip(&other.off1) {
+            *a += b;
+        }
+        for (a, b) in self.off2.iter_mut().zip(&other.off2) {
+            *a += b;
+        }
+        for (a, b) in self.border.iter_mut().zip(&other.border) {
+            *a += b;
+        }
+        for (a, b) in self.rhs.iter_mut().zip(&other.rhs) {
+            *a += b;
+        }
+        self.corner += other.corner;
+        self.rhs_alpha += other.rhs_alpha;
+    }
+
     /// Number of frames `T`.
     pub fn frames(&self) -> usize {
         self.frames

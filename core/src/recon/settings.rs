@@ -76,6 +76,8 @@ settings! {
         lambda_depth: "1" = 1.0, [0.0, 10.0], false;
         /// λc: weight of the contact term L_c (contact vertex ↔ scaled scene contact).
         lambda_contact: "1" = 2.0, [0.0, 100.0], true;
+        /// Weight of the contact residual's component along the surface (1 = the paper's point-to-point L_c, 0 = only the distance across the surface).
+        contact_tangential_weight: "1" = 0.0, [0.0, 1.0], false;
         /// λp: weight of the penetration term L_p (TSDF below −τ, Huber).
         lambda_penetration: "1" = 500.0, [0.0, 5000.0], true;
         /// λsm: weight of the trajectory smoothness L_sm (velocity² + |acceleration|).
@@ -103,7 +105,7 @@ settings! {
         /// Body vertices tested for penetration (farthest-point subset plus contact vertices).
         penetration_vertices: "count" = 400.0, [50.0, 10000.0], true;
         /// Vertices further than this above the terrain are skipped by L_p until the next refresh.
-        penetration_active_m: "m" = 0.15, [0.02, 1.0], true;
+        penetration_active_m: "m" = 0.05, [0.01, 1.0], true;
         /// Iterations between refreshes of nearest-neighbour correspondences and active sets.
         refresh_every: "iterations" = 3.0, [1.0, 20.0], false;
         /// Maximum solver iterations per stage.

@@ -53,6 +53,8 @@ struct Frame {
     pen: Vec<Vector3<f64>>,
     feet: [Vec<Vector3<f64>>; 2],
     contacts: Vec<ContactPair>,
+    /// Unit surface normal at each contact's scene point (π³ world axes).
+    contact_normals: Vec<Vector3<f64>>,
 }
 
 /// Everything the optimiser needs, precomputed once per clip.
@@ -169,7 +171,7 @@ impl Problem {
         let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot].map(|p| {
             sample(
                 &(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(),
-                24,
+                12,
             )
         });
         let cos_facing = settings.facing_angle_deg.to_radians().cos();
@@ -258,6 +260,7 @@ impl Problem {
                         feet_idx[1].iter().map(|&i| verts[i]).collect(),
                     ],
                     contacts: Vec::new(),
+                    contact_normals: Vec::new(),
                 }
             })
             .collect();
@@ -275,8 +278,20 @@ impl Problem {
     }
 
     /// Replaces the scene contacts of every frame (camera-frame vertex, π³ world point).
+    /// Each contact's surface normal is taken from the TSDF at its scene point.
     pub fn set_contacts(&mut self, contacts: Vec<Vec<ContactPair>>) {
         for (f, c) in self.frames.iter_mut().zip(contacts) {
+            f.contact_normals = c
+                .iter()
+                .map(|p| {
+                    let (_, g) = self.tsdf.distance_and_gradient(&p.point);
+                    if g.norm() > 1e-9 {
+                        g.normalize()
+                    } else {
+                        Vector3::z()
+                    }
+                })
+                .collect();
             f.contacts = c;
         }
     }
@@ -314,6 +329,29 @@ impl Problem {
         (0..self.frames.len())
             .map(|t| self.world(t, &self.frames[t].transl, s))
             .collect()
+    }
+}
+
+/// Normalising counts of the per-frame terms (sums over all frames).
+struct Norms {
+    keypoints: usize,
+    depth: usize,
+    contacts: usize,
+    pen: usize,
+    frames: usize,
+}
+
+impl Losses {
+    fn add(&self, o: &Losses) -> Losses {
+        Losses {
+            j2d: self.j2d + o.j2d,
+            depth: self.depth + o.depth,
+            contact: self.contact + o.contact,
+            penetration: self.penetration + o.penetration,
+            smooth: self.smooth + o.smooth,
+            foot_snap: self.foot_snap + o.foot_snap,
+            total: self.total + o.total,
+        }
     }
 }
 
@@ -451,161 +489,217 @@ impl Solver {
         self.cache.pen_active = active;
     }
 
-    /// Evaluates the losses at `s`; with `sys`, also accumulates the normal equations.
-    fn evaluate(&self, s: &State, mut sys: Option<&mut BandedSystem>) -> Losses {
+    /// Per-frame terms of frame `t` (everything but smoothness).
+    fn frame_terms(
+        &self,
+        s: &State,
+        t: usize,
+        norm: &Norms,
+        mut sys: Option<&mut BandedSystem>,
+    ) -> Losses {
         let p = &self.problem;
         let st = &self.settings;
-        let n = p.frames();
         let mut l = Losses::default();
         let [fx, fy, cx, cy] = p.k_image;
         let counts = |v: usize| v.max(1) as f64;
-        let n_kp: usize = p.frames.iter().map(|f| f.keypoints.len()).sum();
-        let n_depth: usize = self.cache.depth_pairs.iter().map(Vec::len).sum();
-        let n_contacts: usize = p.frames.iter().map(|f| f.contacts.len()).sum();
-        let n_pen: usize = p.frames.iter().map(|f| f.pen.len()).sum();
+        let (n_kp, n_depth, n_contacts, n_pen, n) = (
+            norm.keypoints,
+            norm.depth,
+            norm.contacts,
+            norm.pen,
+            norm.frames,
+        );
         let zero = Vector3::zeros();
         let wa = st.lambda_align;
-        for t in 0..n {
-            let f = &p.frames[t];
-            let d = s.delta[t];
-            // L_J2d: reprojection, in metres at the joint's depth (Huber).
-            if self.uses("j2d") && st.lambda_j2d > 0.0 {
-                let w0 = wa * st.lambda_j2d / counts(n_kp);
-                for (jc, uv, conf) in &f.keypoints {
-                    let x = jc + d;
-                    if x.z <= 1e-3 {
-                        continue;
-                    }
-                    // The pixel error times z/f, i.e. the offset at the joint's depth from
-                    // the observed ray: r = (x − a z, y − b z) with (a, b) the normalised
-                    // keypoint — linear in δ, so GN is exact for it.
-                    let (a, b) = ((uv[0] - cx) / fx, (uv[1] - cy) / fy);
-                    let r = Vector3::new(x.x - a * x.z, x.y - b * x.z, 0.0);
-                    let rn = r.norm();
-                    l.j2d += conf * huber(rn, st.j2d_huber_m) * 2.0 / counts(n_kp);
-                    if let Some(sys) = sys.as_deref_mut() {
-                        let j = Matrix3::new(1.0, 0.0, -a, 0.0, 1.0, -b, 0.0, 0.0, 0.0);
-                        accumulate(
-                            sys,
-                            &[(t, j)],
-                            zero,
-                            r,
-                            w0 * conf * huber_weight(rn, st.j2d_huber_m),
-                        );
-                    }
+        let f = &p.frames[t];
+        let d = s.delta[t];
+        // L_J2d: reprojection, in metres at the joint's depth (Huber).
+        if self.uses("j2d") && st.lambda_j2d > 0.0 {
+            let w0 = wa * st.lambda_j2d / counts(n_kp);
+            for (jc, uv, conf) in &f.keypoints {
+                let x = jc + d;
+                if x.z <= 1e-3 {
+                    continue;
+                }
+                // The pixel error times z/f, i.e. the offset at the joint's depth from
+                // the observed ray: r = (x − a z, y − b z) with (a, b) the normalised
+                // keypoint — linear in δ, so GN is exact for it.
+                let (a, b) = ((uv[0] - cx) / fx, (uv[1] - cy) / fy);
+                let r = Vector3::new(x.x - a * x.z, x.y - b * x.z, 0.0);
+                let rn = r.norm();
+                l.j2d += conf * huber(rn, st.j2d_huber_m) * 2.0 / counts(n_kp);
+                if let Some(sys) = sys.as_deref_mut() {
+                    let j = Matrix3::new(1.0, 0.0, -a, 0.0, 1.0, -b, 0.0, 0.0, 0.0);
+                    accumulate(
+                        sys,
+                        &[(t, j)],
+                        zero,
+                        r,
+                        w0 * conf * huber_weight(rn, st.j2d_huber_m),
+                    );
                 }
             }
-            // L_d: symmetric Chamfer, body (v + δ) vs α q, on cached correspondences.
-            if self.uses("depth") && st.lambda_depth > 0.0 {
-                let w0 = wa * st.lambda_depth / counts(n_depth);
-                for &(i, j) in &self.cache.depth_pairs[t] {
-                    let q = f.person[j];
-                    let r = f.facing[i] + d - q * s.alpha;
-                    let rn = r.norm();
-                    l.depth += huber(rn, st.depth_huber_m) * 2.0 / counts(n_depth);
-                    if let Some(sys) = sys.as_deref_mut() {
-                        accumulate(
-                            sys,
-                            &[(t, Matrix3::identity())],
-                            -q,
-                            r,
-                            w0 * huber_weight(rn, st.depth_huber_m),
-                        );
-                    }
+        }
+        // L_d: symmetric Chamfer, body (v + δ) vs α q, on cached correspondences.
+        if self.uses("depth") && st.lambda_depth > 0.0 {
+            let w0 = wa * st.lambda_depth / counts(n_depth);
+            for &(i, j) in &self.cache.depth_pairs[t] {
+                let q = f.person[j];
+                let r = f.facing[i] + d - q * s.alpha;
+                let rn = r.norm();
+                l.depth += huber(rn, st.depth_huber_m) * 2.0 / counts(n_depth);
+                if let Some(sys) = sys.as_deref_mut() {
+                    accumulate(
+                        sys,
+                        &[(t, Matrix3::identity())],
+                        -q,
+                        r,
+                        w0 * huber_weight(rn, st.depth_huber_m),
+                    );
                 }
             }
-            if self.stage == Stage::Alignment {
-                continue;
-            }
-            // L_c: contact vertex ↔ α·c.
-            if st.lambda_contact > 0.0 {
-                let w0 = st.lambda_contact / counts(n_contacts);
-                for c in &f.contacts {
-                    let x = f.rot * (c.vertex_c + d) + f.pos * s.alpha;
-                    let r = x - c.point * s.alpha;
-                    l.contact += r.norm_squared() / counts(n_contacts);
-                    if let Some(sys) = sys.as_deref_mut() {
-                        accumulate(sys, &[(t, f.rot)], f.pos - c.point, r, w0);
-                    }
+        }
+        if self.stage == Stage::Alignment {
+            return l;
+        }
+        // L_c: contact vertex ↔ α·c.
+        if st.lambda_contact > 0.0 {
+            let w0 = st.lambda_contact / counts(n_contacts);
+            let wt = st.contact_tangential_weight.clamp(0.0, 1.0).sqrt();
+            for (c, n) in f.contacts.iter().zip(&f.contact_normals) {
+                // r = P (x − α c), P = n nᵀ + √w_t (I − n nᵀ): w_t = 1 is the paper's
+                // point-to-point term; smaller w_t lets the vertex slide along the
+                // surface (candidates lie beside the limb, not under it).
+                let nn = n * n.transpose();
+                let proj = nn + (Matrix3::identity() - nn) * wt;
+                let x = f.rot * (c.vertex_c + d) + f.pos * s.alpha;
+                let r = proj * (x - c.point * s.alpha);
+                l.contact += r.norm_squared() / counts(n_contacts);
+                if let Some(sys) = sys.as_deref_mut() {
+                    accumulate(sys, &[(t, proj * f.rot)], proj * (f.pos - c.point), r, w0);
                 }
             }
-            // L_p: Huber(max(0, −(d + τ))) over the (active) penetration subset.
-            if st.lambda_penetration > 0.0 {
-                // ½: L_p is a plain mean of Huber values (no factor 2, as in the paper), so
-                // its Gauss–Newton half-gradient carries half the weight.
-                let w0 = 0.5 * st.lambda_penetration / counts(n_pen);
-                for &i in &self.cache.pen_active[t] {
-                    let x = f.rot * (f.pen[i] + d) + f.pos * s.alpha;
+        }
+        // L_p: Huber(max(0, −(d + τ))) over the (active) penetration subset.
+        if st.lambda_penetration > 0.0 {
+            // ½: L_p is a plain mean of Huber values (no factor 2, as in the paper), so
+            // its Gauss–Newton half-gradient carries half the weight.
+            let w0 = 0.5 * st.lambda_penetration / counts(n_pen);
+            for &i in &self.cache.pen_active[t] {
+                let x = f.rot * (f.pen[i] + d) + f.pos * s.alpha;
+                let y = x / s.alpha;
+                let (d1, g) = p.tsdf.distance_and_gradient(&y);
+                let dist = s.alpha * d1;
+                let pen = -(dist + st.penetration_slack_m);
+                if pen <= 0.0 {
+                    continue;
+                }
+                l.penetration += huber(pen, st.penetration_huber_m) / counts(n_pen);
+                if let Some(sys) = sys.as_deref_mut() {
+                    // r = pen = −(α d₁(x/α) + τ); ∂/∂δ = −gᵀR, ∂/∂α = −(d₁ + g·(p − y)).
+                    let jd = -(f.rot.transpose() * g);
+                    let ja = -(d1 + g.dot(&(f.pos - y)));
+                    let j = Matrix3::from_rows(&[
+                        jd.transpose(),
+                        Vector3::zeros().transpose(),
+                        Vector3::zeros().transpose(),
+                    ]);
+                    accumulate(
+                        sys,
+                        &[(t, j)],
+                        Vector3::new(ja, 0.0, 0.0),
+                        Vector3::new(pen, 0.0, 0.0),
+                        w0 * huber_weight(pen, st.penetration_huber_m),
+                    );
+                }
+            }
+        }
+        // L_fs: feet within 0 < d ≤ τ_contact pulled onto the surface.
+        if st.lambda_foot_snap > 0.0 {
+            let w0 = st.lambda_foot_snap / counts(n * 2);
+            for foot in &f.feet {
+                if foot.is_empty() {
+                    continue;
+                }
+                // The foot's lowest sole point stands for the foot.
+                let (mut best, mut best_d) = (None, f64::INFINITY);
+                for v in foot {
+                    let x = f.rot * (v + d) + f.pos * s.alpha;
+                    let dd = s.alpha * p.tsdf.distance(&(x / s.alpha));
+                    if dd < best_d {
+                        best_d = dd;
+                        best = Some(*v);
+                    }
+                }
+                let Some(v) = best else { continue };
+                if !(best_d > 0.0 && best_d <= st.foot_snap_band_m) {
+                    continue;
+                }
+                l.foot_snap += best_d * best_d / counts(n * 2);
+                if let Some(sys) = sys.as_deref_mut() {
+                    let x = f.rot * (v + d) + f.pos * s.alpha;
                     let y = x / s.alpha;
                     let (d1, g) = p.tsdf.distance_and_gradient(&y);
-                    let dist = s.alpha * d1;
-                    let pen = -(dist + st.penetration_slack_m);
-                    if pen <= 0.0 {
-                        continue;
-                    }
-                    l.penetration += huber(pen, st.penetration_huber_m) / counts(n_pen);
-                    if let Some(sys) = sys.as_deref_mut() {
-                        // r = pen = −(α d₁(x/α) + τ); ∂/∂δ = −gᵀR, ∂/∂α = −(d₁ + g·(p − y)).
-                        let jd = -(f.rot.transpose() * g);
-                        let ja = -(d1 + g.dot(&(f.pos - y)));
-                        let j = Matrix3::from_rows(&[
-                            jd.transpose(),
-                            Vector3::zeros().transpose(),
-                            Vector3::zeros().transpose(),
-                        ]);
-                        accumulate(
-                            sys,
-                            &[(t, j)],
-                            Vector3::new(ja, 0.0, 0.0),
-                            Vector3::new(pen, 0.0, 0.0),
-                            w0 * huber_weight(pen, st.penetration_huber_m),
-                        );
-                    }
+                    let jd = f.rot.transpose() * g;
+                    let ja = d1 + g.dot(&(f.pos - y));
+                    let j = Matrix3::from_rows(&[
+                        jd.transpose(),
+                        Vector3::zeros().transpose(),
+                        Vector3::zeros().transpose(),
+                    ]);
+                    accumulate(
+                        sys,
+                        &[(t, j)],
+                        Vector3::new(ja, 0.0, 0.0),
+                        Vector3::new(s.alpha * d1, 0.0, 0.0),
+                        w0,
+                    );
                 }
             }
-            // L_fs: feet within 0 < d ≤ τ_contact pulled onto the surface.
-            if st.lambda_foot_snap > 0.0 {
-                let w0 = st.lambda_foot_snap / counts(n * 2);
-                for foot in &f.feet {
-                    if foot.is_empty() {
-                        continue;
-                    }
-                    // The foot's lowest sole point stands for the foot.
-                    let (mut best, mut best_d) = (None, f64::INFINITY);
-                    for v in foot {
-                        let x = f.rot * (v + d) + f.pos * s.alpha;
-                        let dd = s.alpha * p.tsdf.distance(&(x / s.alpha));
-                        if dd < best_d {
-                            best_d = dd;
-                            best = Some(*v);
+        }
+        l
+    }
+
+    /// Evaluates the losses at `s`; with `sys`, also accumulates the normal equations.
+    /// Frames are evaluated in parallel, each worker into its own partial system.
+    fn evaluate(&self, s: &State, sys: Option<&mut BandedSystem>) -> Losses {
+        let p = &self.problem;
+        let st = &self.settings;
+        let n = p.frames();
+        let norm = Norms {
+            keypoints: p.frames.iter().map(|f| f.keypoints.len()).sum(),
+            depth: self.cache.depth_pairs.iter().map(Vec::len).sum(),
+            contacts: p.frames.iter().map(|f| f.contacts.len()).sum(),
+            pen: p.frames.iter().map(|f| f.pen.len()).sum(),
+            frames: n,
+        };
+        let want_sys = sys.is_some();
+        let (mut l, partial) = (0..n)
+            .into_par_iter()
+            .fold(
+                || (Losses::default(), want_sys.then(|| BandedSystem::new(n))),
+                |(acc, mut part), t| {
+                    let lt = self.frame_terms(s, t, &norm, part.as_mut());
+                    (acc.add(&lt), part)
+                },
+            )
+            .reduce(
+                || (Losses::default(), None),
+                |(a, pa), (b, pb)| {
+                    let merged = match (pa, pb) {
+                        (Some(mut x), Some(y)) => {
+                            x.add_system(&y);
+                            Some(x)
                         }
-                    }
-                    let Some(v) = best else { continue };
-                    if !(best_d > 0.0 && best_d <= st.foot_snap_band_m) {
-                        continue;
-                    }
-                    l.foot_snap += best_d * best_d / counts(n * 2);
-                    if let Some(sys) = sys.as_deref_mut() {
-                        let x = f.rot * (v + d) + f.pos * s.alpha;
-                        let y = x / s.alpha;
-                        let (d1, g) = p.tsdf.distance_and_gradient(&y);
-                        let jd = f.rot.transpose() * g;
-                        let ja = d1 + g.dot(&(f.pos - y));
-                        let j = Matrix3::from_rows(&[
-                            jd.transpose(),
-                            Vector3::zeros().transpose(),
-                            Vector3::zeros().transpose(),
-                        ]);
-                        accumulate(
-                            sys,
-                            &[(t, j)],
-                            Vector3::new(ja, 0.0, 0.0),
-                            Vector3::new(s.alpha * d1, 0.0, 0.0),
-                            w0,
-                        );
-                    }
-                }
-            }
+                        (x, None) => x,
+                        (None, y) => y,
+                    };
+                    (a.add(&b), merged)
+                },
+            );
+        let mut sys = sys;
+        if let (Some(sys), Some(part)) = (sys.as_deref_mut(), partial.as_ref()) {
+            sys.add_system(part);
         }
         // L_sm: velocity² and |acceleration| of the global (pelvis) trajectory, × fps.
         if self.stage == Stage::Consistency && st.lambda_smooth > 0.0 && n >= 3 {
