@@ -6,9 +6,10 @@
 //! depth), its scene stage, the alignment solved, contacts paired.
 //! - `consistency/solve_to_convergence`: a fresh consistency solver from the aligned
 //!   state, stepped until it converges.
-//! - `consistency/one_step`: one Levenberg–Marquardt step (accumulate, factor, try).
+//! - `consistency/one_step`: the first Levenberg–Marquardt step from the aligned state
+//!   (accumulate, factor, evaluate the trial); the solver's construction is not timed.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use meshmimic_core::recon::contacts::{BandEdits, PartOverrides, contact_candidates};
 use meshmimic_core::recon::pipeline::{RunSettings, contacts_for_state};
 use meshmimic_core::recon::solver::{Problem, Solver, Stage};

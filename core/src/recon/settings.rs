@@ -99,11 +99,11 @@ settings! {
         /// Camera-facing vertices: normal within this angle of the view ray.
         facing_angle_deg: "deg" = 65.0, [10.0, 90.0], false;
         /// Camera-facing vertices sampled per frame for L_d.
-        depth_vertices_per_frame: "count" = 150.0, [20.0, 2000.0], true;
+        depth_vertices_per_frame: "count" = 100.0, [20.0, 2000.0], true;
         /// Person depth points sampled per frame for L_d.
-        depth_points_per_frame: "count" = 150.0, [20.0, 2000.0], true;
+        depth_points_per_frame: "count" = 100.0, [20.0, 2000.0], true;
         /// Body vertices tested for penetration (farthest-point subset plus contact vertices).
-        penetration_vertices: "count" = 400.0, [50.0, 10000.0], true;
+        penetration_vertices: "count" = 250.0, [50.0, 10000.0], true;
         /// Vertices further than this above the terrain are skipped by L_p until the next refresh.
         penetration_active_m: "m" = 0.05, [0.01, 1.0], true;
         /// Iterations between refreshes of nearest-neighbour correspondences and active sets.
