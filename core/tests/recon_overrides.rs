@@ -68,6 +68,7 @@ fn a_wrong_contact_override_pulls_the_swinging_foot_down() {
     let parts = clip.human.vertex_part.as_ref().unwrap();
     let nv = clip.human.num_vertices;
     let swing_frames: Vec<usize> = swings.iter().flat_map(|r| r.clone()).collect();
+    // Per run: the left foot's lowest-sole height per frame, its pairs per frame.
     let run = |edits: &ReconEdits| {
         let rec = reconstruct(clip, &settings, edits, &mut |_, _| {});
         let (_, verts) = export_human(clip, &rec.state, &rec.frame);
@@ -75,39 +76,52 @@ fn a_wrong_contact_override_pulls_the_swinging_foot_down() {
             tsdf: &rec.scene.tsdf_mesh,
             frame: rec.frame.clone(),
         };
-        // Mean height of the left foot's lowest sole vertex over its swing frames.
-        let height = swing_frames
-            .iter()
-            .map(|&t| {
+        let height: Vec<f64> = (0..n)
+            .map(|t| {
                 (0..nv)
                     .filter(|&i| parts[i] == VertexPart::LeftFoot as u8)
                     .map(|i| sdf.signed_distance(&verts[t * nv + i].coords))
                     .fold(f64::INFINITY, f64::min)
             })
-            .sum::<f64>()
-            / swing_frames.len() as f64;
-        let left_pairs: usize = rec
+            .collect();
+        let pairs: Vec<usize> = rec
             .contacts
             .pairs
             .iter()
-            .flatten()
-            .filter(|p| parts[p.vertex as usize] == 1)
-            .count();
-        let left_frames = rec.contacts.state.iter().filter(|st| st[0]).count();
-        (height, left_pairs, left_frames)
+            .map(|ps| ps.iter().filter(|p| parts[p.vertex as usize] == 1).count())
+            .collect();
+        let frames = rec.contacts.state.iter().filter(|st| st[0]).count();
+        (height, pairs, frames)
     };
     let (h_ok, pairs_ok, frames_ok) = run(&ReconEdits::default());
-    let (h_on, _, frames_on) = run(&wrong_on);
+    let (h_on, pairs_on, frames_on) = run(&wrong_on);
     let (_, pairs_off, frames_off) = run(&wrong_off);
-    println!(
-        "left foot over its swings: as predicted {h_ok:.4} m ({pairs_ok} pairs, {frames_ok} frames in contact); \
-         forced on {h_on:.4} m ({frames_on} frames); forced off: {pairs_off} pairs, {frames_off} frames"
-    );
+    // The swing frames where the wrong override created left-foot pairs.
+    let forced: Vec<usize> = swing_frames
+        .iter()
+        .copied()
+        .filter(|&t| pairs_on[t] > 0 && pairs_ok[t] == 0)
+        .collect();
     assert!(
-        h_on < h_ok - 0.003,
-        "forcing contact must pull the swinging foot down: {h_ok} → {h_on}"
+        forced.len() >= 5,
+        "the override created pairs in {} swing frames",
+        forced.len()
+    );
+    let mean = |h: &[f64]| forced.iter().map(|&t| h[t]).sum::<f64>() / forced.len() as f64;
+    let (before, after) = (mean(&h_ok), mean(&h_on));
+    println!(
+        "left foot in the {} swing frames the override paired: {before:.4} m → {after:.4} m; \
+         frames in contact {frames_ok} → {frames_on}; forced off: {} pairs, {frames_off} frames",
+        forced.len(),
+        pairs_off.iter().sum::<usize>()
+    );
+    // Pose is fixed, so only the frame's whole-body translation can answer the false contact
+    // (against the keypoints, the depth and the stance foot): a small but definite drop.
+    assert!(
+        after < before - 0.001,
+        "forcing contact must pull the swinging foot down: {before} → {after}"
     );
     assert!(frames_on > frames_ok);
-    assert!(pairs_ok > 0);
-    assert_eq!((pairs_off, frames_off), (0, 0));
+    assert!(pairs_ok.iter().sum::<usize>() > 0);
+    assert_eq!((pairs_off.iter().sum::<usize>(), frames_off), (0, 0));
 }
