@@ -67,13 +67,22 @@ fn bench(c: &mut Criterion) {
             solver.run().len()
         })
     });
-    let mut solver = Solver::new(
-        problem.clone(),
-        settings.recon.clone(),
-        Stage::Consistency,
-        aligned.clone(),
-    );
-    g.bench_function("one_step", |b| b.iter(|| solver.step().losses.total));
+    // A step as the live loop takes it: from the aligned state (the solver's construction,
+    // which refreshes correspondences, is set-up and not timed).
+    g.bench_function("one_step", |b| {
+        b.iter_batched(
+            || {
+                Solver::new(
+                    problem.clone(),
+                    settings.recon.clone(),
+                    Stage::Consistency,
+                    aligned.clone(),
+                )
+            },
+            |mut solver| solver.step().losses.total,
+            BatchSize::LargeInput,
+        )
+    });
     g.finish();
 }
 
