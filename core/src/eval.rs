@@ -286,6 +286,35 @@ pub fn seen_by_cameras(
     points.into_par_iter().filter(|p| seen(p)).collect()
 }
 
+/// Chamfer of a terrain mesh given in π³ units against the truth scan: placed with the
+/// truth's rigid transform at scale `alpha`, sampled every 2 cm, cropped to what the
+/// cameras saw, then the protocol's rigid ICP (for evaluating the scene stage alone).
+pub fn terrain_chamfer_vs_truth(
+    clip: &Clip,
+    gt: &GroundTruth,
+    mesh_pi3: &TriangleMesh,
+    alpha: f64,
+) -> Result<crate::metrics::Chamfer, MetricsError> {
+    let w = mat4(&gt.world_from_pi3);
+    let samples: Vec<Vector3<f64>> = mesh_pi3
+        .sample_surface(0.02 / alpha)
+        .iter()
+        .map(|p| (w * (p * alpha).push(1.0)).xyz())
+        .collect();
+    let samples = seen_by_cameras(clip, gt, samples);
+    let truth: Vec<Vector3<f64>> = gt
+        .scene_points
+        .iter()
+        .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    chamfer(
+        &samples,
+        &truth,
+        0.02,
+        &ChamferAlignment::Icp(IcpOptions::default()),
+    )
+}
+
 /// Checks that a result folder exists and has a `human.npz`.
 pub fn check_result_dir(dir: &Path) -> Result<(), EvalError> {
     if !dir.join("human.npz").exists() {

@@ -6,8 +6,7 @@
     reason = "test code: a failure is a test failure"
 )]
 
-use meshmimic_core::eval::seen_by_cameras;
-use meshmimic_core::metrics::{ChamferAlignment, chamfer};
+use meshmimic_core::eval::terrain_chamfer_vs_truth;
 use meshmimic_core::scene::SurfaceKind;
 use meshmimic_core::scene::fit::{ExportFrame, FitOptions, camera_up, fit_primitives};
 use meshmimic_core::scene::points::{PointOptions, background_points};
@@ -55,25 +54,7 @@ fn synthetic_scenes_recover_ground_and_boxes() {
         tops.sort_by(f64::total_cmp);
         // Chamfer of the primitive mesh vs the true scan, the scale fixed to the truth and
         // the mesh placed with the true rigid π³→export transform (then ICP, per protocol).
-        let mesh = fit.primitives.to_mesh();
-        let samples: Vec<Vector3<f64>> = mesh
-            .sample_surface(0.02 / gt.scale)
-            .iter()
-            .map(|p| (w * (p * gt.scale).push(1.0)).xyz())
-            .collect();
-        let samples = seen_by_cameras(clip, gt, samples);
-        let truth: Vec<Vector3<f64>> = gt
-            .scene_points
-            .iter()
-            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-            .collect();
-        let cd = chamfer(
-            &samples,
-            &truth,
-            0.02,
-            &ChamferAlignment::Icp(Default::default()),
-        )
-        .unwrap();
+        let cd = terrain_chamfer_vs_truth(clip, gt, &fit.primitives.to_mesh(), gt.scale).unwrap();
         println!(
             "{kind}: Chamfer {:.4} m (acc {:.4}, comp {:.4})",
             cd.chamfer_m, cd.accuracy_m, cd.completeness_m

@@ -3,8 +3,7 @@
 use anyhow::Context;
 use clap::Args;
 use meshmimic_core::bundle::read_bundle;
-use meshmimic_core::eval::seen_by_cameras;
-use meshmimic_core::metrics::{ChamferAlignment, chamfer};
+use meshmimic_core::eval::terrain_chamfer_vs_truth;
 use meshmimic_core::scene::SurfaceKind;
 use meshmimic_core::scene::export::{
     DEFAULT_SLAB_THICKNESS_M, convex_pieces, scene_xml_terrain_only, terrain_mesh, write_obj,
@@ -93,27 +92,7 @@ pub fn run(a: &SceneArgs) -> anyhow::Result<()> {
         // Chamfer of the terrain against the truth scan, placed with the truth's rigid
         // transform at the chosen scale (the protocol's rigid alignment, then ICP).
         let w = Matrix4::from_fn(|r, c| gt.world_from_pi3[r][c]);
-        let samples: Vec<Vector3<f64>> = stage
-            .fit
-            .primitives
-            .to_mesh()
-            .sample_surface(0.02 / alpha)
-            .iter()
-            .map(|p| (w * (p * alpha).push(1.0)).xyz())
-            .collect();
-        let samples = seen_by_cameras(&clip, gt, samples);
-        let truth: Vec<Vector3<f64>> = gt
-            .scene_points
-            .iter()
-            .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
-            .collect();
-        let cd = chamfer(
-            &samples,
-            &truth,
-            0.02,
-            &ChamferAlignment::Icp(Default::default()),
-        )
-        .ok();
+        let cd = terrain_chamfer_vs_truth(&clip, gt, &stage.fit.primitives.to_mesh(), alpha).ok();
         let up_true = (w.fixed_view::<3, 3>(0, 0).transpose() * Vector3::z()).normalize();
         serde_json::json!({
             "true_scale": gt.scale,

@@ -854,16 +854,15 @@ impl Solver {
     }
 }
 
-/// Vertex positions of frame `t` in the π³-aligned metric world for a state.
-pub fn world_vertices(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
-    let nv = clip.human.num_vertices;
+/// Camera-frame points of frame `t` (`data`: T·per_frame·3, metres) placed in the
+/// π³-aligned metric world for a state: `R_t (v + δ_t) + α p_t`.
+fn placed(clip: &Clip, t: usize, s: &State, data: &[f32], per_frame: usize) -> Vec<Point3<f64>> {
     let m = mat4(&clip.scene.world_from_camera[t]);
     let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
     let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
-    (0..nv)
-        .map(|i| {
-            let o = (t * nv + i) * 3;
-            let v = &clip.human.vertices[o..o + 3];
+    data[t * per_frame * 3..(t + 1) * per_frame * 3]
+        .chunks_exact(3)
+        .map(|v| {
             Point3::from(
                 rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
                     + s.delta[t])
@@ -873,21 +872,12 @@ pub fn world_vertices(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
         .collect()
 }
 
+/// Vertex positions of frame `t` in the π³-aligned metric world for a state.
+pub fn world_vertices(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
+    placed(clip, t, s, &clip.human.vertices, clip.human.num_vertices)
+}
+
 /// Joint positions (all J) of frame `t` in the π³-aligned metric world.
 pub fn world_joints(clip: &Clip, t: usize, s: &State) -> Vec<Point3<f64>> {
-    let nj = clip.meta.joint_names.len();
-    let m = mat4(&clip.scene.world_from_camera[t]);
-    let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
-    let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
-    (0..nj)
-        .map(|j| {
-            let o = (t * nj + j) * 3;
-            let v = &clip.human.joints[o..o + 3];
-            Point3::from(
-                rot * (Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
-                    + s.delta[t])
-                    + pos * s.alpha,
-            )
-        })
-        .collect()
+    placed(clip, t, s, &clip.human.joints, clip.meta.joint_names.len())
 }
