@@ -565,13 +565,7 @@ impl Tsdf {
     /// If `out.len() != points.len()`.
     pub fn distances(&self, points: &[Vector3<f64>], out: &mut [f64]) {
         assert_eq!(points.len(), out.len(), "Tsdf::distances: length mismatch");
-        out.par_chunks_mut(QUERY_CHUNK)
-            .zip(points.par_chunks(QUERY_CHUNK))
-            .for_each(|(out, points)| {
-                for (o, p) in out.iter_mut().zip(points) {
-                    *o = self.distance(p);
-                }
-            });
+        batch_distances(points, out, |p| self.distance(p));
     }
 
     /// [`Tsdf::distance_and_gradient`] of every point, in parallel.
@@ -586,15 +580,9 @@ impl Tsdf {
     ) {
         assert_eq!(points.len(), distances.len(), "Tsdf: length mismatch");
         assert_eq!(points.len(), gradients.len(), "Tsdf: length mismatch");
-        distances
-            .par_chunks_mut(QUERY_CHUNK)
-            .zip(gradients.par_chunks_mut(QUERY_CHUNK))
-            .zip(points.par_chunks(QUERY_CHUNK))
-            .for_each(|((d, g), points)| {
-                for ((d, g), p) in d.iter_mut().zip(g.iter_mut()).zip(points) {
-                    (*d, *g) = self.distance_and_gradient(p);
-                }
-            });
+        batch_distances_and_gradients(points, distances, gradients, |p| {
+            self.distance_and_gradient(p)
+        });
     }
 
     // ------------------------------------------------------------------ internals
@@ -748,13 +736,7 @@ impl<'a> ScaledTsdf<'a> {
             out.len(),
             "ScaledTsdf::distances: length mismatch"
         );
-        out.par_chunks_mut(QUERY_CHUNK)
-            .zip(points.par_chunks(QUERY_CHUNK))
-            .for_each(|(out, points)| {
-                for (o, p) in out.iter_mut().zip(points) {
-                    *o = self.distance(p);
-                }
-            });
+        batch_distances(points, out, |p| self.distance(p));
     }
     /// [`ScaledTsdf::distance_and_gradient`] of every point, in parallel.
     ///
@@ -768,15 +750,9 @@ impl<'a> ScaledTsdf<'a> {
     ) {
         assert_eq!(points.len(), distances.len(), "ScaledTsdf: length mismatch");
         assert_eq!(points.len(), gradients.len(), "ScaledTsdf: length mismatch");
-        distances
-            .par_chunks_mut(QUERY_CHUNK)
-            .zip(gradients.par_chunks_mut(QUERY_CHUNK))
-            .zip(points.par_chunks(QUERY_CHUNK))
-            .for_each(|((d, g), points)| {
-                for ((d, g), p) in d.iter_mut().zip(g.iter_mut()).zip(points) {
-                    (*d, *g) = self.distance_and_gradient(p);
-                }
-            });
+        batch_distances_and_gradients(points, distances, gradients, |p| {
+            self.distance_and_gradient(p)
+        });
     }
 }
 
@@ -1291,6 +1267,39 @@ impl Bvh {
         }
         out.sort_unstable();
     }
+}
+
+/// Runs `f` over `points` in parallel chunks into `out` (lengths checked by the callers).
+fn batch_distances(
+    points: &[Vector3<f64>],
+    out: &mut [f64],
+    f: impl Fn(&Vector3<f64>) -> f64 + Sync,
+) {
+    out.par_chunks_mut(QUERY_CHUNK)
+        .zip(points.par_chunks(QUERY_CHUNK))
+        .for_each(|(out, points)| {
+            for (o, p) in out.iter_mut().zip(points) {
+                *o = f(p);
+            }
+        });
+}
+
+/// As [`batch_distances`], for distance-and-gradient queries.
+fn batch_distances_and_gradients(
+    points: &[Vector3<f64>],
+    distances: &mut [f64],
+    gradients: &mut [Vector3<f64>],
+    f: impl Fn(&Vector3<f64>) -> (f64, Vector3<f64>) + Sync,
+) {
+    distances
+        .par_chunks_mut(QUERY_CHUNK)
+        .zip(gradients.par_chunks_mut(QUERY_CHUNK))
+        .zip(points.par_chunks(QUERY_CHUNK))
+        .for_each(|((d, g), points)| {
+            for ((d, g), p) in d.iter_mut().zip(g.iter_mut()).zip(points) {
+                (*d, *g) = f(p);
+            }
+        });
 }
 
 #[cfg(test)]

@@ -377,6 +377,31 @@ fn accumulate(
     sys.add_residual_jacobian::<3>(jac, Some(&ja), &r, w);
 }
 
+/// Jacobians of `d_α(x) = α d₁(x/α)` at a vertex of `frame`, where `y = x/α` and
+/// `x = R(v + δ) + α p`: ∂/∂δ = Rᵀ∇d₁(y), ∂/∂α = d₁(y) + ∇d₁(y)·(p − y).
+fn scaled_distance_jacobian(
+    frame: &Frame,
+    y: &Vector3<f64>,
+    d1: f64,
+    g: &Vector3<f64>,
+) -> (Vector3<f64>, f64) {
+    (frame.rot.transpose() * g, d1 + g.dot(&(frame.pos - y)))
+}
+
+/// Accumulates a scalar residual `r` of frame `t` with gradient rows `jd` (δ) and `ja` (α).
+#[inline]
+fn accumulate_scalar(sys: &mut BandedSystem, t: usize, jd: Vector3<f64>, ja: f64, r: f64, w: f64) {
+    let mut j = Matrix3::zeros();
+    j.set_row(0, &jd.transpose());
+    accumulate(
+        sys,
+        &[(t, j)],
+        Vector3::new(ja, 0.0, 0.0),
+        Vector3::new(r, 0.0, 0.0),
+        w,
+    );
+}
+
 fn huber_weight(r: f64, delta: f64) -> f64 {
     if r <= delta { 1.0 } else { delta / r }
 }
@@ -596,19 +621,14 @@ impl Solver {
                 }
                 l.penetration += huber(pen, st.penetration_huber_m) / counts(n_pen);
                 if let Some(sys) = sys.as_deref_mut() {
-                    // r = pen = −(α d₁(x/α) + τ); ∂/∂δ = −gᵀR, ∂/∂α = −(d₁ + g·(p − y)).
-                    let jd = -(f.rot.transpose() * g);
-                    let ja = -(d1 + g.dot(&(f.pos - y)));
-                    let j = Matrix3::from_rows(&[
-                        jd.transpose(),
-                        Vector3::zeros().transpose(),
-                        Vector3::zeros().transpose(),
-                    ]);
-                    accumulate(
+                    // r = pen = −(α d₁(x/α) + τ): the negated distance Jacobians.
+                    let (jd, ja) = scaled_distance_jacobian(f, &y, d1, &g);
+                    accumulate_scalar(
                         sys,
-                        &[(t, j)],
-                        Vector3::new(ja, 0.0, 0.0),
-                        Vector3::new(pen, 0.0, 0.0),
+                        t,
+                        -jd,
+                        -ja,
+                        pen,
                         w0 * huber_weight(pen, st.penetration_huber_m),
                     );
                 }
@@ -637,23 +657,10 @@ impl Solver {
                 }
                 l.foot_snap += best_d * best_d / counts(n * 2);
                 if let Some(sys) = sys.as_deref_mut() {
-                    let x = f.rot * (v + d) + f.pos * s.alpha;
-                    let y = x / s.alpha;
+                    let y = (f.rot * (v + d) + f.pos * s.alpha) / s.alpha;
                     let (d1, g) = p.tsdf.distance_and_gradient(&y);
-                    let jd = f.rot.transpose() * g;
-                    let ja = d1 + g.dot(&(f.pos - y));
-                    let j = Matrix3::from_rows(&[
-                        jd.transpose(),
-                        Vector3::zeros().transpose(),
-                        Vector3::zeros().transpose(),
-                    ]);
-                    accumulate(
-                        sys,
-                        &[(t, j)],
-                        Vector3::new(ja, 0.0, 0.0),
-                        Vector3::new(s.alpha * d1, 0.0, 0.0),
-                        w0,
-                    );
+                    let (jd, ja) = scaled_distance_jacobian(f, &y, d1, &g);
+                    accumulate_scalar(sys, t, jd, ja, s.alpha * d1, w0);
                 }
             }
         }
