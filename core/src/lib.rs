@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod npz;
 pub mod quality;
 pub mod recon;
+pub mod robot;
 pub mod scene;
 pub mod skeleton;
 pub mod synth;
