@@ -1,0 +1,633 @@
+//! MJCF (MuJoCo XML) loader.
+//!
+//! Supported: `<compiler angle eulerseq autolimits>` (MuJoCo's default angle unit is DEGREE), body
+//! orientation by `quat` (w x y z), `euler`, `axisangle`, `xyaxes`, `zaxis`; `<default>` classes
+//! (nested) with `class`/`childclass` for joint and geom attributes; joints `hinge`/`slide`/`free`
+//! (and `<freejoint/>`) with `limited`, `range`, `axis`, `pos`, `actuatorfrcrange`; geoms
+//! `sphere`, `capsule` and `cylinder` (→ capsule) with `fromto` or `pos` + orientation + `size`;
+//! `<inertial mass>`.
+//!
+//! Not colliders (skipped): mesh, box, plane, ellipsoid, hfield, sdf geoms and geoms with
+//! `contype="0" conaffinity="0"` (visual only). Only the first top-level body's tree is loaded
+//! (the robot); other top-level bodies and world geoms are ignored, as are unknown elements and
+//! attributes. Errors: ball joints, free joints below the root, more than one joint per body,
+//! joint `ref`, `<frame>`, `<include>`/`<replicate>`/`<attach>`, and malformed numbers (naming the
+//! element and attribute).
+
+use std::collections::HashMap;
+
+use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
+use roxmltree::Node;
+
+use super::{Body, Collider, Joint, JointKind, RobotError, RobotModel};
+
+type Attrs = HashMap<String, String>;
+
+#[derive(Clone, Default)]
+struct Class {
+    joint: Attrs,
+    geom: Attrs,
+}
+
+struct Ctx<'s> {
+    source: &'s str,
+    degree: bool,
+    eulerseq: [u8; 3],
+    autolimits: bool,
+    classes: HashMap<String, Class>,
+}
+
+/// An element's attributes merged over its default class, with a label for errors.
+struct Elem<'c> {
+    label: String,
+    attrs: Attrs,
+    ctx: &'c Ctx<'c>,
+}
+
+fn label(node: Node) -> String {
+    match node.attribute("name") {
+        Some(n) => format!("{} name=\"{n}\"", node.tag_name().name()),
+        None => node.tag_name().name().to_owned(),
+    }
+}
+
+fn own_attrs(node: Node) -> Attrs {
+    node.attributes()
+        .map(|a| (a.name().to_owned(), a.value().to_owned()))
+        .collect()
+}
+
+impl<'c> Elem<'c> {
+    fn new(node: Node, defaults: Option<&Attrs>, ctx: &'c Ctx<'c>) -> Self {
+        let mut attrs = defaults.cloned().unwrap_or_default();
+        attrs.extend(own_attrs(node));
+        Elem {
+            label: label(node),
+            attrs,
+            ctx,
+        }
+    }
+
+    fn get(&self, attr: &str) -> Option<&str> {
+        self.attrs.get(attr).map(String::as_str)
+    }
+
+    fn bad(&self, attr: &str, expected: &str, found: &str) -> RobotError {
+        RobotError::BadAttribute {
+            file: self.ctx.source.to_owned(),
+            element: self.label.clone(),
+            attribute: attr.to_owned(),
+            expected: expected.to_owned(),
+            found: found.to_owned(),
+        }
+    }
+
+    /// Exactly `N` numbers, if the attribute is present.
+    fn vec<const N: usize>(&self, attr: &str) -> Result<Option<[f64; N]>, RobotError> {
+        let Some(text) = self.get(attr) else {
+            return Ok(None);
+        };
+        let expected = if N == 1 {
+            "a number".to_owned()
+        } else {
+            format!("{N} numbers")
+        };
+        let mut out = [0.0; N];
+        let mut n = 0;
+        for tok in text.split_whitespace() {
+            let v: f64 = tok.parse().map_err(|_| self.bad(attr, &expected, text))?;
+            if n >= N || !v.is_finite() {
+                return Err(self.bad(attr, &expected, text));
+            }
+            out[n] = v;
+            n += 1;
+        }
+        if n != N {
+            return Err(self.bad(attr, &expected, text));
+        }
+        Ok(Some(out))
+    }
+
+    /// 1 to `N` numbers (MuJoCo `size`), padded with 0.
+    fn upto<const N: usize>(&self, attr: &str) -> Result<Option<([f64; N], usize)>, RobotError> {
+        let Some(text) = self.get(attr) else {
+            return Ok(None);
+        };
+        let expected = format!("1 to {N} numbers");
+        let mut out = [0.0; N];
+        let mut n = 0;
+        for tok in text.split_whitespace() {
+            let v: f64 = tok.parse().map_err(|_| self.bad(attr, &expected, text))?;
+            if n >= N || !v.is_finite() {
+                return Err(self.bad(attr, &expected, text));
+            }
+            out[n] = v;
+            n += 1;
+        }
+        if n == 0 {
+            return Err(self.bad(attr, &expected, text));
+        }
+        Ok(Some((out, n)))
+    }
+
+    fn v3(&self, attr: &str) -> Result<Option<Vector3<f64>>, RobotError> {
+        Ok(self.vec::<3>(attr)?.map(Vector3::from))
+    }
+
+    fn int(&self, attr: &str, default: i64) -> Result<i64, RobotError> {
+        match self.get(attr) {
+            None => Ok(default),
+            Some(t) => t
+                .trim()
+                .parse()
+                .map_err(|_| self.bad(attr, "an integer", t)),
+        }
+    }
+
+    fn angle(&self, v: f64) -> f64 {
+        if self.ctx.degree { v.to_radians() } else { v }
+    }
+
+    /// Orientation from quat / axisangle / euler / xyaxes / zaxis (identity if none).
+    fn orientation(&self) -> Result<UnitQuaternion<f64>, RobotError> {
+        if let Some([w, x, y, z]) = self.vec::<4>("quat")? {
+            let q = nalgebra::Quaternion::new(w, x, y, z);
+            if q.norm() < 1e-12 {
+                return Err(self.bad(
+                    "quat",
+                    "a non-zero quaternion",
+                    self.get("quat").unwrap_or(""),
+                ));
+            }
+            return Ok(UnitQuaternion::from_quaternion(q));
+        }
+        if let Some([x, y, z, a]) = self.vec::<4>("axisangle")? {
+            let axis = Vector3::new(x, y, z);
+            if axis.norm() < 1e-12 {
+                return Err(self.bad(
+                    "axisangle",
+                    "a non-zero axis",
+                    self.get("axisangle").unwrap_or(""),
+                ));
+            }
+            return Ok(UnitQuaternion::from_axis_angle(
+                &Unit::new_normalize(axis),
+                self.angle(a),
+            ));
+        }
+        if let Some(e) = self.vec::<3>("euler")? {
+            let mut q = UnitQuaternion::identity();
+            for (k, &c) in self.ctx.eulerseq.iter().enumerate() {
+                let axis = match c.to_ascii_lowercase() {
+                    b'x' => Vector3::x_axis(),
+                    b'y' => Vector3::y_axis(),
+                    _ => Vector3::z_axis(),
+                };
+                let r = UnitQuaternion::from_axis_angle(&axis, self.angle(e[k]));
+                // lower case: rotating (intrinsic) axes; upper case: fixed (extrinsic) axes
+                q = if c.is_ascii_lowercase() { q * r } else { r * q };
+            }
+            return Ok(q);
+        }
+        if let Some(v) = self.vec::<6>("xyaxes")? {
+            let text = self.get("xyaxes").unwrap_or("");
+            let x = Vector3::new(v[0], v[1], v[2]);
+            let y = Vector3::new(v[3], v[4], v[5]);
+            let xn = x.norm();
+            if xn < 1e-12 {
+                return Err(self.bad("xyaxes", "a non-zero x axis", text));
+            }
+            let x = x / xn;
+            let y = y - x * x.dot(&y);
+            let yn = y.norm();
+            if yn < 1e-12 {
+                return Err(self.bad("xyaxes", "a y axis not parallel to x", text));
+            }
+            let y = y / yn;
+            let z = x.cross(&y);
+            let m = Matrix3::from_columns(&[x, y, z]);
+            return Ok(UnitQuaternion::from_rotation_matrix(
+                &Rotation3::from_matrix_unchecked(m),
+            ));
+        }
+        if let Some(z) = self.v3("zaxis")? {
+            if z.norm() < 1e-12 {
+                return Err(self.bad(
+                    "zaxis",
+                    "a non-zero vector",
+                    self.get("zaxis").unwrap_or(""),
+                ));
+            }
+            return Ok(zaxis_quat(&z));
+        }
+        Ok(UnitQuaternion::identity())
+    }
+}
+
+/// The minimal rotation taking +z to `z` (MuJoCo `zaxis`).
+pub(crate) fn zaxis_quat(z: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let from = Vector3::z();
+    UnitQuaternion::rotation_between(&from, z).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    })
+}
+
+fn xml_error(source: &str, e: roxmltree::Error) -> RobotError {
+    RobotError::Xml {
+        file: source.to_owned(),
+        message: e.to_string(),
+    }
+}
+
+fn unsupported(source: &str, node: Node, what: &str) -> RobotError {
+    RobotError::Unsupported {
+        file: source.to_owned(),
+        element: label(node),
+        what: what.to_owned(),
+    }
+}
+
+fn parse_compiler(node: Node, ctx: &mut Ctx) -> Result<(), RobotError> {
+    let e = Elem {
+        label: label(node),
+        attrs: own_attrs(node),
+        ctx,
+    };
+    let mut degree = ctx.degree;
+    let mut seq = ctx.eulerseq;
+    let mut autolimits = ctx.autolimits;
+    if let Some(a) = e.get("angle") {
+        degree = match a {
+            "degree" => true,
+            "radian" => false,
+            _ => return Err(e.bad("angle", "\"degree\" or \"radian\"", a)),
+        };
+    }
+    if let Some(s) = e.get("eulerseq") {
+        let b = s.as_bytes();
+        if b.len() != 3 || !b.iter().all(|c| b"xyzXYZ".contains(c)) {
+            return Err(e.bad("eulerseq", "3 of the letters xyzXYZ", s));
+        }
+        seq = [b[0], b[1], b[2]];
+    }
+    if let Some(s) = e.get("autolimits") {
+        autolimits = bool_attr(&e, "autolimits", s)?;
+    }
+    ctx.degree = degree;
+    ctx.eulerseq = seq;
+    ctx.autolimits = autolimits;
+    Ok(())
+}
+
+fn bool_attr(e: &Elem, attr: &str, s: &str) -> Result<bool, RobotError> {
+    match s {
+        "true" => Ok(true),
+        "false" => Ok(false),
+        _ => Err(e.bad(attr, "\"true\" or \"false\"", s)),
+    }
+}
+
+fn parse_default(node: Node, parent: &Class, top: bool, ctx: &mut Ctx) -> Result<(), RobotError> {
+    let name = match node.attribute("class") {
+        Some(c) => c.to_owned(),
+        None if top => "main".to_owned(),
+        None => {
+            return Err(RobotError::MissingAttribute {
+                file: ctx.source.to_owned(),
+                element: "default".to_owned(),
+                attribute: "class".to_owned(),
+            });
+        }
+    };
+    let mut class = parent.clone();
+    for child in node.children().filter(Node::is_element) {
+        match child.tag_name().name() {
+            "joint" => class.joint.extend(own_attrs(child)),
+            "geom" => class.geom.extend(own_attrs(child)),
+            _ => {}
+        }
+    }
+    ctx.classes.insert(name, class.clone());
+    for child in node.children().filter(|n| n.has_tag_name("default")) {
+        parse_default(child, &class, false, ctx)?;
+    }
+    Ok(())
+}
+
+struct Builder {
+    bodies: Vec<Body>,
+    joints: Vec<Joint>,
+    floating: bool,
+}
+
+fn class_for<'a>(
+    node: Node,
+    childclass: &str,
+    ctx: &'a Ctx,
+) -> Result<Option<&'a Class>, RobotError> {
+    let name = node.attribute("class").unwrap_or(childclass);
+    match ctx.classes.get(name) {
+        Some(c) => Ok(Some(c)),
+        None if name == "main" => Ok(None),
+        None => Err(RobotError::Structure {
+            file: ctx.source.to_owned(),
+            message: format!("<{}>: unknown default class \"{name}\"", label(node)),
+        }),
+    }
+}
+
+fn parse_body(
+    node: Node,
+    parent: Option<usize>,
+    childclass: &str,
+    ctx: &Ctx,
+    out: &mut Builder,
+) -> Result<(), RobotError> {
+    let source = ctx.source;
+    let index = out.bodies.len();
+    let childclass = node.attribute("childclass").unwrap_or(childclass);
+    if childclass != "main" && !ctx.classes.contains_key(childclass) {
+        return Err(RobotError::Structure {
+            file: source.to_owned(),
+            message: format!("<{}>: unknown default class \"{childclass}\"", label(node)),
+        });
+    }
+    let e = Elem::new(node, None, ctx);
+    let pos = e.v3("pos")?.unwrap_or_else(Vector3::zeros);
+    let quat = e.orientation()?;
+    let name = node
+        .attribute("name")
+        .map(str::to_owned)
+        .unwrap_or_else(|| format!("body_{index}"));
+    out.bodies.push(Body {
+        name,
+        parent,
+        pos,
+        quat,
+        joint: None,
+        colliders: Vec::new(),
+        mass: 0.0,
+    });
+    let mut children = Vec::new();
+    for child in node.children().filter(Node::is_element) {
+        match child.tag_name().name() {
+            "body" => children.push(child),
+            "inertial" => {
+                let ie = Elem::new(child, None, ctx);
+                let mass = ie.vec::<1>("mass")?.map(|[m]| m).unwrap_or(0.0);
+                if mass < 0.0 {
+                    return Err(ie.bad(
+                        "mass",
+                        "a non-negative number",
+                        ie.get("mass").unwrap_or(""),
+                    ));
+                }
+                out.bodies[index].mass = mass;
+            }
+            "freejoint" => set_free(child, parent, ctx, out)?,
+            "joint" => {
+                let class = class_for(child, childclass, ctx)?;
+                let je = Elem::new(child, class.map(|c| &c.joint), ctx);
+                parse_joint(child, &je, index, parent, ctx, out)?;
+            }
+            "geom" => {
+                let class = class_for(child, childclass, ctx)?;
+                let ge = Elem::new(child, class.map(|c| &c.geom), ctx);
+                if let Some(c) = parse_geom(&ge)? {
+                    out.bodies[index].colliders.push(c);
+                }
+            }
+            "frame" => return Err(unsupported(source, child, "<frame>")),
+            "include" | "replicate" | "attach" => {
+                return Err(unsupported(source, child, "this element"));
+            }
+            _ => {}
+        }
+    }
+    for child in children {
+        parse_body(child, Some(index), childclass, ctx, out)?;
+    }
+    Ok(())
+}
+
+fn set_free(
+    node: Node,
+    parent: Option<usize>,
+    ctx: &Ctx,
+    out: &mut Builder,
+) -> Result<(), RobotError> {
+    if parent.is_some() {
+        return Err(unsupported(
+            ctx.source,
+            node,
+            "a free joint below the root body",
+        ));
+    }
+    if out.floating || out.bodies[0].joint.is_some() {
+        return Err(unsupported(
+            ctx.source,
+            node,
+            "more than one joint in a body",
+        ));
+    }
+    out.floating = true;
+    Ok(())
+}
+
+fn parse_joint(
+    node: Node,
+    e: &Elem,
+    body: usize,
+    parent: Option<usize>,
+    ctx: &Ctx,
+    out: &mut Builder,
+) -> Result<(), RobotError> {
+    let kind = match e.get("type").unwrap_or("hinge") {
+        "hinge" => JointKind::Hinge,
+        "slide" => JointKind::Slide,
+        "free" => return set_free(node, parent, ctx, out),
+        "ball" => return Err(unsupported(ctx.source, node, "ball joints")),
+        other => return Err(e.bad("type", "hinge, slide, free or ball", other)),
+    };
+    if out.bodies[body].joint.is_some() || (body == 0 && out.floating) {
+        return Err(unsupported(
+            ctx.source,
+            node,
+            "more than one joint in a body",
+        ));
+    }
+    if let Some([r]) = e.vec::<1>("ref")?
+        && r != 0.0
+    {
+        return Err(unsupported(ctx.source, node, "a non-zero joint `ref`"));
+    }
+    let axis = e.v3("axis")?.unwrap_or_else(Vector3::z);
+    let n = axis.norm();
+    if n < 1e-12 {
+        return Err(e.bad("axis", "a non-zero vector", e.get("axis").unwrap_or("")));
+    }
+    let anchor = e.v3("pos")?.unwrap_or_else(Vector3::zeros);
+    let range = e.vec::<2>("range")?;
+    let limited = match e.get("limited").unwrap_or("auto") {
+        "true" => true,
+        "false" => false,
+        "auto" => ctx.autolimits && range.is_some(),
+        other => return Err(e.bad("limited", "\"true\", \"false\" or \"auto\"", other)),
+    };
+    let range = match (limited, range) {
+        (true, Some([lo, hi])) => {
+            let (lo, hi) = match kind {
+                JointKind::Hinge => (e.angle(lo), e.angle(hi)),
+                JointKind::Slide => (lo, hi),
+            };
+            if lo > hi {
+                return Err(e.bad("range", "lower <= upper", e.get("range").unwrap_or("")));
+            }
+            (lo, hi)
+        }
+        (true, None) => {
+            return Err(RobotError::MissingAttribute {
+                file: ctx.source.to_owned(),
+                element: e.label.clone(),
+                attribute: "range".to_owned(),
+            });
+        }
+        (false, _) => (f64::NEG_INFINITY, f64::INFINITY),
+    };
+    let frc = e.vec::<2>("actuatorfrcrange")?;
+    let frc_limited = match e.get("actuatorfrclimited").unwrap_or("auto") {
+        "true" => true,
+        "false" => false,
+        _ => ctx.autolimits && frc.is_some(),
+    };
+    let effort_limit = match (frc_limited, frc) {
+        (true, Some([lo, hi])) => lo.abs().max(hi.abs()),
+        _ => f64::INFINITY,
+    };
+    let j = out.joints.len();
+    out.joints.push(Joint {
+        name: node
+            .attribute("name")
+            .map(str::to_owned)
+            .unwrap_or_else(|| format!("joint_{j}")),
+        body,
+        kind,
+        axis: axis / n,
+        anchor,
+        range,
+        velocity_limit: f64::INFINITY,
+        effort_limit,
+    });
+    out.bodies[body].joint = Some(j);
+    Ok(())
+}
+
+fn parse_geom(e: &Elem) -> Result<Option<Collider>, RobotError> {
+    let default_type = if e.get("mesh").is_some() {
+        "mesh"
+    } else {
+        "sphere"
+    };
+    let ty = e.get("type").unwrap_or(default_type);
+    if !matches!(ty, "sphere" | "capsule" | "cylinder") {
+        return Ok(None);
+    }
+    let contype = e.int("contype", 1)?;
+    let conaffinity = e.int("conaffinity", 1)?;
+    if contype == 0 && conaffinity == 0 {
+        return Ok(None);
+    }
+    let size = e.upto::<3>("size")?;
+    let radius = size.map(|(s, _)| s[0]);
+    let missing = || RobotError::MissingAttribute {
+        file: e.ctx.source.to_owned(),
+        element: e.label.clone(),
+        attribute: "size".to_owned(),
+    };
+    if ty == "sphere" {
+        let radius = radius.ok_or_else(missing)?;
+        let center = e.v3("pos")?.unwrap_or_else(Vector3::zeros);
+        return Ok(Some(Collider::Sphere { center, radius }));
+    }
+    if let Some(ft) = e.vec::<6>("fromto")? {
+        let radius = radius.ok_or_else(missing)?;
+        return Ok(Some(Collider::Capsule {
+            a: Vector3::new(ft[0], ft[1], ft[2]),
+            b: Vector3::new(ft[3], ft[4], ft[5]),
+            radius,
+        }));
+    }
+    let (s, n) = size.ok_or_else(missing)?;
+    if n < 2 {
+        return Err(e.bad(
+            "size",
+            "2 numbers (radius, half-length) without fromto",
+            e.get("size").unwrap_or(""),
+        ));
+    }
+    let pos = e.v3("pos")?.unwrap_or_else(Vector3::zeros);
+    let axis = e.orientation()? * Vector3::new(0.0, 0.0, s[1]);
+    Ok(Some(Collider::Capsule {
+        a: pos - axis,
+        b: pos + axis,
+        radius: s[0],
+    }))
+}
+
+pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| xml_error(source, e))?;
+    let root = doc.root_element();
+    if !root.has_tag_name("mujoco") {
+        return Err(RobotError::Structure {
+            file: source.to_owned(),
+            message: format!(
+                "root element is <{}>, expected <mujoco>",
+                root.tag_name().name()
+            ),
+        });
+    }
+    let mut ctx = Ctx {
+        source,
+        degree: true,
+        eulerseq: *b"xyz",
+        autolimits: true,
+        classes: HashMap::new(),
+    };
+    for child in root.children().filter(Node::is_element) {
+        match child.tag_name().name() {
+            "compiler" => parse_compiler(child, &mut ctx)?,
+            "default" => parse_default(child, &Class::default(), true, &mut ctx)?,
+            "include" => return Err(unsupported(source, child, "<include>")),
+            _ => {}
+        }
+    }
+    let mut top = None;
+    for wb in root.children().filter(|n| n.has_tag_name("worldbody")) {
+        for child in wb.children().filter(Node::is_element) {
+            match child.tag_name().name() {
+                "body" if top.is_none() => top = Some(child),
+                "frame" => return Err(unsupported(source, child, "<frame>")),
+                "include" | "replicate" | "attach" => {
+                    return Err(unsupported(source, child, "this element"));
+                }
+                _ => {}
+            }
+        }
+    }
+    let top = top.ok_or_else(|| RobotError::Structure {
+        file: source.to_owned(),
+        message: "no <body> in <worldbody>".to_owned(),
+    })?;
+    let mut out = Builder {
+        bodies: Vec::new(),
+        joints: Vec::new(),
+        floating: false,
+    };
+    parse_body(top, None, "main", &ctx, &mut out)?;
+    Ok(RobotModel {
+        name: root.attribute("model").unwrap_or("robot").to_owned(),
+        bodies: out.bodies,
+        joints: out.joints,
+        floating: out.floating,
+    })
+}
