@@ -198,6 +198,10 @@ fn robot_official_mjcf_and_urdf_match_fixture() {
     );
 }
 
+#[allow(
+    clippy::approx_constant,
+    reason = "published joint limits (README table), not approximations of pi"
+)]
 const G1_TABLE: [(&str, f64, f64); 29] = [
     ("left_hip_pitch_joint", -2.5307, 2.8798),
     ("left_hip_roll_joint", -0.5236, 2.9671),
