@@ -7,15 +7,19 @@
 //!   [`mean_nn_distance`] on top of it.
 //! - [`icp_point_to_point`]: rigid ICP built from the two above.
 //! - [`SignedDistance`]: the terrain-solid query used by the quality figures.
+//! - [`delaunay_3d`]: exact-predicate 3D Delaunay tetrahedralisation, and
+//!   [`interaction_adjacency`] (the interaction-mesh graph) on top of it.
 //!
 //! Everything is in metres, z up, `f64`.
 
+pub mod delaunay;
 mod icp;
 mod nn;
 mod sdf;
 mod similarity;
 mod voxel;
 
+pub use delaunay::{Tetrahedralization, delaunay_3d, interaction_adjacency};
 pub use icp::{IcpOptions, IcpResult, icp_point_to_point};
 pub use nn::{Neighbour, PointIndex, mean_nn_distance, nn_distances};
 pub use sdf::{HalfSpaceGround, SignedDistance};
