@@ -4,6 +4,7 @@
 
 pub mod bundle;
 pub mod eval;
+pub mod export;
 pub mod geometry;
 pub mod mesh;
 pub mod metrics;
