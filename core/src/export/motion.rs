@@ -683,10 +683,9 @@ pub fn write_motion_gmr_pkl(path: &Path, m: &RobotMotion, fk: BodyFk) -> Result<
         .collect();
     let dof_pos: Vec<f64> = m.joint_pos.iter().flatten().copied().collect();
     let mut local = Vec::with_capacity(t_n * b_n * 3);
-    for t in 0..t_n {
-        let p = &m.root_pos[t];
-        let inv = qconj(&qnormalize(m.root_quat_wxyz[t]));
-        for bp in &body_pos[t] {
+    for ((p, q), bodies) in m.root_pos.iter().zip(&m.root_quat_wxyz).zip(&body_pos) {
+        let inv = qconj(&qnormalize(*q));
+        for bp in bodies {
             local.extend(qrotate(&inv, &[bp[0] - p[0], bp[1] - p[1], bp[2] - p[2]]));
         }
     }

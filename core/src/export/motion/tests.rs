@@ -97,7 +97,7 @@ fn motion_csv_round_trip_is_exact() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("motion.csv");
     let mut m = analytic(30.0, 17, 29, 1.3, names("body", 30));
-    m.root_pos[3] = [-0.0, 1e-300, 123456789.123456789];
+    m.root_pos[3] = [-0.0, 1e-300, 123456789.12345679];
     m.joint_pos[5][0] = std::f64::consts::PI;
     m.joint_pos[5][1] = -1e-17;
     m.joint_pos[5][2] = 0.1 + 0.2;
