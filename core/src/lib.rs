@@ -12,6 +12,7 @@ pub mod npz;
 pub mod quality;
 pub mod recon;
 pub mod robot;
+pub mod retarget;
 pub mod scene;
 pub mod skeleton;
 pub mod synth;

@@ -9,7 +9,14 @@ use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
 use meshmimic_core::recon::pipeline::{
     ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct,
 };
-use meshmimic_core::scene::export::{terrain_mesh, write_obj, write_stl};
+use meshmimic_core::export::motion::{
+    RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
+};
+use meshmimic_core::export::scene::scene_xml;
+use meshmimic_core::retarget::terrain::pieces_mesh;
+use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality};
+use meshmimic_core::robot::RobotModel;
+use meshmimic_core::scene::export::{convex_pieces, terrain_mesh, write_obj, write_stl};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -99,6 +106,44 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         frame: rec.frame.clone(),
     };
     let quality = human_quality(&clip, &joints, &vertices, &rec.contacts, &sdf);
+
+    // The robot: MeshRetarget over the convex terrain MuJoCo will see.
+    bar.set_message(format!("{}: retarget", clip.meta.name));
+    let pieces = convex_pieces(&set, 0.0);
+    let robot = RobotModel::g1();
+    let profile = RetargetProfile::g1(&robot, &clip.meta.joint_names)?;
+    let human_joints: Vec<Vec<nalgebra::Vector3<f64>>> = joints
+        .chunks(nj)
+        .map(|c| c.iter().map(|p| p.coords).collect())
+        .collect();
+    let ret = retarget(
+        robot.clone(),
+        profile,
+        settings.retarget.clone(),
+        &pieces,
+        &pieces_mesh(&pieces),
+        &human_joints,
+        &rec.contacts.state,
+        clip.meta.fps,
+        &mut |f| bar.set_position((f * 100.0) as u64),
+    );
+    let configs = ret.configs();
+    let robot_q = robot_quality(&ret.problem, &configs);
+    let motion = robot_motion(&robot, &configs, clip.meta.fps);
+    let fk = |p: &[f64; 3], q: &[f64; 4], j: &[f64]| body_poses(&robot, p, q, j);
+    write_motion_csv(&a.out.join("motion.csv"), &motion)?;
+    write_motion_npz(&a.out.join("motion.npz"), &motion, &fk)?;
+    write_motion_gmr_pkl(&a.out.join("motion_gmr.pkl"), &motion, &fk)?;
+    std::fs::write(
+        a.out.join("scene.xml"),
+        scene_xml(
+            &robot,
+            &pieces,
+            &format!("MeshMimic scene of {}: export frame, z up, metres; robot {}", clip.meta.name, robot.name),
+        ),
+    )
+    .context("writing scene.xml")?;
+    let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
     // Left foot, right foot, left hand, right hand.
     let frames_in_contact: Vec<usize> = (0..4)
         .map(|k| rec.contacts.state.iter().filter(|s| s[k]).count())
@@ -115,6 +160,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             "consistency": rec.timings.consistency_ms,
             "consistency_iterations": rec.timings.consistency_iterations,
             "consistency_step_median": rec.timings.consistency_step_ms_median,
+            "retarget_setup": ret.setup_ms,
+            "retarget": ret.solve_ms,
+            "retarget_frames_per_s": retarget_fps,
             "total": t_all.elapsed().as_secs_f64() * 1e3,
         },
         "losses": {
@@ -128,7 +176,16 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             "frames_in_contact": frames_in_contact,
         },
         "settings": settings,
-        "quality": { "human": quality },
+        "quality": { "human": quality, "robot": robot_q },
+        "robot": {
+            "name": robot.name,
+            "scale": ret.problem.scale,
+            "joint_names": motion.joint_names,
+            "frames": configs.len(),
+            "slack_total_m": ret.frames.iter().map(|f| f.slack).sum::<f64>(),
+            "translation_corrections": ret.frames.iter().filter(|f| f.correction_m > 0.0).count(),
+            "retarget_iterations": ret.frames.iter().map(|f| f.iterations).sum::<usize>(),
+        },
     });
     std::fs::write(
         a.out.join("report.json"),
@@ -168,4 +225,43 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The retargeted configurations as the export's motion (MJCF joint and body order).
+pub fn robot_motion(robot: &RobotModel, configs: &[RobotConfig], fps: f64) -> RobotMotion {
+    RobotMotion {
+        fps,
+        joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+        body_names: robot.bodies.iter().map(|b| b.name.clone()).collect(),
+        root_pos: configs.iter().map(|c| c.root_pos.into()).collect(),
+        root_quat_wxyz: configs
+            .iter()
+            .map(|c| {
+                let q = c.root_rot.quaternion();
+                [q.w, q.i, q.j, q.k]
+            })
+            .collect(),
+        joint_pos: configs.iter().map(|c| c.q.clone()).collect(),
+    }
+}
+
+/// World (position, quaternion w x y z) of every body for a root pose and joints.
+pub fn body_poses(
+    robot: &RobotModel,
+    p: &[f64; 3],
+    q: &[f64; 4],
+    joints: &[f64],
+) -> Vec<([f64; 3], [f64; 4])> {
+    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0], q[1], q[2], q[3],
+    ));
+    robot
+        .fk(&nalgebra::Vector3::from(*p), &rot, joints)
+        .iter()
+        .map(|iso| {
+            let t = iso.translation.vector;
+            let r = iso.rotation.quaternion();
+            ([t.x, t.y, t.z], [r.w, r.i, r.j, r.k])
+        })
+        .collect()
 }

@@ -30,6 +30,8 @@ pub struct RunSettings {
     pub scene: SceneSettings,
     /// Which TSDF drives L_p and L_fs.
     pub tsdf_source: TsdfSource,
+    /// MeshRetarget (the robot stage).
+    pub retarget: crate::retarget::RetargetSettings,
 }
 
 /// The TSDF the optimiser queries.

@@ -65,6 +65,9 @@ macro_rules! settings {
     };
 }
 
+/// The macro for other stages' settings structs (same metadata, same `get`/`set`).
+pub(crate) use settings;
+
 settings! {
     /// Weights and thresholds of the reconstruction (see the module docs).
     pub struct ReconSettings {

@@ -1,0 +1,186 @@
+//! The robot's quality figures (`report.json` → `quality.robot`): DESIGN.md's common block
+//! plus limit hits, keypoint tracking and hand contact.
+
+use super::solver::{RetargetProblem, RobotConfig};
+use crate::quality::{self, QualityFigures};
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Tracking error of one keypoint against its (scaled human) target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeypointError {
+    pub human: String,
+    pub mean_m: f64,
+    pub max_m: f64,
+}
+
+/// Everything `quality.robot` holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotQuality {
+    #[serde(flatten)]
+    pub common: QualityFigures,
+    /// (frame, joint) pairs outside the joint's range (must be 0).
+    pub joint_limit_violations: usize,
+    /// (frame, joint) pairs within 1e-3 of a range end (the limit was active).
+    pub joint_limit_hits: usize,
+    /// (frame, joint) pairs whose speed from the previous frame exceeds the limit.
+    pub velocity_limit_violations: usize,
+    /// (frame, joint) pairs at ≥ 99 % of the velocity limit.
+    pub velocity_limit_hits: usize,
+    /// Largest |q̇| / limit over the clip.
+    pub velocity_ratio_max: f64,
+    pub keypoint_error_mean_m: f64,
+    pub keypoints: Vec<KeypointError>,
+    /// Frames where the human's hand is in contact, per hand (left, right).
+    pub hand_contact_frames: [usize; 2],
+    /// Over those frames: mean and max distance of the robot's palm to the terrain (m).
+    pub hand_contact_distance_mean_m: [f64; 2],
+    pub hand_contact_distance_max_m: [f64; 2],
+    /// Per frame: deepest penetration of a collision sphere (m) and the stance foot slide.
+    pub per_frame_penetration_m: Vec<f64>,
+    pub per_frame_foot_skate_m: Vec<f64>,
+}
+
+/// The figures of a retargeted motion.
+pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuality {
+    let robot = &p.robot;
+    let t_len = configs.len();
+    let poses: Vec<_> = configs
+        .iter()
+        .map(|c| robot.fk(&c.root_pos, &c.root_rot, &c.q))
+        .collect();
+    let at = |t: usize, pt: &super::profile::RobotPoint| {
+        (poses[t][pt.body] * Point3::from(pt.offset)).coords
+    };
+    // Penetration of the collision spheres.
+    let per_frame_pen: Vec<f64> = poses
+        .iter()
+        .map(|ps| {
+            p.spheres
+                .iter()
+                .map(|s| {
+                    let c = (ps[s.body] * Point3::from(s.center)).coords;
+                    (s.radius - p.terrain.distance(&c)).max(0.0)
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let pen = quality::PenetrationStats {
+        max_m: per_frame_pen.iter().copied().fold(0.0, f64::max),
+        frames_deeper_than_1cm: per_frame_pen
+            .iter()
+            .filter(|&&d| d > quality::PENETRATION_FRAME_DEPTH_M)
+            .count(),
+        per_frame_max_m: per_frame_pen.clone(),
+    };
+    // Foot skate of the sole points.
+    let tracks: Vec<Vec<Vector3<f64>>> = p
+        .profile
+        .feet
+        .iter()
+        .flatten()
+        .map(|pt| (0..t_len).map(|t| at(t, pt)).collect())
+        .collect();
+    let skate = quality::foot_skate(&tracks, &p.terrain);
+    // Contact distance: palms where the human's hand is in contact, the lowest sole point
+    // where the foot is in stance.
+    let mut contact = Vec::new();
+    let mut hand_frames = [0usize; 2];
+    let mut hand_sum = [0.0; 2];
+    let mut hand_max = [0.0f64; 2];
+    for t in 0..t_len {
+        for h in 0..2 {
+            if p.hand_contact[t][h] {
+                let d = p.profile.hands[h]
+                    .iter()
+                    .map(|pt| p.terrain.distance(&at(t, pt)))
+                    .fold(f64::INFINITY, f64::min);
+                if d.is_finite() {
+                    contact.push(d.abs());
+                    hand_frames[h] += 1;
+                    hand_sum[h] += d.abs();
+                    hand_max[h] = hand_max[h].max(d.abs());
+                }
+            }
+        }
+        for f in 0..2 {
+            if p.stance[t][f] {
+                let d = p.profile.feet[f]
+                    .iter()
+                    .map(|pt| p.terrain.distance(&at(t, pt)))
+                    .fold(f64::INFINITY, f64::min);
+                if d.is_finite() {
+                    contact.push(d.abs());
+                }
+            }
+        }
+    }
+    let contact_distance = if contact.is_empty() {
+        0.0
+    } else {
+        contact.iter().sum::<f64>() / contact.len() as f64
+    };
+    // Jitter and tracking of the keypoints.
+    let kps: Vec<Vec<Vector3<f64>>> = (0..t_len)
+        .map(|t| p.profile.keypoints.iter().map(|k| at(t, &k.robot)).collect())
+        .collect();
+    let jitter = quality::jitter(&kps, p.fps);
+    let keypoints: Vec<KeypointError> = p
+        .profile
+        .keypoints
+        .iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let e: Vec<f64> = (0..t_len).map(|t| (kps[t][i] - p.targets[t][i]).norm()).collect();
+            KeypointError {
+                human: k.human_name.clone(),
+                mean_m: e.iter().sum::<f64>() / e.len().max(1) as f64,
+                max_m: e.iter().copied().fold(0.0, f64::max),
+            }
+        })
+        .collect();
+    // Limits.
+    let dt = 1.0 / p.fps.max(1e-6);
+    let (mut viol, mut hits, mut vviol, mut vhits, mut vmax) = (0, 0, 0, 0, 0.0f64);
+    for (t, c) in configs.iter().enumerate() {
+        for (i, j) in robot.joints.iter().enumerate() {
+            let q = c.q[i];
+            if q < j.range.0 - 1e-9 || q > j.range.1 + 1e-9 {
+                viol += 1;
+            } else if q < j.range.0 + 1e-3 || q > j.range.1 - 1e-3 {
+                hits += 1;
+            }
+            if t > 0 && j.velocity_limit.is_finite() && j.velocity_limit > 0.0 {
+                let ratio = ((q - configs[t - 1].q[i]) / dt).abs() / j.velocity_limit;
+                vmax = vmax.max(ratio);
+                if ratio > 1.0 + 1e-9 {
+                    vviol += 1;
+                } else if ratio >= 0.99 {
+                    vhits += 1;
+                }
+            }
+        }
+    }
+    RobotQuality {
+        common: QualityFigures::new(&pen, &skate, contact_distance, &jitter),
+        joint_limit_violations: viol,
+        joint_limit_hits: hits,
+        velocity_limit_violations: vviol,
+        velocity_limit_hits: vhits,
+        velocity_ratio_max: vmax,
+        keypoint_error_mean_m: keypoints.iter().map(|k| k.mean_m).sum::<f64>()
+            / keypoints.len().max(1) as f64,
+        keypoints,
+        hand_contact_frames: hand_frames,
+        hand_contact_distance_mean_m: [0, 1].map(|h| {
+            if hand_frames[h] > 0 {
+                hand_sum[h] / hand_frames[h] as f64
+            } else {
+                0.0
+            }
+        }),
+        hand_contact_distance_max_m: hand_max,
+        per_frame_penetration_m: per_frame_pen,
+        per_frame_foot_skate_m: skate.per_frame_m,
+    }
+}

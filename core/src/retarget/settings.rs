@@ -1,0 +1,54 @@
+//! One documented settings struct for MeshRetarget, shared by the CLI settings file
+//! (`[retarget]`), the studio's sliders and `report.json`.
+//!
+//! Per frame t the retargeter minimises the interaction-mesh Laplacian deformation energy
+//! `E(q) = w_lap Σ_i ‖(L V_r(q))_i − (L V_h)_i‖² + w_smooth ‖q − q_{t−1}‖² + w_damp ‖Δq‖²`
+//! by SQP (Gauss–Newton model, box trust region) under hard linearised constraints:
+//! terrain non-penetration of every collision sphere, joint position limits, joint velocity
+//! limits `|q − q_{t−1}| ≤ v_max / fps`, and stance-foot anchoring. Then the paper's
+//! TSDF correction of the global translation.
+
+use crate::recon::settings::{FieldInfo, settings};
+use serde::{Deserialize, Serialize};
+
+settings! {
+    /// Weights, thresholds and iteration limits of MeshRetarget (see the module docs).
+    pub struct RetargetSettings {
+        /// w_lap: weight of the Laplacian deformation energy (m² per vertex).
+        laplacian_weight: "1" = 1.0, [0.01, 100.0], true;
+        /// w_smooth: pull of the joints towards the previous frame's (per rad²).
+        smooth_weight: "1/rad²" = 0.002, [0.0, 1.0], false;
+        /// w_damp: Levenberg damping of every step (per unit² of the step).
+        damping: "1" = 1e-5, [0.0, 0.01], false;
+        /// Trust region: the largest change of any variable in one SQP iteration (m or rad).
+        trust_region: "m|rad" = 0.25, [0.01, 1.0], false;
+        /// SQP iterations on the first frame (from the default pose).
+        first_frame_iterations: "" = 60.0, [1.0, 200.0], false;
+        /// SQP iterations on each later frame (warm-started from the previous frame).
+        max_iterations: "" = 8.0, [1.0, 50.0], false;
+        /// A frame has converged when no variable moves by more than this in an iteration.
+        step_tolerance: "m|rad" = 2e-4, [1e-6, 1e-2], true;
+        /// Smallest allowed signed distance of a collision sphere to the terrain (m).
+        collision_margin_m: "m" = 0.002, [0.0, 0.05], false;
+        /// Spheres closer than this to the terrain get a non-penetration constraint (m).
+        collision_active_m: "m" = 0.12, [0.02, 0.5], false;
+        /// Stance anchoring: a stance foot's sole points stay within this of the previous frame's (m).
+        stance_tolerance_m: "m" = 0.002, [0.0, 0.05], false;
+        /// A human foot counts as in stance when within this of the terrain and its reconstruction contact is on (m).
+        stance_height_m: "m" = 0.04, [0.0, 0.2], false;
+        /// Fraction of the published joint velocity limits the motion may use.
+        velocity_limit_scale: "1" = 1.0, [0.1, 1.0], false;
+        /// Penalty per metre of violated soft constraint (stance, collision) when the hard problem is infeasible.
+        slack_penalty: "1/m" = 1e3, [1.0, 1e6], true;
+        /// Global terrain samples: voxel spacing over the region of the clip (m).
+        global_spacing_m: "m" = 0.6, [0.1, 3.0], false;
+        /// Local terrain samples near the human each frame: voxel spacing (m).
+        near_spacing_m: "m" = 0.15, [0.03, 0.5], false;
+        /// Local terrain samples are taken within this distance of a human keypoint (m).
+        near_radius_m: "m" = 0.35, [0.0, 1.5], false;
+        /// τ_safety of the translation correction: the smallest allowed distance after it (m; < 0 tolerates a little).
+        tau_safety_m: "m" = -0.003, [-0.05, 0.02], false;
+        /// Vertices within this of the terrain also set the correction direction (m).
+        correction_near_m: "m" = 0.005, [0.0, 0.05], false;
+    }
+}

@@ -1,0 +1,826 @@
+//! The MeshRetarget solver: per frame, SQP on the interaction-mesh Laplacian energy under
+//! hard linearised constraints, then the TSDF-style global-translation correction.
+//!
+//! Why SQP with a QP solver (clarabel) and not a penalty method: the constraints are the
+//! point of the stage (no penetration, no skating, limits), and a penalty trades them off
+//! against the energy; an interior-point QP on 35 variables and ~100 rows solves in well
+//! under a millisecond, so the hard version is affordable. Infeasible linearisations (a
+//! stance foot that must move, a contact that cannot be kept) are resolved by slack
+//! variables with an exact L1 penalty (`slack_penalty`): the QP is always feasible and the
+//! constraints hold exactly whenever they can.
+//!
+//! Variables of one QP: `Δ = [Δp_root (3, world), ω_root (3, world rotation vector),
+//! Δq (nq)]`, then one slack per soft row. Steppable: [`Retargeter::step`] runs one SQP
+//! iteration (or finishes a frame) and returns a snapshot; no thread, no UI type.
+
+use super::mesh::InteractionMesh;
+use super::profile::{RetargetProfile, RobotPoint};
+use super::settings::RetargetSettings;
+use super::terrain::TerrainSdf;
+use crate::geometry::PointIndex;
+use crate::robot::{Collider, RobotModel};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::{DMatrix, DVector, Isometry3, Point3, UnitQuaternion, Vector3};
+use serde::Serialize;
+use std::sync::Arc;
+
+/// A robot configuration: root pose and joint values (model order).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotConfig {
+    pub root_pos: Vector3<f64>,
+    pub root_rot: UnitQuaternion<f64>,
+    pub q: Vec<f64>,
+}
+
+/// One collision sphere of the robot (capsules are covered by spheres along their axis).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CollisionSphere {
+    pub body: usize,
+    pub center: Vector3<f64>,
+    pub radius: f64,
+}
+
+/// The spheres covering a robot's colliders: a capsule gets spheres along its segment no
+/// farther apart than 0.6 of its radius (the covering's surface then dips at most 5 % of the
+/// radius between spheres).
+pub fn collision_spheres(robot: &RobotModel) -> Vec<CollisionSphere> {
+    let mut out = Vec::new();
+    for (b, body) in robot.bodies.iter().enumerate() {
+        for c in &body.colliders {
+            match c {
+                Collider::Sphere { center, radius } => out.push(CollisionSphere {
+                    body: b,
+                    center: *center,
+                    radius: *radius,
+                }),
+                Collider::Capsule { a, b: e, radius } => {
+                    let len = (e - a).norm();
+                    let n = ((len / (0.6 * radius.max(1e-3))).ceil() as usize).max(1);
+                    for i in 0..=n {
+                        let s = i as f64 / n as f64;
+                        out.push(CollisionSphere {
+                            body: b,
+                            center: a + (e - a) * s,
+                            radius: *radius,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Everything the retargeter needs that does not change while it runs.
+pub struct RetargetProblem {
+    pub robot: RobotModel,
+    pub profile: RetargetProfile,
+    pub settings: RetargetSettings,
+    pub terrain: TerrainSdf,
+    pub fps: f64,
+    /// Human-to-robot size ratio.
+    pub scale: f64,
+    /// Per frame, the scaled human keypoints (profile order): the robot's targets.
+    pub targets: Vec<Vec<Vector3<f64>>>,
+    /// Per frame, left / right foot in stance.
+    pub stance: Vec<[bool; 2]>,
+    /// Per frame, left / right hand in contact (the reconstruction's contact state).
+    pub hand_contact: Vec<[bool; 2]>,
+    pub spheres: Vec<CollisionSphere>,
+    global_samples: Vec<Point3<f64>>,
+    dense_samples: Vec<Point3<f64>>,
+    dense_index: PointIndex,
+}
+
+/// The human as the retargeter takes it: metric, export frame (z up, terrain at z ≥ 0).
+pub struct HumanMotion<'a> {
+    pub fps: f64,
+    /// Per frame, all joints (the clip's `joint_names` order).
+    pub joints: &'a [Vec<Vector3<f64>>],
+    /// Per frame, the reconstruction's contact state: left foot, right foot, left hand,
+    /// right hand.
+    pub contacts: &'a [[bool; 4]],
+}
+
+fn world_point(poses: &[Isometry3<f64>], p: &RobotPoint) -> Vector3<f64> {
+    (poses[p.body] * Point3::from(p.offset)).coords
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+impl RetargetProblem {
+    /// Scales the human to the robot, detects stance, samples the terrain.
+    pub fn new(
+        robot: RobotModel,
+        profile: RetargetProfile,
+        settings: RetargetSettings,
+        terrain: TerrainSdf,
+        terrain_mesh: &crate::mesh::TriangleMesh,
+        human: &HumanMotion,
+    ) -> Self {
+        let t_len = human.joints.len();
+        let kp_index = |name: &str| profile.keypoints.iter().position(|k| k.human_name == name);
+        let joint = |name: &str| {
+            kp_index(name).map(|i| profile.keypoints[i].human_joint)
+        };
+        let ankles = [joint("left_ankle"), joint("right_ankle")];
+        let hips = [joint("left_hip"), joint("right_hip")];
+        let knees = [joint("left_knee"), joint("right_knee")];
+        let pelvis = joint("pelvis").unwrap_or(profile.keypoints[0].human_joint);
+
+        // Human ankle height above the terrain in stance (e_h) and leg length.
+        let mut heights = Vec::new();
+        for (t, js) in human.joints.iter().enumerate() {
+            for f in 0..2 {
+                if let Some(a) = ankles[f]
+                    && human.contacts.get(t).is_some_and(|c| c[f])
+                {
+                    let d = terrain.distance(&js[a]);
+                    if d.is_finite() && d < terrain.far_m {
+                        heights.push(d);
+                    }
+                }
+            }
+        }
+        let e_h = median(heights).unwrap_or(0.08).clamp(0.0, 0.3);
+        let mut legs = Vec::new();
+        for js in human.joints {
+            for f in 0..2 {
+                if let (Some(h), Some(k), Some(a)) = (hips[f], knees[f], ankles[f]) {
+                    legs.push((js[h] - js[k]).norm() + (js[k] - js[a]).norm());
+                }
+            }
+        }
+        let human_leg = median(legs).unwrap_or(0.8) + e_h;
+
+        // The robot's: at its default pose.
+        let zero = vec![0.0; robot.nq()];
+        let poses = robot.fk(&Vector3::zeros(), &UnitQuaternion::identity(), &zero);
+        let kp_world = |i: Option<usize>| i.map(|i| world_point(&poses, &profile.keypoints[i].robot));
+        let foot_bottom = |f: usize| -> Option<f64> {
+            let body = profile.feet[f].first()?.body;
+            let mut lowest = f64::INFINITY;
+            for c in &robot.bodies[body].colliders {
+                let (pts, r) = match c {
+                    Collider::Sphere { center, radius } => (vec![*center], *radius),
+                    Collider::Capsule { a, b, radius } => (vec![*a, *b], *radius),
+                };
+                for p in pts {
+                    lowest = lowest.min((poses[body] * Point3::from(p)).z - r);
+                }
+            }
+            lowest.is_finite().then_some(lowest)
+        };
+        let mut e_rs = Vec::new();
+        let mut robot_legs = Vec::new();
+        for f in 0..2 {
+            let (h, k, a) = (
+                kp_world(kp_index(["left_hip", "right_hip"][f])),
+                kp_world(kp_index(["left_knee", "right_knee"][f])),
+                kp_world(kp_index(["left_ankle", "right_ankle"][f])),
+            );
+            if let (Some(h), Some(k), Some(a), Some(bottom)) = (h, k, a, foot_bottom(f)) {
+                e_rs.push(a.z - bottom);
+                robot_legs.push((h - k).norm() + (k - a).norm());
+            }
+        }
+        let e_r = median(e_rs).unwrap_or(0.04);
+        let robot_leg = median(robot_legs).unwrap_or(0.6) + e_r;
+        let scale = (robot_leg / human_leg).clamp(0.2, 5.0);
+
+        // Targets: scale about the pelvis column at the lowest ankle's sole level, then lift
+        // so a stance ankle sits at the robot's ankle height.
+        let targets: Vec<Vec<Vector3<f64>>> = human
+            .joints
+            .iter()
+            .map(|js| {
+                let low = ankles
+                    .iter()
+                    .flatten()
+                    .map(|&a| js[a].z)
+                    .fold(f64::INFINITY, f64::min);
+                let low = if low.is_finite() { low } else { js[pelvis].z - 0.9 };
+                let c = Vector3::new(js[pelvis].x, js[pelvis].y, low - e_h);
+                let lift = Vector3::new(0.0, 0.0, e_r - scale * e_h);
+                profile
+                    .keypoints
+                    .iter()
+                    .map(|k| c + (js[k.human_joint] - c) * scale + lift)
+                    .collect()
+            })
+            .collect();
+
+        // Stance: the reconstruction's contact or a slow foot, and near the terrain.
+        let dt = 1.0 / human.fps.max(1e-6);
+        let stance: Vec<[bool; 2]> = (0..t_len)
+            .map(|t| {
+                let mut s = [false; 2];
+                for f in 0..2 {
+                    let Some(a) = ankles[f] else { continue };
+                    let p = human.joints[t][a];
+                    let near = terrain.distance(&p) - e_h < settings.stance_height_m;
+                    let prev = human.joints[t.saturating_sub(1)][a];
+                    let next = human.joints[(t + 1).min(t_len - 1)][a];
+                    let span = (t + 1).min(t_len - 1) - t.saturating_sub(1);
+                    let speed = if span > 0 {
+                        (next - prev).xy().norm() / (span as f64 * dt)
+                    } else {
+                        0.0
+                    };
+                    let contact = human.contacts.get(t).is_some_and(|c| c[f]);
+                    s[f] = near && (contact || speed < 0.25);
+                }
+                s
+            })
+            .collect();
+        let hand_contact = (0..t_len)
+            .map(|t| human.contacts.get(t).map_or([false; 2], |c| [c[2], c[3]]))
+            .collect();
+
+        // Terrain samples over the clip's region.
+        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        for ps in &targets {
+            for p in ps {
+                lo = lo.inf(p);
+                hi = hi.sup(p);
+            }
+        }
+        let pad = Vector3::new(1.5, 1.5, 0.5);
+        let (lo, hi) = if lo.x.is_finite() {
+            (lo - pad, hi + pad)
+        } else {
+            (Vector3::repeat(-3.0), Vector3::repeat(3.0))
+        };
+        let global_samples =
+            super::terrain::surface_samples(terrain_mesh, &terrain, &lo, &hi, settings.global_spacing_m);
+        let dense_samples =
+            super::terrain::surface_samples(terrain_mesh, &terrain, &lo, &hi, settings.near_spacing_m);
+        let dense_index = PointIndex::new(
+            &dense_samples.iter().map(|p| p.coords).collect::<Vec<_>>(),
+        );
+        let spheres = collision_spheres(&robot);
+        Self {
+            robot,
+            profile,
+            settings,
+            terrain,
+            fps: human.fps,
+            scale,
+            targets,
+            stance,
+            hand_contact,
+            spheres,
+            global_samples,
+            dense_samples,
+            dense_index,
+        }
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// The terrain samples of frame `t`'s interaction mesh: the global set plus the dense
+    /// samples within `near_radius_m` of a keypoint.
+    pub fn frame_samples(&self, t: usize) -> Vec<Point3<f64>> {
+        let mut out = self.global_samples.clone();
+        if self.settings.near_radius_m > 0.0 {
+            let mut ids: Vec<usize> = self.targets[t]
+                .iter()
+                .flat_map(|p| self.dense_index.within(p, self.settings.near_radius_m))
+                .collect();
+            ids.sort_unstable();
+            ids.dedup();
+            out.extend(ids.into_iter().map(|i| self.dense_samples[i]));
+        }
+        out
+    }
+
+    /// The interaction mesh of frame `t`.
+    pub fn frame_mesh(&self, t: usize) -> InteractionMesh {
+        let weights: Vec<f64> = self.profile.keypoints.iter().map(|k| k.weight).collect();
+        InteractionMesh::new(&self.targets[t], &weights, &self.frame_samples(t))
+    }
+
+    /// The starting configuration of frame 0: the robot's default joints, its pelvis on
+    /// the pelvis target, facing like the human's hips.
+    pub fn initial_config(&self) -> RobotConfig {
+        let kp = |name: &str| {
+            self.profile
+                .keypoints
+                .iter()
+                .position(|k| k.human_name == name)
+                .map(|i| self.targets[0][i])
+        };
+        let root_pos = kp("pelvis").unwrap_or(self.targets[0][0]);
+        let root_rot = match (kp("left_hip"), kp("right_hip")) {
+            (Some(l), Some(r)) => {
+                let left = Vector3::new(l.x - r.x, l.y - r.y, 0.0);
+                let yaw = (-left.x).atan2(left.y);
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+            }
+            _ => UnitQuaternion::identity(),
+        };
+        RobotConfig {
+            root_pos,
+            root_rot,
+            q: vec![0.0; self.robot.nq()],
+        }
+    }
+}
+
+/// What one step reports.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RetargetSnapshot {
+    pub frame: usize,
+    pub iteration: usize,
+    /// Laplacian energy `Σ w ‖ΔL‖²` (m²) at the start of the iteration.
+    pub laplacian: f64,
+    /// Total objective (Laplacian + smoothness) at the start of the iteration.
+    pub total: f64,
+    /// Largest variable change of the step (m or rad).
+    pub step: f64,
+    /// Sum of slacks (m): 0 when every hard constraint could be kept.
+    pub slack: f64,
+    pub active_collisions: usize,
+    pub stance: [bool; 2],
+    /// Translation correction applied when the frame finished (m).
+    pub correction_m: f64,
+    pub frame_done: bool,
+    pub finished: bool,
+}
+
+/// The result of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameResult {
+    pub config: RobotConfig,
+    pub laplacian: f64,
+    pub iterations: usize,
+    pub slack: f64,
+    pub correction_m: f64,
+}
+
+/// The steppable retargeter.
+pub struct Retargeter {
+    pub problem: Arc<RetargetProblem>,
+    /// Finished frames, in order.
+    pub frames: Vec<FrameResult>,
+    current: RobotConfig,
+    mesh: Option<InteractionMesh>,
+    iteration: usize,
+    slack: f64,
+}
+
+struct Linearisation {
+    h: DMatrix<f64>,
+    g: DVector<f64>,
+    laplacian: f64,
+    total: f64,
+    /// Soft rows `a·Δ ≤ b` (collision, stance).
+    soft: Vec<(DVector<f64>, f64)>,
+    active_collisions: usize,
+}
+
+impl Retargeter {
+    pub fn new(problem: Arc<RetargetProblem>) -> Self {
+        let current = problem.initial_config();
+        Self {
+            problem,
+            frames: Vec::new(),
+            current,
+            mesh: None,
+            iteration: 0,
+            slack: 0.0,
+        }
+    }
+
+    /// Warm restart from frame `t` (keeps frames before it).
+    pub fn restart_from(&mut self, t: usize) {
+        self.frames.truncate(t);
+        self.current = self
+            .frames
+            .last()
+            .map_or_else(|| self.problem.initial_config(), |f| f.config.clone());
+        self.mesh = None;
+        self.iteration = 0;
+        self.slack = 0.0;
+    }
+
+    /// The frame being solved (== frames() when finished).
+    pub fn frame(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.frames.len() >= self.problem.frames()
+    }
+
+    /// The configuration being solved.
+    pub fn current(&self) -> &RobotConfig {
+        &self.current
+    }
+
+    /// Runs to the end; returns the last snapshot of each frame.
+    pub fn run(&mut self) -> Vec<RetargetSnapshot> {
+        let mut out = Vec::new();
+        while !self.is_finished() {
+            let s = self.step();
+            if s.frame_done {
+                out.push(s);
+            }
+        }
+        out
+    }
+
+    /// One SQP iteration on the current frame; when it converges (or hits its iteration
+    /// limit) the frame is corrected, stored, and the next frame is warm-started.
+    pub fn step(&mut self) -> RetargetSnapshot {
+        let p = self.problem.clone();
+        let t = self.frames.len();
+        if t >= p.frames() {
+            return RetargetSnapshot {
+                frame: t,
+                iteration: 0,
+                laplacian: 0.0,
+                total: 0.0,
+                step: 0.0,
+                slack: 0.0,
+                active_collisions: 0,
+                stance: [false; 2],
+                correction_m: 0.0,
+                frame_done: true,
+                finished: true,
+            };
+        }
+        let mesh = match self.mesh.take() {
+            Some(m) => m,
+            None => {
+                self.iteration = 0;
+                self.slack = 0.0;
+                p.frame_mesh(t)
+            }
+        };
+        let lin = self.linearise(&mesh, t);
+        let (delta, slack) = self.solve_qp(&lin, t);
+        let step = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        self.apply(&delta, t);
+        self.iteration += 1;
+        self.slack = slack;
+        let limit = if t == 0 {
+            p.settings.first_frame_iterations
+        } else {
+            p.settings.max_iterations
+        }
+        .max(1.0) as usize;
+        let done = step < p.settings.step_tolerance || self.iteration >= limit;
+        let mut snap = RetargetSnapshot {
+            frame: t,
+            iteration: self.iteration,
+            laplacian: lin.laplacian,
+            total: lin.total,
+            step,
+            slack,
+            active_collisions: lin.active_collisions,
+            stance: p.stance[t],
+            correction_m: 0.0,
+            frame_done: false,
+            finished: false,
+        };
+        if done {
+            let correction = self.correct_translation();
+            let poses = p.robot.fk(&self.current.root_pos, &self.current.root_rot, &self.current.q);
+            let kps: Vec<Vector3<f64>> =
+                p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+            let laplacian = mesh.energy(&kps);
+            self.frames.push(FrameResult {
+                config: self.current.clone(),
+                laplacian,
+                iterations: self.iteration,
+                slack,
+                correction_m: correction,
+            });
+            snap.correction_m = correction;
+            snap.frame_done = true;
+            snap.finished = self.is_finished();
+        } else {
+            self.mesh = Some(mesh);
+        }
+        snap
+    }
+
+    /// The current frame's objective (Laplacian + smoothness, without damping) and its
+    /// gradient in the step variables `[Δp_root, ω_root, Δq]` at `config` (for tests and
+    /// the studio's read-outs).
+    pub fn objective_and_gradient(&mut self, config: &RobotConfig) -> (f64, DVector<f64>) {
+        let t = self.frames.len().min(self.problem.frames().saturating_sub(1));
+        let mesh = self.mesh.take().unwrap_or_else(|| self.problem.frame_mesh(t));
+        let saved = std::mem::replace(&mut self.current, config.clone());
+        let lin = self.linearise(&mesh, t);
+        self.current = saved;
+        self.mesh = Some(mesh);
+        (lin.total, lin.g)
+    }
+
+    fn prev(&self) -> Option<&RobotConfig> {
+        self.frames.last().map(|f| &f.config)
+    }
+
+    fn linearise(&self, mesh: &InteractionMesh, t: usize) -> Linearisation {
+        let p = &self.problem;
+        let s = &p.settings;
+        let robot = &p.robot;
+        let nq = robot.nq();
+        let n = 6 + nq;
+        let c = &self.current;
+        let poses = robot.fk(&c.root_pos, &c.root_rot, &c.q);
+        let kps: Vec<Vector3<f64>> =
+            p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+        let jac: Vec<nalgebra::Matrix3xX<f64>> = p
+            .profile
+            .keypoints
+            .iter()
+            .zip(&kps)
+            .map(|(k, w)| robot.point_jacobian(&poses, &c.q, k.robot.body, w))
+            .collect();
+        // Gauss–Newton model of the Laplacian energy.
+        let mut jtj = DMatrix::<f64>::zeros(n, n);
+        let mut jtr = DVector::<f64>::zeros(n);
+        let residuals = mesh.residuals(&kps);
+        let mut laplacian = 0.0;
+        for (row, r) in mesh.rows.iter().zip(&residuals) {
+            let mut j = nalgebra::Matrix3xX::<f64>::zeros(n);
+            if let Some(i) = row.keypoint {
+                j += &jac[i];
+            }
+            for &k in &row.neighbours {
+                j -= &jac[k] * row.inv_degree;
+            }
+            let w = row.weight * s.laplacian_weight;
+            jtj += j.transpose() * &j * w;
+            jtr += j.transpose() * r * w;
+            laplacian += row.weight * r.norm_squared();
+        }
+        let mut h = jtj * 2.0;
+        let mut g = jtr * 2.0;
+        let mut total = laplacian * s.laplacian_weight;
+        if let Some(prev) = self.prev() {
+            for i in 0..nq {
+                let d = c.q[i] - prev.q[i];
+                h[(6 + i, 6 + i)] += 2.0 * s.smooth_weight;
+                g[6 + i] += 2.0 * s.smooth_weight * d;
+                total += s.smooth_weight * d * d;
+            }
+        }
+        for i in 0..n {
+            h[(i, i)] += 2.0 * s.damping;
+        }
+        // Soft rows: collision.
+        let mut soft = Vec::new();
+        let mut active = 0;
+        for sph in &p.spheres {
+            let centre = (poses[sph.body] * Point3::from(sph.center)).coords;
+            let (d, grad) = p.terrain.distance_and_gradient(&centre);
+            let phi = d - sph.radius;
+            if phi >= s.collision_active_m || grad.norm_squared() == 0.0 {
+                continue;
+            }
+            let j = robot.point_jacobian(&poses, &c.q, sph.body, &centre);
+            // φ + ∇dᵀ J Δ ≥ margin  ⇔  −∇dᵀ J Δ ≤ φ − margin.
+            let a = -(j.transpose() * grad);
+            soft.push((a, phi - s.collision_margin_m));
+            active += 1;
+        }
+        // Soft rows: stance anchoring against the previous frame's sole points.
+        if t > 0
+            && let Some(prev) = self.prev()
+        {
+            let prev_poses = robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
+            for f in 0..2 {
+                if !(p.stance[t][f] && p.stance[t - 1][f]) {
+                    continue;
+                }
+                for pt in &p.profile.feet[f] {
+                    let now = world_point(&poses, pt);
+                    let target = world_point(&prev_poses, pt);
+                    let j = robot.point_jacobian(&poses, &c.q, pt.body, &now);
+                    for k in 0..3 {
+                        let row: DVector<f64> = j.row(k).transpose();
+                        let want = target[k] - now[k];
+                        soft.push((row.clone(), want + s.stance_tolerance_m));
+                        soft.push((-row, -want + s.stance_tolerance_m));
+                    }
+                }
+            }
+        }
+        Linearisation {
+            h,
+            g,
+            laplacian,
+            total,
+            soft,
+            active_collisions: active,
+        }
+    }
+
+    /// Box bounds of Δ: trust region, joint limits, velocity limits.
+    fn bounds(&self, t: usize) -> (Vec<f64>, Vec<f64>) {
+        let p = &self.problem;
+        let s = &p.settings;
+        let nq = p.robot.nq();
+        let tr = s.trust_region;
+        let mut lo = vec![-tr; 6 + nq];
+        let mut hi = vec![tr; 6 + nq];
+        let dt = 1.0 / p.fps.max(1e-6);
+        let prev = if t > 0 { self.prev() } else { None };
+        for (i, j) in p.robot.joints.iter().enumerate() {
+            let q = self.current.q[i];
+            let (mut l, mut u) = (j.range.0 - q, j.range.1 - q);
+            if let Some(prev) = prev
+                && j.velocity_limit.is_finite()
+            {
+                let v = j.velocity_limit * s.velocity_limit_scale * dt;
+                l = l.max(prev.q[i] - v - q);
+                u = u.min(prev.q[i] + v - q);
+            }
+            lo[6 + i] = lo[6 + i].max(l);
+            hi[6 + i] = hi[6 + i].min(u);
+            if lo[6 + i] > hi[6 + i] {
+                // Only when q already violates a bound: move straight to the nearest feasible.
+                let mid = 0.5 * (lo[6 + i] + hi[6 + i]);
+                lo[6 + i] = mid;
+                hi[6 + i] = mid;
+            }
+        }
+        (lo, hi)
+    }
+
+    fn solve_qp(&self, lin: &Linearisation, t: usize) -> (DVector<f64>, f64) {
+        let p = &self.problem;
+        let n = lin.g.len();
+        let ns = lin.soft.len();
+        let nx = n + ns;
+        let (lo, hi) = self.bounds(t);
+        // P: upper triangle of blockdiag(H, ε I) in CSC.
+        let mut colptr = Vec::with_capacity(nx + 1);
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        colptr.push(0);
+        for j in 0..nx {
+            if j < n {
+                for i in 0..=j {
+                    let v = lin.h[(i, j)];
+                    if v != 0.0 {
+                        rowval.push(i);
+                        nzval.push(v);
+                    }
+                }
+            } else {
+                rowval.push(j);
+                nzval.push(1e-6);
+            }
+            colptr.push(rowval.len());
+        }
+        let pm = CscMatrix::new(nx, nx, colptr, rowval, nzval);
+        let mut q: Vec<f64> = lin.g.iter().copied().collect();
+        q.extend(std::iter::repeat_n(p.settings.slack_penalty, ns));
+        // A x ≤ b rows: box (2n), soft (ns), slack ≥ 0 (ns).
+        let m = 2 * n + 2 * ns;
+        let mut trip: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
+        let mut b = vec![0.0; m];
+        for i in 0..n {
+            trip[i].push((2 * i, 1.0));
+            b[2 * i] = hi[i];
+            trip[i].push((2 * i + 1, -1.0));
+            b[2 * i + 1] = -lo[i];
+        }
+        for (k, (a, rhs)) in lin.soft.iter().enumerate() {
+            let r = 2 * n + k;
+            for (i, v) in a.iter().enumerate() {
+                if *v != 0.0 {
+                    trip[i].push((r, *v));
+                }
+            }
+            trip[n + k].push((r, -1.0));
+            b[r] = *rhs;
+            trip[n + k].push((2 * n + ns + k, -1.0));
+        }
+        let mut colptr = vec![0];
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        for col in &mut trip {
+            col.sort_by_key(|e| e.0);
+            for (r, v) in col.iter() {
+                rowval.push(*r);
+                nzval.push(*v);
+            }
+            colptr.push(rowval.len());
+        }
+        let am = CscMatrix::new(m, nx, colptr, rowval, nzval);
+        let cones = [SupportedConeT::NonnegativeConeT(m)];
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(60)
+            .presolve_enable(false)
+            .build();
+        let zero = (DVector::zeros(n), 0.0);
+        let Ok(settings) = settings else { return zero };
+        let Ok(mut solver) = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings) else {
+            return zero;
+        };
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let x = &solver.solution.x;
+                let delta = DVector::from_iterator(n, x[..n].iter().copied());
+                let slack = x[n..].iter().map(|v| v.max(0.0)).sum();
+                (delta, slack)
+            }
+            _ => zero,
+        }
+    }
+
+    fn apply(&mut self, delta: &DVector<f64>, t: usize) {
+        let p = self.problem.clone();
+        let c = &mut self.current;
+        c.root_pos += Vector3::new(delta[0], delta[1], delta[2]);
+        let w = Vector3::new(delta[3], delta[4], delta[5]);
+        c.root_rot = UnitQuaternion::from_scaled_axis(w) * c.root_rot;
+        let dt = 1.0 / p.fps.max(1e-6);
+        let prev = if t > 0 {
+            self.frames.last().map(|f| f.config.q.clone())
+        } else {
+            None
+        };
+        for (i, j) in p.robot.joints.iter().enumerate() {
+            let mut v = c.q[i] + delta[6 + i];
+            // Exactly within the limits (the QP's interior point is within ~1e-8).
+            if let Some(prev) = &prev
+                && j.velocity_limit.is_finite()
+            {
+                let lim = j.velocity_limit * p.settings.velocity_limit_scale * dt;
+                v = v.clamp(prev[i] - lim, prev[i] + lim);
+            }
+            c.q[i] = v.clamp(j.range.0, j.range.1);
+        }
+    }
+
+    /// The paper's correction: direction = mean SDF gradient over penetrating or
+    /// near-surface spheres; the smallest η ≥ 0 along it with min d ≥ τ_safety.
+    fn correct_translation(&mut self) -> f64 {
+        let p = self.problem.clone();
+        let s = &p.settings;
+        let c = &self.current;
+        let poses = p.robot.fk(&c.root_pos, &c.root_rot, &c.q);
+        let centres: Vec<(Vector3<f64>, f64)> = p
+            .spheres
+            .iter()
+            .map(|sp| ((poses[sp.body] * Point3::from(sp.center)).coords, sp.radius))
+            .collect();
+        let min_phi = |offset: &Vector3<f64>| {
+            centres
+                .iter()
+                .map(|(x, r)| p.terrain.distance(&(x + offset)) - r)
+                .fold(f64::INFINITY, f64::min)
+        };
+        if min_phi(&Vector3::zeros()) >= s.tau_safety_m {
+            return 0.0;
+        }
+        let mut dir = Vector3::zeros();
+        for (x, r) in &centres {
+            let (d, g) = p.terrain.distance_and_gradient(x);
+            if d - r < s.tau_safety_m.max(0.0) + s.correction_near_m {
+                dir += g;
+            }
+        }
+        let u = dir.try_normalize(1e-9).unwrap_or_else(Vector3::z);
+        let ok = |eta: f64| min_phi(&(u * eta)) >= s.tau_safety_m;
+        let mut hi = 1e-3;
+        while !ok(hi) {
+            hi *= 2.0;
+            if hi > 1.0 {
+                return 0.0;
+            }
+        }
+        let mut lo = 0.0;
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if ok(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.current.root_pos += u * hi;
+        hi
+    }
+}
