@@ -2,6 +2,8 @@
 //! an independent convex hull (parry3d), and `checker_rejects_broken_triangulations` shows the
 //! checker can fail.
 
+#![allow(clippy::unwrap_used, reason = "tests")]
+
 use meshmimic_core::geometry::{Tetrahedralization, delaunay_3d, interaction_adjacency};
 use nalgebra::Point3;
 use rand::{Rng, SeedableRng};

@@ -206,10 +206,213 @@ fn orient(a: &P, b: &P, c: &P, d: &P) -> f64 {
 }
 
 /// Exact in-sphere for a positively oriented `(a, b, c, d)`: > 0 when `e` is strictly inside.
+///
+/// Three stages: a floating-point evaluation with a conservative forward error bound; if that
+/// cannot decide, an exact evaluation in fixed-point integers (whenever the 15 coordinates fit
+/// a common 60-bit grid, which covers real scenes and every exact tie on them); else
+/// `robust::insphere` (exact adaptive, but ~10 µs on an exact tie).
 #[inline]
 fn insphere(a: &P, b: &P, c: &P, d: &P, e: &P) -> f64 {
+    let (det, permanent) = insphere_f64(a, b, c, d, e);
+    // Forward error of the evaluation below is ≤ ~12 u · permanent (u = 2^-53); 64 u leaves a
+    // wide margin, including for the rounding of `permanent` itself.
+    const BOUND: f64 = 64.0 * f64::EPSILON * 0.5;
+    if permanent.is_finite() && permanent > 1e-250 && det.abs() > BOUND * permanent {
+        return det;
+    }
+    if let Some(sign) = exact::insphere_sign([a, b, c, d, e]) {
+        return f64::from(sign);
+    }
     // robust wants robust-positive (our negative) orientation: swap c and d.
     robust::insphere(c3(a), c3(b), c3(d), c3(c), c3(e))
+}
+
+/// Minus the lifted 4×4 determinant (translated by `e`), expanded along the lift column, and
+/// its permanent (same expression with absolute values).
+#[inline]
+fn insphere_f64(a: &P, b: &P, c: &P, d: &P, e: &P) -> (f64, f64) {
+    let t = |p: &P| [p[0] - e[0], p[1] - e[1], p[2] - e[2]];
+    let (pa, pb, pc, pd) = (t(a), t(b), t(c), t(d));
+    let m = |p: &[f64; 3], q: &[f64; 3]| {
+        (
+            p[0] * q[1] - q[0] * p[1],
+            (p[0] * q[1]).abs() + (q[0] * p[1]).abs(),
+        )
+    };
+    let (ab, ab_) = m(&pa, &pb);
+    let (ac, ac_) = m(&pa, &pc);
+    let (ad, ad_) = m(&pa, &pd);
+    let (bc, bc_) = m(&pb, &pc);
+    let (bd, bd_) = m(&pb, &pd);
+    let (cd, cd_) = m(&pc, &pd);
+    let (az, bz, cz, dz) = (pa[2], pb[2], pc[2], pd[2]);
+    let (az_, bz_, cz_, dz_) = (az.abs(), bz.abs(), cz.abs(), dz.abs());
+    let bcd = bz * cd - cz * bd + dz * bc;
+    let acd = az * cd - cz * ad + dz * ac;
+    let abd = az * bd - bz * ad + dz * ab;
+    let abc = az * bc - bz * ac + cz * ab;
+    let bcd_ = bz_ * cd_ + cz_ * bd_ + dz_ * bc_;
+    let acd_ = az_ * cd_ + cz_ * ad_ + dz_ * ac_;
+    let abd_ = az_ * bd_ + bz_ * ad_ + dz_ * ab_;
+    let abc_ = az_ * bc_ + bz_ * ac_ + cz_ * ab_;
+    let l = |p: &[f64; 3]| p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+    let (la, lb, lc, ld) = (l(&pa), l(&pb), l(&pc), l(&pd));
+    // Sign chosen so that > 0 means inside for a positively oriented (a, b, c, d).
+    let det = (la * bcd - lb * acd) + (lc * abd - ld * abc);
+    let permanent = (ld * abc_ + lc * abd_) + (lb * acd_ + la * bcd_);
+    (det, permanent)
+}
+
+/// Exact predicates on fixed-point integers.
+mod exact {
+    use super::P;
+
+    /// Decomposes a finite `x` as `m · 2^q` with `m` odd (or zero).
+    fn split(x: f64) -> Option<(i64, i32)> {
+        if !x.is_finite() {
+            return None;
+        }
+        if x == 0.0 {
+            return Some((0, 0));
+        }
+        let bits = x.to_bits();
+        let exp = ((bits >> 52) & 0x7ff) as i32;
+        let frac = (bits & ((1u64 << 52) - 1)) as i64;
+        let (mut m, mut q) = if exp == 0 {
+            (frac, -1074)
+        } else {
+            (frac | (1i64 << 52), exp - 1075)
+        };
+        let tz = m.trailing_zeros() as i32;
+        m >>= tz;
+        q += tz;
+        Some((if x < 0.0 { -m } else { m }, q))
+    }
+
+    /// Converts the points to integers on a common grid `2^qmin`, if all fit in 60 bits.
+    fn to_fixed<const N: usize>(pts: [&P; N]) -> Option<[[i64; 3]; N]> {
+        let mut parts = [[(0i64, 0i32); 3]; N];
+        let (mut qmin, mut top) = (i32::MAX, i32::MIN);
+        for (pp, p) in parts.iter_mut().zip(pts) {
+            for k in 0..3 {
+                let (m, q) = split(p[k])?;
+                pp[k] = (m, q);
+                if m != 0 {
+                    qmin = qmin.min(q);
+                    top = top.max(q + 64 - m.unsigned_abs().leading_zeros() as i32);
+                }
+            }
+        }
+        if qmin == i32::MAX {
+            return Some([[0; 3]; N]);
+        }
+        if top - qmin > 60 {
+            return None;
+        }
+        let mut out = [[0i64; 3]; N];
+        for (o, pp) in out.iter_mut().zip(parts) {
+            for k in 0..3 {
+                let (m, q) = pp[k];
+                o[k] = if m == 0 { 0 } else { m << (q - qmin) };
+            }
+        }
+        Some(out)
+    }
+
+    /// 384-bit two's-complement integer (the determinant needs < 320 bits).
+    #[derive(Clone, Copy)]
+    struct Wide([u64; 6]);
+
+    impl Wide {
+        fn from_i128(x: i128) -> Wide {
+            let ext = if x < 0 { u64::MAX } else { 0 };
+            Wide([x as u64, (x >> 64) as u64, ext, ext, ext, ext])
+        }
+        fn add(self, o: Wide) -> Wide {
+            let mut r = [0u64; 6];
+            let mut carry = 0u64;
+            for ((r, a), b) in r.iter_mut().zip(self.0).zip(o.0) {
+                let (s1, c1) = a.overflowing_add(b);
+                let (s2, c2) = s1.overflowing_add(carry);
+                *r = s2;
+                carry = u64::from(c1) + u64::from(c2);
+            }
+            Wide(r)
+        }
+        fn neg(self) -> Wide {
+            let mut r = self.0.map(|x| !x);
+            for x in r.iter_mut() {
+                let (s, c) = x.overflowing_add(1);
+                *x = s;
+                if !c {
+                    break;
+                }
+            }
+            Wide(r)
+        }
+        fn is_neg(&self) -> bool {
+            self.0[5] >> 63 == 1
+        }
+        fn sign(&self) -> i32 {
+            if self.is_neg() {
+                -1
+            } else if self.0.iter().any(|&x| x != 0) {
+                1
+            } else {
+                0
+            }
+        }
+        /// `self · k` (truncated to 384 bits; callers stay far below).
+        fn mul(self, k: i128) -> Wide {
+            let neg = self.is_neg() != (k < 0);
+            let a = if self.is_neg() { self.neg().0 } else { self.0 };
+            let kk = k.unsigned_abs();
+            let b = [kk as u64, (kk >> 64) as u64];
+            let mut r = [0u64; 6];
+            for (j, &bj) in b.iter().enumerate() {
+                if bj == 0 {
+                    continue;
+                }
+                let mut carry = 0u128;
+                for i in 0..6 - j {
+                    let cur = u128::from(r[i + j]) + u128::from(a[i]) * u128::from(bj) + carry;
+                    r[i + j] = cur as u64;
+                    carry = cur >> 64;
+                }
+            }
+            let w = Wide(r);
+            if neg { w.neg() } else { w }
+        }
+    }
+
+    /// Exact sign of the in-sphere determinant (same sign convention as `insphere_f64`), or
+    /// `None` when the coordinates do not fit the fixed-point grid.
+    pub(super) fn insphere_sign(pts: [&P; 5]) -> Option<i32> {
+        let [a, b, c, d, e] = to_fixed(pts)?;
+        // |coordinate| < 2^60, so differences < 2^61, xy-minors < 2^123, lifts < 2^124,
+        // 3×3 minors < 2^186, determinant < 2^312.
+        let t = |p: [i64; 3]| [p[0] - e[0], p[1] - e[1], p[2] - e[2]].map(i128::from);
+        let (pa, pb, pc, pd) = (t(a), t(b), t(c), t(d));
+        let m = |p: &[i128; 3], q: &[i128; 3]| p[0] * q[1] - q[0] * p[1];
+        let (ab, ac, ad) = (m(&pa, &pb), m(&pa, &pc), m(&pa, &pd));
+        let (bc, bd, cd) = (m(&pb, &pc), m(&pb, &pd), m(&pc, &pd));
+        let w = Wide::from_i128;
+        let tri = |x: i128, xm: i128, y: i128, ym: i128, z: i128, zm: i128| {
+            w(xm).mul(x).add(w(ym).mul(y).neg()).add(w(zm).mul(z))
+        };
+        let (az, bz, cz, dz) = (pa[2], pb[2], pc[2], pd[2]);
+        let bcd = tri(bz, cd, cz, bd, dz, bc);
+        let acd = tri(az, cd, cz, ad, dz, ac);
+        let abd = tri(az, bd, bz, ad, dz, ab);
+        let abc = tri(az, bc, bz, ac, cz, ab);
+        let l = |p: &[i128; 3]| p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+        let det = bcd
+            .mul(l(&pa))
+            .add(acd.mul(l(&pb)).neg())
+            .add(abd.mul(l(&pc)))
+            .add(abc.mul(l(&pd)).neg());
+        Some(det.sign())
+    }
 }
 
 /// Symbolically perturbed in-sphere test for the positively oriented tetrahedron `t` (point
@@ -231,7 +434,7 @@ fn in_sphere_perturbed(pts: &[P], t: &[u32; 4], e: u32) -> bool {
     }
     // Five indices, sorted decreasing; slot 4 = e.
     let mut order = [(t[0], 0usize), (t[1], 1), (t[2], 2), (t[3], 3), (e, 4)];
-    order.sort_unstable_by(|x, y| y.0.cmp(&x.0));
+    order.sort_unstable_by_key(|x| std::cmp::Reverse(x.0));
     for &(_, slot) in &order {
         let v = if slot == 4 {
             -orient(a, b, c, d)
@@ -345,7 +548,7 @@ impl Mesh<'_> {
             }
             return t;
         }
-        // The walk should always terminate on a Delaunay triangulation; be safe anyway.
+        // The walk always terminates on a Delaunay triangulation; be safe anyway.
         (0..self.verts.len() as u32)
             .find(|&s| self.alive[s as usize] && self.conflict(s, p))
             .unwrap_or(t)
@@ -373,8 +576,11 @@ struct Scratch {
     /// (cavity tet, face index, outside tet)
     boundary: Vec<(u32, u8, u32)>,
     new_tets: Vec<u32>,
-    /// (edge key, new tet, face index) waiting for its partner.
-    open_edges: Vec<(u64, u32, u8)>,
+    /// Open-addressing table matching the new faces through the inserted point by their edge:
+    /// (generation, edge key, new tet, face index); a slot is empty unless its generation is
+    /// the current one.
+    edge_slots: Vec<(u32, u64, u32, u8)>,
+    edge_gen: u32,
     /// (new vertices, index of p, outside tet, face of the outside tet)
     pending: Vec<([u32; 4], u8, u32, u8)>,
 }
@@ -421,8 +627,20 @@ fn insert(m: &mut Mesh, s: &mut Scratch, start: u32, p: u32, round: u32) -> u32 
         m.free.push(t);
     }
     s.new_tets.clear();
-    s.open_edges.clear();
     s.pending.clear();
+    // Three faces through p per new tet; keep the table at most half full.
+    let want = (6 * s.boundary.len()).next_power_of_two().max(64);
+    if s.edge_slots.len() < want {
+        s.edge_slots = vec![(0, 0, 0, 0); want];
+        s.edge_gen = 0;
+    }
+    s.edge_gen = s.edge_gen.wrapping_add(1);
+    if s.edge_gen == 0 {
+        s.edge_slots.fill((0, 0, 0, 0));
+        s.edge_gen = 1;
+    }
+    let (gen_now, mask) = (s.edge_gen, s.edge_slots.len() - 1);
+    let shift = 64 - s.edge_slots.len().trailing_zeros();
     for &(t, i, n) in &s.boundary {
         // New tetrahedron = cavity tetrahedron with vertex i replaced by p; positive because
         // p sees the face from the same side as vertex i. INF always stays in slot 3.
@@ -444,7 +662,7 @@ fn insert(m: &mut Mesh, s: &mut Scratch, start: u32, p: u32, round: u32) -> u32 
             m.nbr[n as usize][j] = nt;
         }
         s.new_tets.push(nt);
-        // Faces containing p: opposite each other vertex.
+        // Faces containing p (opposite each other vertex), keyed by their edge without p.
         for f in 0..4 {
             if f == pi {
                 continue;
@@ -457,13 +675,22 @@ fn insert(m: &mut Mesh, s: &mut Scratch, start: u32, p: u32, round: u32) -> u32 
                     c += 1;
                 }
             }
+            // Each edge of the (closed) cavity boundary is met exactly twice.
             let key = edge_key(e[0], e[1]);
-            if let Some(pos) = s.open_edges.iter().position(|&(kk, _, _)| kk == key) {
-                let (_, ot, of) = s.open_edges.swap_remove(pos);
-                m.nbr[nt as usize][f] = ot;
-                m.nbr[ot as usize][of as usize] = nt;
-            } else {
-                s.open_edges.push((key, nt, f as u8));
+            let mut h = (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> shift) as usize;
+            loop {
+                let slot = &mut s.edge_slots[h];
+                if slot.0 != gen_now {
+                    *slot = (gen_now, key, nt, f as u8);
+                    break;
+                }
+                if slot.1 == key {
+                    let (ot, of) = (slot.2, slot.3);
+                    m.nbr[nt as usize][f] = ot;
+                    m.nbr[ot as usize][of as usize] = nt;
+                    break;
+                }
+                h = (h + 1) & mask;
             }
         }
     }
@@ -487,6 +714,12 @@ fn morton(p: &P, lo: &P, scale: &P) -> u32 {
 /// The tetrahedralisation and, per input point, its representative (itself for a used point,
 /// the first equal point for a duplicate, `NONE` for a non-finite point).
 fn triangulate(points: &[Point3<f64>]) -> (Tetrahedralization, Vec<u32>) {
+    triangulate_ordered(points, false)
+}
+
+/// [`triangulate`]; `shuffle` inserts in a hashed order instead of Morton order (tests: the
+/// result must not depend on the insertion order).
+fn triangulate_ordered(points: &[Point3<f64>], shuffle: bool) -> (Tetrahedralization, Vec<u32>) {
     let n = points.len();
     let empty = Tetrahedralization::default();
     // Indices are u32 (INF/NONE reserved), insertion stamps are 2 per point.
@@ -525,32 +758,48 @@ fn triangulate(points: &[Point3<f64>]) -> (Tetrahedralization, Vec<u32>) {
         0.0
     };
     let scale = [sc; 3];
-    // Sort by (Morton key, coordinates, index): spatial order, and equal points adjacent.
-    let mut order: Vec<(u32, u32)> = finite
+    // Sort by (Morton key, index) packed in a u64: spatial order. Equal points share a Morton
+    // key; within each (rare) run of equal keys, re-sort by coordinates then index so that
+    // equal points are adjacent, the lowest index first.
+    let mut order: Vec<u64> = finite
         .iter()
-        .map(|&i| (morton(&pts[i as usize], &lo, &scale), i))
+        .map(|&i| (u64::from(morton(&pts[i as usize], &lo, &scale)) << 32) | u64::from(i))
         .collect();
-    order.sort_unstable_by(|a, b| {
-        a.0.cmp(&b.0)
-            .then_with(|| {
-                let (p, q) = (&pts[a.1 as usize], &pts[b.1 as usize]);
+    order.sort_unstable();
+    let idx = |k: u64| (k & 0xffff_ffff) as u32;
+    let mut start = 0;
+    while start < order.len() {
+        let key = order[start] >> 32;
+        let mut end = start + 1;
+        while end < order.len() && order[end] >> 32 == key {
+            end += 1;
+        }
+        if end - start > 1 {
+            order[start..end].sort_unstable_by(|&a, &b| {
+                let (p, q) = (&pts[idx(a) as usize], &pts[idx(b) as usize]);
                 p[0].total_cmp(&q[0])
                     .then(p[1].total_cmp(&q[1]))
                     .then(p[2].total_cmp(&q[2]))
-            })
-            .then(a.1.cmp(&b.1))
-    });
-    // Dedup exact duplicates (equal points have equal keys, so they are adjacent).
+                    .then(idx(a).cmp(&idx(b)))
+            });
+        }
+        start = end;
+    }
+    // Dedup exact duplicates.
     let mut seq: Vec<u32> = Vec::with_capacity(order.len());
-    for (k, &(_, i)) in order.iter().enumerate() {
+    for k in 0..order.len() {
+        let i = idx(order[k]);
         if k > 0 {
-            let j = order[k - 1].1;
+            let j = idx(order[k - 1]);
             if pts[i as usize] == pts[j as usize] {
                 rep[i as usize] = rep[j as usize];
                 continue;
             }
         }
         seq.push(i);
+    }
+    if shuffle {
+        seq.sort_unstable_by_key(|&i| i.wrapping_mul(0x9e37_79b9).rotate_left(13));
     }
     // Representative = lowest index of each group: groups are sorted by index already, so the
     // first of each group is its lowest index.
@@ -657,4 +906,185 @@ fn triangulate(points: &[Point3<f64>]) -> (Tetrahedralization, Vec<u32>) {
         .map(|t| m.verts[t])
         .collect();
     (Tetrahedralization { tets }, rep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn robust_insphere(a: &P, b: &P, c: &P, d: &P, e: &P) -> f64 {
+        robust::insphere(c3(a), c3(b), c3(d), c3(c), c3(e))
+    }
+
+    /// -1, 0 or 1 (`f64::signum` maps 0 to 1).
+    fn sign(x: f64) -> f64 {
+        if x > 0.0 {
+            1.0
+        } else if x < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Positively oriented random tetrahedron plus a fifth point, from a few generators:
+    /// generic, on a coarse grid (many exact ties), grid at 0.1 spacing (ties whose
+    /// differences are inexact in f64), and exact-tie-plus-one-ulp near misses.
+    fn cases() -> Vec<[P; 5]> {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut out = Vec::new();
+        for k in 0..6000 {
+            let mut p = [[0.0; 3]; 5];
+            for q in p.iter_mut() {
+                for x in q.iter_mut() {
+                    *x = match k % 4 {
+                        0 => rng.random_range(-1.0..1.0),
+                        1 => f64::from(rng.random_range(-2i32..=2)),
+                        _ => 0.1 * f64::from(rng.random_range(-3i32..=3)),
+                    };
+                }
+            }
+            if k % 4 == 3 {
+                let i = rng.random_range(0..3);
+                p[4][i] = f64::from_bits(p[4][i].to_bits() + 1);
+            }
+            let o = orient(&p[0], &p[1], &p[2], &p[3]);
+            if o == 0.0 {
+                continue;
+            }
+            if o < 0.0 {
+                p.swap(2, 3);
+            }
+            out.push(p);
+        }
+        out
+    }
+
+    #[test]
+    fn delaunay_insphere_stages_agree_with_robust() {
+        let (mut ties, mut exact_used) = (0, 0);
+        for [a, b, c, d, e] in cases() {
+            let want = sign(robust_insphere(&a, &b, &c, &d, &e));
+            assert_eq!(
+                sign(insphere(&a, &b, &c, &d, &e)),
+                want,
+                "{a:?} {b:?} {c:?} {d:?} {e:?}"
+            );
+            let ex = exact::insphere_sign([&a, &b, &c, &d, &e]);
+            if let Some(s) = ex {
+                exact_used += 1;
+                assert_eq!(f64::from(s), want, "{a:?} {b:?} {c:?} {d:?} {e:?}");
+            }
+            ties += usize::from(want == 0.0);
+        }
+        assert!(ties > 100, "the cases include exact ties ({ties})");
+        assert!(exact_used > 1000);
+    }
+
+    #[test]
+    fn delaunay_insphere_positive_inside() {
+        let t = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        assert!(orient(&t[0], &t[1], &t[2], &t[3]) > 0.0);
+        assert!(insphere(&t[0], &t[1], &t[2], &t[3], &[0.25, 0.25, 0.25]) > 0.0);
+        assert!(insphere(&t[0], &t[1], &t[2], &t[3], &[2.0, 2.0, 2.0]) < 0.0);
+        assert_eq!(insphere(&t[0], &t[1], &t[2], &t[3], &[1.0, 1.0, 1.0]), 0.0);
+        // Exact path on its own (the filter would decide these).
+        let [a, b, c, d] = t.each_ref();
+        assert_eq!(
+            exact::insphere_sign([a, b, c, d, &[0.25, 0.25, 0.25]]),
+            Some(1)
+        );
+        assert_eq!(
+            exact::insphere_sign([a, b, c, d, &[2.0, 2.0, 2.0]]),
+            Some(-1)
+        );
+        // Exponent span too wide for the fixed-point grid: robust takes over.
+        assert_eq!(
+            exact::insphere_sign([a, b, c, d, &[1e-30, 0.0, 1e30]]),
+            None
+        );
+    }
+
+    fn canonical(t: &Tetrahedralization) -> Vec<[u32; 4]> {
+        let mut v: Vec<[u32; 4]> = t
+            .tets
+            .iter()
+            .map(|t| {
+                let mut s = *t;
+                s.sort_unstable();
+                s
+            })
+            .collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// With ties broken by input index (not by insertion order), the tetrahedralisation of a
+    /// degenerate set is unique: another insertion order changes nothing.
+    #[test]
+    fn delaunay_result_is_independent_of_insertion_order() {
+        let mut lattice = Vec::new();
+        for k in 0..4 {
+            for j in 0..4 {
+                for i in 0..4 {
+                    lattice.push(Point3::new(f64::from(i), f64::from(j), f64::from(k)));
+                }
+            }
+        }
+        let mut terrain: Vec<Point3<f64>> = (0..12 * 12)
+            .map(|v| Point3::new(f64::from(v % 12) * 0.1, f64::from(v / 12) * 0.1, 0.0))
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..15 {
+            terrain.push(Point3::new(
+                rng.random_range(0.0..1.1),
+                rng.random_range(0.0..1.1),
+                rng.random_range(0.1..1.5),
+            ));
+        }
+        for pts in [lattice, terrain] {
+            let fwd = triangulate_ordered(&pts, false).0;
+            let rev = triangulate_ordered(&pts, true).0;
+            assert!(!fwd.tets.is_empty());
+            assert_eq!(canonical(&fwd), canonical(&rev));
+        }
+    }
+
+    #[test]
+    fn delaunay_perturbed_insphere_is_invariant_under_even_permutations() {
+        // Cube corners: every fifth corner is an exact tie.
+        let pts: Vec<P> = (0..8)
+            .map(|i| [f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)])
+            .collect();
+        for e in 0..8u32 {
+            for t in [[0u32, 1, 2, 4], [1, 3, 2, 7], [0, 3, 5, 6]] {
+                let mut t = t;
+                let [a, b, c, d] = t.map(|i| &pts[i as usize]);
+                if t.contains(&e) || orient(a, b, c, d) == 0.0 {
+                    continue;
+                }
+                if orient(a, b, c, d) < 0.0 {
+                    t.swap(2, 3);
+                }
+                let r = in_sphere_perturbed(&pts, &t, e);
+                for perm in [
+                    [1, 2, 0, 3],
+                    [2, 0, 1, 3],
+                    [1, 0, 3, 2],
+                    [3, 2, 1, 0],
+                    [0, 2, 3, 1],
+                ] {
+                    let u = perm.map(|k| t[k]);
+                    assert_eq!(in_sphere_perturbed(&pts, &u, e), r, "{t:?} {u:?} {e}");
+                }
+            }
+        }
+    }
 }
