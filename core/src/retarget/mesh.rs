@@ -7,7 +7,7 @@
 //! are constant and dropped).
 
 use crate::geometry::delaunay::interaction_adjacency;
-use nalgebra::{Point3, Vector3};
+use nalgebra::{DMatrix, Point3, Vector3};
 
 /// One Laplacian row that involves the keypoints.
 #[derive(Clone, Debug, PartialEq)]
@@ -31,6 +31,8 @@ pub struct InteractionMesh {
     /// Vertex count (keypoints + samples) and tetrahedralisation edge count.
     pub vertices: usize,
     pub edges: usize,
+    /// Number of keypoints (vertices `0..keypoints`).
+    pub keypoints: usize,
 }
 
 impl InteractionMesh {
@@ -82,7 +84,32 @@ impl InteractionMesh {
             rows,
             vertices: points.len(),
             edges,
+            keypoints: k,
         }
+    }
+
+    /// `M = Σ_r w_r c_r c_rᵀ` over the rows, with `c_r` the row's coefficients on the
+    /// keypoints (1 on its own keypoint, `−1/deg` on keypoint neighbours): the Gauss–Newton
+    /// matrix is `Σ_kl M_kl J_kᵀ J_l`.
+    pub fn keypoint_gram(&self) -> DMatrix<f64> {
+        let k = self.keypoints;
+        let mut m = DMatrix::zeros(k, k);
+        for r in &self.rows {
+            let mut c: Vec<(usize, f64)> = r
+                .neighbours
+                .iter()
+                .map(|&j| (j, -r.inv_degree))
+                .collect();
+            if let Some(i) = r.keypoint {
+                c.push((i, 1.0));
+            }
+            for &(a, ca) in &c {
+                for &(b, cb) in &c {
+                    m[(a, b)] += r.weight * ca * cb;
+                }
+            }
+        }
+        m
     }
 
     /// The residual of every row for robot keypoints `p`.

@@ -33,7 +33,8 @@ pub struct RobotQuality {
     pub keypoints: Vec<KeypointError>,
     /// Frames where the human's hand is in contact, per hand (left, right).
     pub hand_contact_frames: [usize; 2],
-    /// Over those frames: mean and max distance of the robot's palm to the terrain (m).
+    /// Over those frames: mean and max distance of the robot hand's collision surface to
+    /// the terrain (m).
     pub hand_contact_distance_mean_m: [f64; 2],
     pub hand_contact_distance_max_m: [f64; 2],
     /// Per frame: deepest penetration of a collision sphere (m) and the stance foot slide.
@@ -91,9 +92,16 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
     for t in 0..t_len {
         for h in 0..2 {
             if p.hand_contact[t][h] {
-                let d = p.profile.hands[h]
+                // The hand's collision surface: its body's nearest sphere.
+                let body = p.profile.hands[h].first().map(|pt| pt.body);
+                let d = p
+                    .spheres
                     .iter()
-                    .map(|pt| p.terrain.distance(&at(t, pt)))
+                    .filter(|s| Some(s.body) == body)
+                    .map(|s| {
+                        let c = (poses[t][s.body] * Point3::from(s.center)).coords;
+                        p.terrain.distance(&c) - s.radius
+                    })
                     .fold(f64::INFINITY, f64::min);
                 if d.is_finite() {
                     contact.push(d.abs());

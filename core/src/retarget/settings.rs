@@ -18,8 +18,14 @@ settings! {
         laplacian_weight: "1" = 1.0, [0.01, 100.0], true;
         /// w_smooth: pull of the joints towards the previous frame's (per rad²).
         smooth_weight: "1/rad²" = 0.002, [0.0, 1.0], false;
+        /// w_hand: where the human's hand is in contact, pull of the robot's hand onto the terrain surface (per m²).
+        hand_contact_weight: "1/m²" = 10.0, [0.0, 1000.0], true;
+        /// w_skate: outside the human's stance, pull against sliding of robot sole points that were within 2 cm of the terrain (per m²).
+        skate_weight: "1/m²" = 5.0, [0.0, 1000.0], true;
+        /// w_rest: pull of every joint towards the model's zero pose (per rad²); settles the joints the keypoints do not determine (wrist rolls, waist yaw).
+        rest_weight: "1/rad²" = 1e-4, [0.0, 0.01], false;
         /// w_damp: Levenberg damping of every step (per unit² of the step).
-        damping: "1" = 1e-5, [0.0, 0.01], false;
+        damping: "1" = 1e-4, [0.0, 0.01], false;
         /// Trust region: the largest change of any variable in one SQP iteration (m or rad).
         trust_region: "m|rad" = 0.25, [0.01, 1.0], false;
         /// SQP iterations on the first frame (from the default pose).
@@ -27,25 +33,27 @@ settings! {
         /// SQP iterations on each later frame (warm-started from the previous frame).
         max_iterations: "" = 8.0, [1.0, 50.0], false;
         /// A frame has converged when no variable moves by more than this in an iteration.
-        step_tolerance: "m|rad" = 2e-4, [1e-6, 1e-2], true;
+        step_tolerance: "m|rad" = 1e-3, [1e-6, 1e-2], true;
+        /// A frame has also converged when an iteration lowers the objective by less than this fraction.
+        objective_tolerance: "1" = 1e-3, [1e-6, 0.1], true;
         /// Smallest allowed signed distance of a collision sphere to the terrain (m).
         collision_margin_m: "m" = 0.002, [0.0, 0.05], false;
         /// Spheres closer than this to the terrain get a non-penetration constraint (m).
-        collision_active_m: "m" = 0.12, [0.02, 0.5], false;
+        collision_active_m: "m" = 0.06, [0.02, 0.5], false;
         /// Stance anchoring: a stance foot's sole points stay within this of the previous frame's (m).
         stance_tolerance_m: "m" = 0.002, [0.0, 0.05], false;
         /// A human foot counts as in stance when within this of the terrain and its reconstruction contact is on (m).
-        stance_height_m: "m" = 0.04, [0.0, 0.2], false;
+        stance_height_m: "m" = 0.06, [0.0, 0.2], false;
         /// Fraction of the published joint velocity limits the motion may use.
         velocity_limit_scale: "1" = 1.0, [0.1, 1.0], false;
         /// Penalty per metre of violated soft constraint (stance, collision) when the hard problem is infeasible.
         slack_penalty: "1/m" = 1e3, [1.0, 1e6], true;
         /// Global terrain samples: voxel spacing over the region of the clip (m).
-        global_spacing_m: "m" = 0.6, [0.1, 3.0], false;
+        global_spacing_m: "m" = 0.8, [0.1, 3.0], false;
         /// Local terrain samples near the human each frame: voxel spacing (m).
         near_spacing_m: "m" = 0.15, [0.03, 0.5], false;
-        /// Local terrain samples are taken within this distance of a human keypoint (m).
-        near_radius_m: "m" = 0.35, [0.0, 1.5], false;
+        /// Local terrain samples are taken within this distance of a foot or hand keypoint (m).
+        near_radius_m: "m" = 0.3, [0.0, 1.5], false;
         /// τ_safety of the translation correction: the smallest allowed distance after it (m; < 0 tolerates a little).
         tau_safety_m: "m" = -0.003, [-0.05, 0.02], false;
         /// Vertices within this of the terrain also set the correction direction (m).

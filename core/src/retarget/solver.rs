@@ -27,6 +27,9 @@ use nalgebra::{DMatrix, DVector, Isometry3, Point3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::sync::Arc;
 
+/// Constraint violations below this do not count against a step (m).
+const MERIT_BAND_M: f64 = 0.01;
+
 /// A robot configuration: root pose and joint values (model order).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RobotConfig {
@@ -90,6 +93,9 @@ pub struct RetargetProblem {
     /// Per frame, left / right hand in contact (the reconstruction's contact state).
     pub hand_contact: Vec<[bool; 2]>,
     pub spheres: Vec<CollisionSphere>,
+    /// Keypoints that get dense terrain samples around them: those on the bodies of the
+    /// feet and hands (where contacts happen).
+    near_keypoints: Vec<usize>,
     global_samples: Vec<Point3<f64>>,
     dense_samples: Vec<Point3<f64>>,
     dense_index: PointIndex,
@@ -237,7 +243,7 @@ impl RetargetProblem {
                         0.0
                     };
                     let contact = human.contacts.get(t).is_some_and(|c| c[f]);
-                    s[f] = near && (contact || speed < 0.25);
+                    s[f] = near && (contact || speed < 0.4);
                 }
                 s
             })
@@ -268,7 +274,22 @@ impl RetargetProblem {
             &dense_samples.iter().map(|p| p.coords).collect::<Vec<_>>(),
         );
         let spheres = collision_spheres(&robot);
+        let contact_bodies: Vec<usize> = profile
+            .feet
+            .iter()
+            .chain(&profile.hands)
+            .flatten()
+            .map(|p| p.body)
+            .collect();
+        let near_keypoints = profile
+            .keypoints
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| contact_bodies.contains(&k.robot.body))
+            .map(|(i, _)| i)
+            .collect();
         Self {
+            near_keypoints,
             robot,
             profile,
             settings,
@@ -295,9 +316,13 @@ impl RetargetProblem {
     pub fn frame_samples(&self, t: usize) -> Vec<Point3<f64>> {
         let mut out = self.global_samples.clone();
         if self.settings.near_radius_m > 0.0 {
-            let mut ids: Vec<usize> = self.targets[t]
+            let mut ids: Vec<usize> = self
+                .near_keypoints
                 .iter()
-                .flat_map(|p| self.dense_index.within(p, self.settings.near_radius_m))
+                .flat_map(|&k| {
+                    self.dense_index
+                        .within(&self.targets[t][k], self.settings.near_radius_m)
+                })
                 .collect();
             ids.sort_unstable();
             ids.dedup();
@@ -379,6 +404,8 @@ pub struct Retargeter {
     mesh: Option<InteractionMesh>,
     iteration: usize,
     slack: f64,
+    /// Trust-region radius of the frame being solved.
+    radius: f64,
 }
 
 struct Linearisation {
@@ -386,8 +413,8 @@ struct Linearisation {
     g: DVector<f64>,
     laplacian: f64,
     total: f64,
-    /// Soft rows `a·Δ ≤ b` (collision, stance).
-    soft: Vec<(DVector<f64>, f64)>,
+    /// Soft rows `a·Δ ≤ b + slack_g`, two groups (collision, stance), one slack each.
+    soft: [Vec<(DVector<f64>, f64)>; 2],
     active_collisions: usize,
 }
 
@@ -401,6 +428,7 @@ impl Retargeter {
             mesh: None,
             iteration: 0,
             slack: 0.0,
+            radius: 0.0,
         }
     }
 
@@ -467,13 +495,39 @@ impl Retargeter {
             None => {
                 self.iteration = 0;
                 self.slack = 0.0;
+                self.radius = p.settings.trust_region;
+
                 p.frame_mesh(t)
             }
         };
         let lin = self.linearise(&mesh, t);
-        let (delta, slack) = self.solve_qp(&lin, t);
-        let step = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        self.apply(&delta, t);
+        // Trust-region SQP: a step is accepted when it lowers the merit (objective + exact
+        // penalty on the violated hard constraints); otherwise the region shrinks and the
+        // QP is solved again from the same point.
+        let merit0 = self.merit(&mesh, t, &self.current);
+        let mut radius = self.radius;
+        let mut step = 0.0;
+        let mut slack = 0.0;
+        let mut accepted = false;
+        for _ in 0..4 {
+            let (delta, sl) = self.solve_qp(&lin, t, radius);
+            let trial = self.applied(&self.current, &delta, t);
+            let m1 = self.merit(&mesh, t, &trial);
+            let size = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if m1 <= merit0 || size < p.settings.step_tolerance {
+                step = size;
+                slack = sl;
+                self.current = trial;
+                accepted = true;
+                radius = (radius * 2.0).min(p.settings.trust_region);
+                break;
+            }
+            radius *= 0.4;
+            if radius < 1e-5 {
+                break;
+            }
+        }
+        self.radius = radius;
         self.iteration += 1;
         self.slack = slack;
         let limit = if t == 0 {
@@ -482,7 +536,13 @@ impl Retargeter {
             p.settings.max_iterations
         }
         .max(1.0) as usize;
-        let done = step < p.settings.step_tolerance || self.iteration >= limit;
+        let merit1 = self.merit(&mesh, t, &self.current);
+        let small_gain = merit0 - merit1 <= p.settings.objective_tolerance * merit0.abs().max(1e-12);
+        // A small gain only ends the frame when the step was not cut by the region.
+        let done = !accepted
+            || step < p.settings.step_tolerance
+            || (self.iteration >= 2 && small_gain && step < 0.5 * radius)
+            || self.iteration >= limit;
         let mut snap = RetargetSnapshot {
             frame: t,
             iteration: self.iteration,
@@ -531,6 +591,26 @@ impl Retargeter {
         (lin.total, lin.g)
     }
 
+    /// The sphere of a hand's body nearest the terrain: (φ = d − r, centre, ∇d, body).
+    fn nearest_hand_sphere(
+        &self,
+        poses: &[Isometry3<f64>],
+        hand: usize,
+    ) -> Option<(f64, Vector3<f64>, Vector3<f64>, usize)> {
+        let p = &self.problem;
+        let body = p.profile.hands[hand].first()?.body;
+        p.spheres
+            .iter()
+            .filter(|sp| sp.body == body)
+            .map(|sp| {
+                let c = (poses[sp.body] * Point3::from(sp.center)).coords;
+                let (d, g) = p.terrain.distance_and_gradient(&c);
+                (d - sp.radius, c, g, body)
+            })
+            .filter(|x| x.2.norm_squared() > 0.0)
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
     fn prev(&self) -> Option<&RobotConfig> {
         self.frames.last().map(|f| &f.config)
     }
@@ -552,23 +632,43 @@ impl Retargeter {
             .zip(&kps)
             .map(|(k, w)| robot.point_jacobian(&poses, &c.q, k.robot.body, w))
             .collect();
-        // Gauss–Newton model of the Laplacian energy.
-        let mut jtj = DMatrix::<f64>::zeros(n, n);
-        let mut jtr = DVector::<f64>::zeros(n);
+        // Gauss–Newton model of the Laplacian energy. Each row's Jacobian is a combination
+        // Σ_k c_rk J_k of keypoint Jacobians, so JᵀWJ = Σ_kl M_kl J_kᵀ J_l with the K×K
+        // matrix M = Σ_r w_r c_r c_rᵀ (the mesh's, computed once per frame).
         let residuals = mesh.residuals(&kps);
+        let kn = kps.len();
         let mut laplacian = 0.0;
+        let mut coeff_r = vec![Vector3::zeros(); kn];
         for (row, r) in mesh.rows.iter().zip(&residuals) {
-            let mut j = nalgebra::Matrix3xX::<f64>::zeros(n);
+            let w = row.weight * s.laplacian_weight;
             if let Some(i) = row.keypoint {
-                j += &jac[i];
+                coeff_r[i] += r * w;
             }
             for &k in &row.neighbours {
-                j -= &jac[k] * row.inv_degree;
+                coeff_r[k] -= r * (w * row.inv_degree);
             }
-            let w = row.weight * s.laplacian_weight;
-            jtj += j.transpose() * &j * w;
-            jtr += j.transpose() * r * w;
             laplacian += row.weight * r.norm_squared();
+        }
+        let m = mesh.keypoint_gram();
+        let mut stacked = DMatrix::<f64>::zeros(3 * kn, n);
+        for (k, jk) in jac.iter().enumerate() {
+            stacked.view_mut((3 * k, 0), (3, n)).copy_from(jk);
+        }
+        let mut weighted = DMatrix::<f64>::zeros(3 * kn, n);
+        for k in 0..kn {
+            for l in 0..kn {
+                let mkl = m[(k, l)] * s.laplacian_weight;
+                if mkl != 0.0 {
+                    let src = stacked.view((3 * l, 0), (3, n)).clone_owned();
+                    let mut dst = weighted.view_mut((3 * k, 0), (3, n));
+                    dst += src * mkl;
+                }
+            }
+        }
+        let jtj = stacked.transpose() * weighted;
+        let mut jtr = DVector::<f64>::zeros(n);
+        for (k, jk) in jac.iter().enumerate() {
+            jtr += jk.transpose() * coeff_r[k];
         }
         let mut h = jtj * 2.0;
         let mut g = jtr * 2.0;
@@ -581,26 +681,87 @@ impl Retargeter {
                 total += s.smooth_weight * d * d;
             }
         }
+        // Hand contact: where the human's hand touches the terrain, its nearest robot hand
+        // sphere is pulled onto the surface (w_hand (φ − margin)²).
+        for hand in 0..2 {
+            if !p.hand_contact[t][hand] {
+                continue;
+            }
+            if let Some((phi, centre, grad, body)) = self.nearest_hand_sphere(&poses, hand) {
+                let j = robot.point_jacobian(&poses, &c.q, body, &centre);
+                let a: DVector<f64> = j.transpose() * grad;
+                let r = phi - s.collision_margin_m;
+                h += &a * a.transpose() * (2.0 * s.hand_contact_weight);
+                g += &a * (2.0 * s.hand_contact_weight * r);
+                total += s.hand_contact_weight * r * r;
+            }
+        }
+        for i in 0..nq {
+            h[(6 + i, 6 + i)] += 2.0 * s.rest_weight;
+            g[6 + i] += 2.0 * s.rest_weight * c.q[i];
+            total += s.rest_weight * c.q[i] * c.q[i];
+        }
         for i in 0..n {
             h[(i, i)] += 2.0 * s.damping;
         }
         // Soft rows: collision.
-        let mut soft = Vec::new();
-        let mut active = 0;
+        let mut collision = Vec::new();
+        let mut near: Vec<(usize, f64, Vector3<f64>, Vector3<f64>)> = Vec::new();
         for sph in &p.spheres {
             let centre = (poses[sph.body] * Point3::from(sph.center)).coords;
             let (d, grad) = p.terrain.distance_and_gradient(&centre);
             let phi = d - sph.radius;
-            if phi >= s.collision_active_m || grad.norm_squared() == 0.0 {
+            if phi < s.collision_active_m && grad.norm_squared() > 0.0 {
+                near.push((sph.body, phi, centre, grad));
+            }
+        }
+        // Spheres of one body that are close together see nearly the same constraint:
+        // keep, per body, the closest sphere and those more than 3 cm from every kept one.
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let mut kept: Vec<(usize, Vector3<f64>)> = Vec::new();
+        for (body, phi, centre, grad) in near {
+            if kept
+                .iter()
+                .any(|(b, c)| *b == body && (c - centre).norm() < 0.03)
+            {
                 continue;
             }
-            let j = robot.point_jacobian(&poses, &c.q, sph.body, &centre);
+            kept.push((body, centre));
+            let j = robot.point_jacobian(&poses, &c.q, body, &centre);
             // φ + ∇dᵀ J Δ ≥ margin  ⇔  −∇dᵀ J Δ ≤ φ − margin.
             let a = -(j.transpose() * grad);
-            soft.push((a, phi - s.collision_margin_m));
-            active += 1;
+            collision.push((a, phi - s.collision_margin_m));
+        }
+        let active = collision.len();
+        // Feet near the terrain outside the human's stance: a soft pull against sliding
+        // (w_skate ‖Δxy‖² of each sole point that was within 2 cm of the terrain).
+        if t > 0
+            && let Some(prev) = self.prev()
+        {
+            let prev_poses = robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
+            for f in 0..2 {
+                if p.stance[t][f] && p.stance[t - 1][f] {
+                    continue;
+                }
+                for pt in &p.profile.feet[f] {
+                    let before = world_point(&prev_poses, pt);
+                    if p.terrain.distance(&before) > crate::quality::STANCE_BAND_M {
+                        continue;
+                    }
+                    let now = world_point(&poses, pt);
+                    let j = robot.point_jacobian(&poses, &c.q, pt.body, &now);
+                    for k in 0..2 {
+                        let a: DVector<f64> = j.row(k).transpose();
+                        let r = now[k] - before[k];
+                        h += &a * a.transpose() * (2.0 * s.skate_weight);
+                        g += &a * (2.0 * s.skate_weight * r);
+                        total += s.skate_weight * r * r;
+                    }
+                }
+            }
         }
         // Soft rows: stance anchoring against the previous frame's sole points.
+        let mut stance = Vec::new();
         if t > 0
             && let Some(prev) = self.prev()
         {
@@ -616,8 +777,8 @@ impl Retargeter {
                     for k in 0..3 {
                         let row: DVector<f64> = j.row(k).transpose();
                         let want = target[k] - now[k];
-                        soft.push((row.clone(), want + s.stance_tolerance_m));
-                        soft.push((-row, -want + s.stance_tolerance_m));
+                        stance.push((row.clone(), want + s.stance_tolerance_m));
+                        stance.push((-row, -want + s.stance_tolerance_m));
                     }
                 }
             }
@@ -627,17 +788,16 @@ impl Retargeter {
             g,
             laplacian,
             total,
-            soft,
+            soft: [collision, stance],
             active_collisions: active,
         }
     }
 
     /// Box bounds of Δ: trust region, joint limits, velocity limits.
-    fn bounds(&self, t: usize) -> (Vec<f64>, Vec<f64>) {
+    fn bounds(&self, t: usize, tr: f64) -> (Vec<f64>, Vec<f64>) {
         let p = &self.problem;
         let s = &p.settings;
         let nq = p.robot.nq();
-        let tr = s.trust_region;
         let mut lo = vec![-tr; 6 + nq];
         let mut hi = vec![tr; 6 + nq];
         let dt = 1.0 / p.fps.max(1e-6);
@@ -664,12 +824,14 @@ impl Retargeter {
         (lo, hi)
     }
 
-    fn solve_qp(&self, lin: &Linearisation, t: usize) -> (DVector<f64>, f64) {
+    fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64) {
         let p = &self.problem;
         let n = lin.g.len();
-        let ns = lin.soft.len();
+        // One slack per group of soft rows (an L∞ relaxation with an exact L1 penalty):
+        // two extra variables instead of one per row keeps the KKT system small.
+        let ns = 2;
         let nx = n + ns;
-        let (lo, hi) = self.bounds(t);
+        let (lo, hi) = self.bounds(t, radius);
         // P: upper triangle of blockdiag(H, ε I) in CSC.
         let mut colptr = Vec::with_capacity(nx + 1);
         let mut rowval = Vec::new();
@@ -686,15 +848,16 @@ impl Retargeter {
                 }
             } else {
                 rowval.push(j);
-                nzval.push(1e-6);
+                nzval.push(1.0);
             }
             colptr.push(rowval.len());
         }
         let pm = CscMatrix::new(nx, nx, colptr, rowval, nzval);
         let mut q: Vec<f64> = lin.g.iter().copied().collect();
         q.extend(std::iter::repeat_n(p.settings.slack_penalty, ns));
-        // A x ≤ b rows: box (2n), soft (ns), slack ≥ 0 (ns).
-        let m = 2 * n + 2 * ns;
+        // A x ≤ b rows: box (2n), soft rows, slack ≥ 0 (ns).
+        let n_soft: usize = lin.soft.iter().map(Vec::len).sum();
+        let m = 2 * n + n_soft + ns;
         let mut trip: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
         let mut b = vec![0.0; m];
         for i in 0..n {
@@ -703,16 +866,21 @@ impl Retargeter {
             trip[i].push((2 * i + 1, -1.0));
             b[2 * i + 1] = -lo[i];
         }
-        for (k, (a, rhs)) in lin.soft.iter().enumerate() {
-            let r = 2 * n + k;
-            for (i, v) in a.iter().enumerate() {
-                if *v != 0.0 {
-                    trip[i].push((r, *v));
+        let mut r = 2 * n;
+        for (g, rows) in lin.soft.iter().enumerate() {
+            for (a, rhs) in rows {
+                for (i, v) in a.iter().enumerate() {
+                    if *v != 0.0 {
+                        trip[i].push((r, *v));
+                    }
                 }
+                trip[n + g].push((r, -1.0));
+                b[r] = *rhs;
+                r += 1;
             }
-            trip[n + k].push((r, -1.0));
-            b[r] = *rhs;
-            trip[n + k].push((2 * n + ns + k, -1.0));
+        }
+        for g in 0..ns {
+            trip[n + g].push((r + g, -1.0));
         }
         let mut colptr = vec![0];
         let mut rowval = Vec::new();
@@ -731,8 +899,9 @@ impl Retargeter {
             .verbose(false)
             .max_iter(60)
             .presolve_enable(false)
+            // A step of the SQP needs ~1e-6 accuracy, not the default 1e-8.
             .build();
-        let zero = (DVector::zeros(n), 0.0);
+        let zero = (DVector::zeros(n), f64::NAN);
         let Ok(settings) = settings else { return zero };
         let Ok(mut solver) = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings) else {
             return zero;
@@ -745,33 +914,92 @@ impl Retargeter {
                 let slack = x[n..].iter().map(|v| v.max(0.0)).sum();
                 (delta, slack)
             }
-            _ => zero,
+            _ => {
+                zero
+            }
         }
     }
 
-    fn apply(&mut self, delta: &DVector<f64>, t: usize) {
-        let p = self.problem.clone();
-        let c = &mut self.current;
+    /// `base` moved by the step `delta`, held exactly within the joint and velocity limits
+    /// (the QP's interior point is within ~1e-8 of them).
+    fn applied(&self, base: &RobotConfig, delta: &DVector<f64>, t: usize) -> RobotConfig {
+        let p = &self.problem;
+        let mut c = base.clone();
         c.root_pos += Vector3::new(delta[0], delta[1], delta[2]);
         let w = Vector3::new(delta[3], delta[4], delta[5]);
         c.root_rot = UnitQuaternion::from_scaled_axis(w) * c.root_rot;
         let dt = 1.0 / p.fps.max(1e-6);
-        let prev = if t > 0 {
-            self.frames.last().map(|f| f.config.q.clone())
-        } else {
-            None
-        };
+        let prev = if t > 0 { self.prev() } else { None };
         for (i, j) in p.robot.joints.iter().enumerate() {
             let mut v = c.q[i] + delta[6 + i];
-            // Exactly within the limits (the QP's interior point is within ~1e-8).
-            if let Some(prev) = &prev
+            if let Some(prev) = prev
                 && j.velocity_limit.is_finite()
             {
                 let lim = j.velocity_limit * p.settings.velocity_limit_scale * dt;
-                v = v.clamp(prev[i] - lim, prev[i] + lim);
+                v = v.clamp(prev.q[i] - lim, prev.q[i] + lim);
             }
             c.q[i] = v.clamp(j.range.0, j.range.1);
         }
+        c
+    }
+
+    /// Merit of a configuration for frame `t`: the objective (Laplacian + smoothness) plus
+    /// `slack_penalty` × the violation of the hard constraints (collision below the
+    /// margin, stance points beyond their tolerance).
+    fn merit(&self, mesh: &InteractionMesh, t: usize, c: &RobotConfig) -> f64 {
+        let p = &self.problem;
+        let s = &p.settings;
+        let poses = p.robot.fk(&c.root_pos, &c.root_rot, &c.q);
+        let kps: Vec<Vector3<f64>> =
+            p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+        let mut total = mesh.energy(&kps) * s.laplacian_weight
+            + s.rest_weight * c.q.iter().map(|q| q * q).sum::<f64>();
+        for hand in 0..2 {
+            if p.hand_contact[t][hand]
+                && let Some((phi, ..)) = self.nearest_hand_sphere(&poses, hand)
+            {
+                total += s.hand_contact_weight * (phi - s.collision_margin_m).powi(2);
+            }
+        }
+        let mut violation = 0.0f64;
+        if let Some(prev) = self.prev() {
+            for (q, q0) in c.q.iter().zip(&prev.q) {
+                total += s.smooth_weight * (q - q0) * (q - q0);
+            }
+            if t > 0 {
+                let prev_poses = p.robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
+                for f in 0..2 {
+                    if !(p.stance[t][f] && p.stance[t - 1][f]) {
+                        for pt in &p.profile.feet[f] {
+                            let before = world_point(&prev_poses, pt);
+                            if p.terrain.distance(&before) <= crate::quality::STANCE_BAND_M {
+                                let d = world_point(&poses, pt) - before;
+                                total += s.skate_weight * d.xy().norm_squared();
+                            }
+                        }
+                    }
+                    if p.stance[t][f] && p.stance[t - 1][f] {
+                        for pt in &p.profile.feet[f] {
+                            let d = world_point(&poses, pt) - world_point(&prev_poses, pt);
+                            violation += d
+                                .iter()
+                                .map(|v| (v.abs() - s.stance_tolerance_m).max(0.0))
+                                .fold(0.0, f64::max);
+                        }
+                    }
+                }
+            }
+        }
+        let mut worst = 0.0f64;
+        for sph in &p.spheres {
+            let centre = (poses[sph.body] * Point3::from(sph.center)).coords;
+            let phi = p.terrain.distance(&centre) - sph.radius;
+            worst = worst.max(s.collision_margin_m - phi);
+        }
+        violation += worst.max(0.0);
+        // Violations within the band are the linearisation's second-order error, which the
+        // next iteration removes; only a step that breaks a constraint by more is refused.
+        total + s.slack_penalty * (violation - MERIT_BAND_M).max(0.0)
     }
 
     /// The paper's correction: direction = mean SDF gradient over penetrating or

@@ -132,7 +132,13 @@ fn piece_distance(piece: &Piece, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
     if worst.0 <= 0.0 {
         return worst;
     }
-    // Outside: GJK projection onto the hull.
+    // Outside, over a face: the projection onto the worst plane lies in the piece, so the
+    // distance is that plane's (exact; the common case above the ground or a box top).
+    let foot = p - worst.1 * worst.0;
+    if piece.planes.iter().all(|(n, off)| n.dot(&foot) - off <= 1e-9) {
+        return worst;
+    }
+    // Outside, past an edge or corner: GJK projection onto the hull.
     let proj = piece.hull.project_local_point(pvec(p), true);
     let q = Vector3::new(
         f64::from(proj.point.x),
