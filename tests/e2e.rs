@@ -262,4 +262,38 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
     let (ok, ev, err) = meshmimic(&["eval", d, "--result", out.to_str().unwrap(), "--json"]);
     assert!(ok, "{err}");
     assert_eq!(json(&ev)["metrics"]["w_mpjpe_mm"], m["w_mpjpe_mm"]);
+
+    // The robot: every export file, and the retarget's hard constraints in the report.
+    for f in ["motion.csv", "motion.npz", "motion_gmr.pkl", "scene.xml"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let robot = &r["quality"]["robot"];
+    assert!(robot["penetration_max_m"].as_f64().unwrap() <= 0.01, "{robot}");
+    assert!(robot["foot_skate_m"].as_f64().unwrap() <= 0.005, "{robot}");
+    assert_eq!(robot["joint_limit_violations"], 0, "{robot}");
+    assert_eq!(robot["velocity_limit_violations"], 0, "{robot}");
+    let csv = std::fs::read_to_string(out.join("motion.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), r["robot"]["frames"].as_u64().unwrap() as usize);
+    assert!(rows.iter().all(|l| l.split(',').count() == 36));
+    // MuJoCo replays motion.csv on scene.xml: same body positions as motion.npz, no
+    // contact deeper than 1 cm; numpy and pickle read motion.npz and motion_gmr.pkl.
+    if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
+        let o = Command::new("python3")
+            .arg(&script)
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "check_export.py failed:\n{stdout}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let summary = json(stdout.lines().last().unwrap());
+        assert_eq!(summary["ok"], true, "{summary}");
+        assert!(summary["max_penetration_m"].as_f64().unwrap() <= 0.01);
+        assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5);
+    }
 }

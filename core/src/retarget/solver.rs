@@ -897,9 +897,13 @@ impl Retargeter {
         let cones = [SupportedConeT::NonnegativeConeT(m)];
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
-            .max_iter(60)
+            .max_iter(40)
             .presolve_enable(false)
-            // A step of the SQP needs ~1e-6 accuracy, not the default 1e-8.
+            // An SQP step needs ~1e-6, not the default 1e-8: fewer interior-point iterations.
+            .tol_gap_abs(1e-6)
+            .tol_gap_rel(1e-5)
+            .tol_feas(1e-6)
+            .tol_ktratio(1e-5)
             .build();
         let zero = (DVector::zeros(n), f64::NAN);
         let Ok(settings) = settings else { return zero };
@@ -908,7 +912,12 @@ impl Retargeter {
         };
         solver.solve();
         match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            SolverStatus::Solved
+            | SolverStatus::AlmostSolved
+            | SolverStatus::InsufficientProgress
+            | SolverStatus::MaxIterations
+                if solver.solution.x.iter().all(|v| v.is_finite()) =>
+            {
                 let x = &solver.solution.x;
                 let delta = DVector::from_iterator(n, x[..n].iter().copied());
                 let slack = x[n..].iter().map(|v| v.max(0.0)).sum();
