@@ -356,10 +356,23 @@ impl RetargetProblem {
             }
             _ => UnitQuaternion::identity(),
         };
+        let q = vec![0.0; self.robot.nq()];
+        // Lift onto the terrain: the default pose's straight legs are longer than the
+        // (crouched, scaled) human's, so the pelvis target alone would sink the feet.
+        let poses = self.robot.fk(&root_pos, &root_rot, &q);
+        let lowest = self
+            .spheres
+            .iter()
+            .map(|s| {
+                let c = (poses[s.body] * Point3::from(s.center)).coords;
+                self.terrain.distance(&c) - s.radius
+            })
+            .fold(f64::INFINITY, f64::min);
+        let lift = (self.settings.collision_margin_m - lowest).max(0.0);
         RobotConfig {
-            root_pos,
+            root_pos: root_pos + Vector3::z() * if lift.is_finite() { lift } else { 0.0 },
             root_rot,
-            q: vec![0.0; self.robot.nq()],
+            q,
         }
     }
 }

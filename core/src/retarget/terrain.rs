@@ -15,6 +15,10 @@ use parry3d::shape::ConvexPolyhedron;
 
 struct Piece {
     hull: ConvexPolyhedron,
+    /// For the ground box and slabs (thin solids under a surface): the surface plane.
+    /// Inside them the distance is to that plane, so a deep point is always pushed out
+    /// through the surface, never through the bottom of a 20 cm ground box.
+    surface: Option<(Vector3<f64>, f64)>,
     /// Outward face planes (n, offset): inside iff n·p − offset ≤ 0 for all.
     planes: Vec<(Vector3<f64>, f64)>,
     lo: Vector3<f64>,
@@ -73,8 +77,17 @@ impl TerrainSdf {
             let hi = p.vertices.iter().fold(Vector3::repeat(f64::NEG_INFINITY), |m, v| {
                 m.sup(&v.coords)
             });
+            use crate::scene::export::PieceKind;
+            let surface = match p.kind {
+                PieceKind::GroundBox | PieceKind::Slab => planes
+                    .iter()
+                    .copied()
+                    .max_by(|a, b| a.0.z.total_cmp(&b.0.z)),
+                PieceKind::Solid => None,
+            };
             out.push(Piece {
                 hull,
+                surface,
                 planes,
                 lo,
                 hi,
@@ -130,6 +143,9 @@ fn piece_distance(piece: &Piece, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
         }
     }
     if worst.0 <= 0.0 {
+        if let Some((n, off)) = piece.surface {
+            return (n.dot(p) - off, n);
+        }
         return worst;
     }
     // Outside, over a face: the projection onto the worst plane lies in the piece, so the
