@@ -268,7 +268,10 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
         assert!(out.join(f).exists(), "{f} missing");
     }
     let robot = &r["quality"]["robot"];
-    assert!(robot["penetration_max_m"].as_f64().unwrap() <= 0.01, "{robot}");
+    assert!(
+        robot["penetration_max_m"].as_f64().unwrap() <= 0.01,
+        "{robot}"
+    );
     assert!(robot["foot_skate_m"].as_f64().unwrap() <= 0.005, "{robot}");
     assert_eq!(robot["joint_limit_violations"], 0, "{robot}");
     assert_eq!(robot["velocity_limit_violations"], 0, "{robot}");

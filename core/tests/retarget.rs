@@ -69,8 +69,16 @@ fn constraints_hold_on_every_scene_and_hands_reach_the_boxes() {
             q.keypoint_error_mean_m,
             c.retarget.frames.iter().map(|f| f.slack).sum::<f64>(),
         ));
-        assert!(q.common.penetration_max_m <= 0.01, "{}: {table:#?}", kind.name());
-        assert!(q.common.foot_skate_m <= 0.005, "{}: {table:#?}", kind.name());
+        assert!(
+            q.common.penetration_max_m <= 0.01,
+            "{}: {table:#?}",
+            kind.name()
+        );
+        assert!(
+            q.common.foot_skate_m <= 0.005,
+            "{}: {table:#?}",
+            kind.name()
+        );
         assert_eq!(q.joint_limit_violations, 0, "{}", kind.name());
         assert_eq!(q.velocity_limit_violations, 0, "{}", kind.name());
         for h in 0..2 {

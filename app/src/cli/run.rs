@@ -6,13 +6,13 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
-use meshmimic_core::recon::pipeline::{
-    ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct,
-};
 use meshmimic_core::export::motion::{
     RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
 };
 use meshmimic_core::export::scene::scene_xml;
+use meshmimic_core::recon::pipeline::{
+    ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct,
+};
 use meshmimic_core::retarget::terrain::pieces_mesh;
 use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality};
 use meshmimic_core::robot::RobotModel;
@@ -139,7 +139,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         scene_xml(
             &robot,
             &pieces,
-            &format!("MeshMimic scene of {}: export frame, z up, metres; robot {}", clip.meta.name, robot.name),
+            &format!(
+                "MeshMimic scene of {}: export frame, z up, metres; robot {}",
+                clip.meta.name, robot.name
+            ),
         ),
     )
     .context("writing scene.xml")?;

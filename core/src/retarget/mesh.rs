@@ -95,11 +95,8 @@ impl InteractionMesh {
         let k = self.keypoints;
         let mut m = DMatrix::zeros(k, k);
         for r in &self.rows {
-            let mut c: Vec<(usize, f64)> = r
-                .neighbours
-                .iter()
-                .map(|&j| (j, -r.inv_degree))
-                .collect();
+            let mut c: Vec<(usize, f64)> =
+                r.neighbours.iter().map(|&j| (j, -r.inv_degree)).collect();
             if let Some(i) = r.keypoint {
                 c.push((i, 1.0));
             }
@@ -152,13 +149,18 @@ mod tests {
         ];
         let samples: Vec<Point3<f64>> = (0..5)
             .flat_map(|i| {
-                (0..5).map(move |j| Point3::new(f64::from(i) * 0.3 - 0.6, f64::from(j) * 0.3 - 0.6, 0.0))
+                (0..5).map(move |j| {
+                    Point3::new(f64::from(i) * 0.3 - 0.6, f64::from(j) * 0.3 - 0.6, 0.0)
+                })
             })
             .collect();
         let m = InteractionMesh::new(&kps, &[1.0; 3], &samples);
         assert!(m.energy(&kps) < 1e-20);
         // A rigid translation of the keypoints alone is NOT free: the samples anchor them.
-        let moved: Vec<_> = kps.iter().map(|p| p + Vector3::new(0.0, 0.0, 0.05)).collect();
+        let moved: Vec<_> = kps
+            .iter()
+            .map(|p| p + Vector3::new(0.0, 0.0, 0.05))
+            .collect();
         assert!(m.energy(&moved) > 1e-4);
         // Energy is quadratic in a keypoint's displacement.
         let e = |s: f64| {

@@ -51,7 +51,10 @@ impl Retarget {
 
 /// Retargets a human motion (export frame) onto `robot` over the terrain `pieces`.
 /// `progress(fraction)` is called once per frame.
-#[allow(clippy::too_many_arguments, reason = "the stage's inputs, each distinct")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the stage's inputs, each distinct"
+)]
 pub fn retarget(
     robot: RobotModel,
     profile: RetargetProfile,

@@ -106,7 +106,12 @@ pub struct RetargetProfile {
 impl RetargetProfile {
     /// The built-in G1 profile resolved against `robot` and the clip's joints.
     pub fn g1(robot: &RobotModel, joint_names: &[String]) -> Result<Self, ProfileError> {
-        Self::from_toml_str(G1_PROFILE_TOML, "built-in g1_retarget.toml", robot, joint_names)
+        Self::from_toml_str(
+            G1_PROFILE_TOML,
+            "built-in g1_retarget.toml",
+            robot,
+            joint_names,
+        )
     }
 
     /// Parses and resolves a profile.
@@ -138,14 +143,15 @@ impl RetargetProfile {
         };
         let mut keypoints = Vec::new();
         for (i, k) in raw.keypoints.iter().enumerate() {
-            let human_joint = joint_names.iter().position(|n| *n == k.human).ok_or_else(|| {
-                ProfileError::UnknownJoint {
+            let human_joint = joint_names
+                .iter()
+                .position(|n| *n == k.human)
+                .ok_or_else(|| ProfileError::UnknownJoint {
                     source_name: source_name.into(),
                     index: i,
                     joint: k.human.clone(),
                     available: joint_names.join(", "),
-                }
-            })?;
+                })?;
             keypoints.push(Keypoint {
                 human_joint,
                 human_name: k.human.clone(),
@@ -176,7 +182,10 @@ impl RetargetProfile {
         Ok(Self {
             robot_name: raw.robot,
             keypoints,
-            feet: [side(&raw.feet, "feet", "left")?, side(&raw.feet, "feet", "right")?],
+            feet: [
+                side(&raw.feet, "feet", "left")?,
+                side(&raw.feet, "feet", "right")?,
+            ],
             hands: [
                 side(&raw.hands, "hands", "left")?,
                 side(&raw.hands, "hands", "right")?,

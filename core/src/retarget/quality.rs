@@ -83,12 +83,16 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
         .map(|pt| (0..t_len).map(|t| at(t, pt)).collect())
         .collect();
     let skate = quality::foot_skate(&tracks, &p.terrain);
-    // Contact distance: palms where the human's hand is in contact, the lowest sole point
+    // Contact distance: the hand surface where the human's hand is in contact, the lowest sole point
     // where the foot is in stance.
     let mut contact = Vec::new();
     let mut hand_frames = [0usize; 2];
     let mut hand_sum = [0.0; 2];
     let mut hand_max = [0.0f64; 2];
+    #[allow(
+        clippy::needless_range_loop,
+        reason = "t indexes poses, hand_contact and stance alike"
+    )]
     for t in 0..t_len {
         for h in 0..2 {
             if p.hand_contact[t][h] {
@@ -130,7 +134,13 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
     };
     // Jitter and tracking of the keypoints.
     let kps: Vec<Vec<Vector3<f64>>> = (0..t_len)
-        .map(|t| p.profile.keypoints.iter().map(|k| at(t, &k.robot)).collect())
+        .map(|t| {
+            p.profile
+                .keypoints
+                .iter()
+                .map(|k| at(t, &k.robot))
+                .collect()
+        })
         .collect();
     let jitter = quality::jitter(&kps, p.fps);
     let keypoints: Vec<KeypointError> = p
@@ -139,7 +149,9 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
         .iter()
         .enumerate()
         .map(|(i, k)| {
-            let e: Vec<f64> = (0..t_len).map(|t| (kps[t][i] - p.targets[t][i]).norm()).collect();
+            let e: Vec<f64> = (0..t_len)
+                .map(|t| (kps[t][i] - p.targets[t][i]).norm())
+                .collect();
             KeypointError {
                 human: k.human_name.clone(),
                 mean_m: e.iter().sum::<f64>() / e.len().max(1) as f64,

@@ -135,9 +135,7 @@ impl RetargetProblem {
     ) -> Self {
         let t_len = human.joints.len();
         let kp_index = |name: &str| profile.keypoints.iter().position(|k| k.human_name == name);
-        let joint = |name: &str| {
-            kp_index(name).map(|i| profile.keypoints[i].human_joint)
-        };
+        let joint = |name: &str| kp_index(name).map(|i| profile.keypoints[i].human_joint);
         let ankles = [joint("left_ankle"), joint("right_ankle")];
         let hips = [joint("left_hip"), joint("right_hip")];
         let knees = [joint("left_knee"), joint("right_knee")];
@@ -171,7 +169,8 @@ impl RetargetProblem {
         // The robot's: at its default pose.
         let zero = vec![0.0; robot.nq()];
         let poses = robot.fk(&Vector3::zeros(), &UnitQuaternion::identity(), &zero);
-        let kp_world = |i: Option<usize>| i.map(|i| world_point(&poses, &profile.keypoints[i].robot));
+        let kp_world =
+            |i: Option<usize>| i.map(|i| world_point(&poses, &profile.keypoints[i].robot));
         let foot_bottom = |f: usize| -> Option<f64> {
             let body = profile.feet[f].first()?.body;
             let mut lowest = f64::INFINITY;
@@ -214,7 +213,11 @@ impl RetargetProblem {
                     .flatten()
                     .map(|&a| js[a].z)
                     .fold(f64::INFINITY, f64::min);
-                let low = if low.is_finite() { low } else { js[pelvis].z - 0.9 };
+                let low = if low.is_finite() {
+                    low
+                } else {
+                    js[pelvis].z - 0.9
+                };
                 let c = Vector3::new(js[pelvis].x, js[pelvis].y, low - e_h);
                 let lift = Vector3::new(0.0, 0.0, e_r - scale * e_h);
                 profile
@@ -253,7 +256,10 @@ impl RetargetProblem {
             .collect();
 
         // Terrain samples over the clip's region.
-        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        let (mut lo, mut hi) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
         for ps in &targets {
             for p in ps {
                 lo = lo.inf(p);
@@ -266,13 +272,22 @@ impl RetargetProblem {
         } else {
             (Vector3::repeat(-3.0), Vector3::repeat(3.0))
         };
-        let global_samples =
-            super::terrain::surface_samples(terrain_mesh, &terrain, &lo, &hi, settings.global_spacing_m);
-        let dense_samples =
-            super::terrain::surface_samples(terrain_mesh, &terrain, &lo, &hi, settings.near_spacing_m);
-        let dense_index = PointIndex::new(
-            &dense_samples.iter().map(|p| p.coords).collect::<Vec<_>>(),
+        let global_samples = super::terrain::surface_samples(
+            terrain_mesh,
+            &terrain,
+            &lo,
+            &hi,
+            settings.global_spacing_m,
         );
+        let dense_samples = super::terrain::surface_samples(
+            terrain_mesh,
+            &terrain,
+            &lo,
+            &hi,
+            settings.near_spacing_m,
+        );
+        let dense_index =
+            PointIndex::new(&dense_samples.iter().map(|p| p.coords).collect::<Vec<_>>());
         let spheres = collision_spheres(&robot);
         let contact_bodies: Vec<usize> = profile
             .feet
@@ -550,7 +565,8 @@ impl Retargeter {
         }
         .max(1.0) as usize;
         let merit1 = self.merit(&mesh, t, &self.current);
-        let small_gain = merit0 - merit1 <= p.settings.objective_tolerance * merit0.abs().max(1e-12);
+        let small_gain =
+            merit0 - merit1 <= p.settings.objective_tolerance * merit0.abs().max(1e-12);
         // A small gain only ends the frame when the step was not cut by the region.
         let done = !accepted
             || step < p.settings.step_tolerance
@@ -571,9 +587,17 @@ impl Retargeter {
         };
         if done {
             let correction = self.correct_translation();
-            let poses = p.robot.fk(&self.current.root_pos, &self.current.root_rot, &self.current.q);
-            let kps: Vec<Vector3<f64>> =
-                p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+            let poses = p.robot.fk(
+                &self.current.root_pos,
+                &self.current.root_rot,
+                &self.current.q,
+            );
+            let kps: Vec<Vector3<f64>> = p
+                .profile
+                .keypoints
+                .iter()
+                .map(|k| world_point(&poses, &k.robot))
+                .collect();
             let laplacian = mesh.energy(&kps);
             self.frames.push(FrameResult {
                 config: self.current.clone(),
@@ -595,8 +619,14 @@ impl Retargeter {
     /// gradient in the step variables `[Δp_root, ω_root, Δq]` at `config` (for tests and
     /// the studio's read-outs).
     pub fn objective_and_gradient(&mut self, config: &RobotConfig) -> (f64, DVector<f64>) {
-        let t = self.frames.len().min(self.problem.frames().saturating_sub(1));
-        let mesh = self.mesh.take().unwrap_or_else(|| self.problem.frame_mesh(t));
+        let t = self
+            .frames
+            .len()
+            .min(self.problem.frames().saturating_sub(1));
+        let mesh = self
+            .mesh
+            .take()
+            .unwrap_or_else(|| self.problem.frame_mesh(t));
         let saved = std::mem::replace(&mut self.current, config.clone());
         let lin = self.linearise(&mesh, t);
         self.current = saved;
@@ -636,8 +666,12 @@ impl Retargeter {
         let n = 6 + nq;
         let c = &self.current;
         let poses = robot.fk(&c.root_pos, &c.root_rot, &c.q);
-        let kps: Vec<Vector3<f64>> =
-            p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+        let kps: Vec<Vector3<f64>> = p
+            .profile
+            .keypoints
+            .iter()
+            .map(|k| world_point(&poses, &k.robot))
+            .collect();
         let jac: Vec<nalgebra::Matrix3xX<f64>> = p
             .profile
             .keypoints
@@ -936,9 +970,7 @@ impl Retargeter {
                 let slack = x[n..].iter().map(|v| v.max(0.0)).sum();
                 (delta, slack)
             }
-            _ => {
-                zero
-            }
+            _ => zero,
         }
     }
 
@@ -972,8 +1004,12 @@ impl Retargeter {
         let p = &self.problem;
         let s = &p.settings;
         let poses = p.robot.fk(&c.root_pos, &c.root_rot, &c.q);
-        let kps: Vec<Vector3<f64>> =
-            p.profile.keypoints.iter().map(|k| world_point(&poses, &k.robot)).collect();
+        let kps: Vec<Vector3<f64>> = p
+            .profile
+            .keypoints
+            .iter()
+            .map(|k| world_point(&poses, &k.robot))
+            .collect();
         let mut total = mesh.energy(&kps) * s.laplacian_weight
             + s.rest_weight * c.q.iter().map(|q| q * q).sum::<f64>();
         for hand in 0..2 {

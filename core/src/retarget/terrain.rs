@@ -71,12 +71,14 @@ impl TerrainSdf {
                     planes.push((n, off));
                 }
             }
-            let lo = p.vertices.iter().fold(Vector3::repeat(f64::INFINITY), |m, v| {
-                m.inf(&v.coords)
-            });
-            let hi = p.vertices.iter().fold(Vector3::repeat(f64::NEG_INFINITY), |m, v| {
-                m.sup(&v.coords)
-            });
+            let lo = p
+                .vertices
+                .iter()
+                .fold(Vector3::repeat(f64::INFINITY), |m, v| m.inf(&v.coords));
+            let hi = p
+                .vertices
+                .iter()
+                .fold(Vector3::repeat(f64::NEG_INFINITY), |m, v| m.sup(&v.coords));
             use crate::scene::export::PieceKind;
             let surface = match p.kind {
                 PieceKind::GroundBox | PieceKind::Slab => planes
@@ -114,7 +116,10 @@ impl TerrainSdf {
         let mut best = (self.far_m, Vector3::zeros());
         for piece in &self.pieces {
             // Lower bound: distance to the piece's box.
-            let d_box = (piece.lo - p).sup(&(p - piece.hi)).sup(&Vector3::zeros()).norm();
+            let d_box = (piece.lo - p)
+                .sup(&(p - piece.hi))
+                .sup(&Vector3::zeros())
+                .norm();
             if d_box >= best.0 {
                 continue;
             }
@@ -151,7 +156,11 @@ fn piece_distance(piece: &Piece, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
     // Outside, over a face: the projection onto the worst plane lies in the piece, so the
     // distance is that plane's (exact; the common case above the ground or a box top).
     let foot = p - worst.1 * worst.0;
-    if piece.planes.iter().all(|(n, off)| n.dot(&foot) - off <= 1e-9) {
+    if piece
+        .planes
+        .iter()
+        .all(|(n, off)| n.dot(&foot) - off <= 1e-9)
+    {
         return worst;
     }
     // Outside, past an edge or corner: GJK projection onto the hull.
@@ -232,7 +241,9 @@ pub fn thin(points: &[Vector3<f64>], spacing_m: f64) -> Vec<Point3<f64>> {
     let mut cells: BTreeMap<[i64; 3], (Vector3<f64>, usize, Vec<usize>)> = BTreeMap::new();
     for (i, p) in points.iter().enumerate() {
         let key = [0, 1, 2].map(|k| (p[k] / spacing_m).floor() as i64);
-        let e = cells.entry(key).or_insert((Vector3::zeros(), 0, Vec::new()));
+        let e = cells
+            .entry(key)
+            .or_insert((Vector3::zeros(), 0, Vec::new()));
         e.0 += p;
         e.1 += 1;
         e.2.push(i);
