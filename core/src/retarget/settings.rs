@@ -2,8 +2,11 @@
 //! (`[retarget]`), the studio's sliders and `report.json`.
 //!
 //! Per frame t the retargeter minimises the interaction-mesh Laplacian deformation energy
-//! `E(q) = w_lap Σ_i ‖(L V_r(q))_i − (L V_h)_i‖² + w_smooth ‖q − q_{t−1}‖² + w_damp ‖Δq‖²`
-//! by SQP (Gauss–Newton model, box trust region) under hard linearised constraints:
+//! `E(q) = w_lap Σ_i ‖(L V_r(q))_i − (L V_h)_i‖² + w_smooth ‖q − q_{t−1}‖² + w_rest ‖q‖²
+//!        + w_hand Σ_hands in contact (φ_hand − margin)² + w_skate Σ_near-ground soles ‖Δxy‖²`
+//! (the last two are ours, beyond the paper: hands onto the surface the human touches, no
+//! sliding of a foot resting outside the human's stance), plus the step damping w_damp,
+//! by SQP (Gauss–Newton model, box trust region, merit test) under hard linearised constraints:
 //! terrain non-penetration of every collision sphere, joint position limits, joint velocity
 //! limits `|q − q_{t−1}| ≤ v_max / fps`, and stance-foot anchoring. Then the paper's
 //! TSDF correction of the global translation.

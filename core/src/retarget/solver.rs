@@ -6,11 +6,14 @@
 //! against the energy; an interior-point QP on 35 variables and ~100 rows solves in well
 //! under a millisecond, so the hard version is affordable. Infeasible linearisations (a
 //! stance foot that must move, a contact that cannot be kept) are resolved by slack
-//! variables with an exact L1 penalty (`slack_penalty`): the QP is always feasible and the
-//! constraints hold exactly whenever they can.
+//! variables with an exact L1 penalty (`slack_penalty`), one per constraint group
+//! (collision, stance): the QP is always feasible and the constraints hold exactly
+//! whenever they can. A step is kept only when it lowers the merit (objective + penalty on
+//! violations beyond a 1 cm band); otherwise the box trust region shrinks and the QP is
+//! solved again.
 //!
 //! Variables of one QP: `Δ = [Δp_root (3, world), ω_root (3, world rotation vector),
-//! Δq (nq)]`, then one slack per soft row. Steppable: [`Retargeter::step`] runs one SQP
+//! Δq (nq)]`, then the two group slacks. Steppable: [`Retargeter::step`] runs one SQP
 //! iteration (or finishes a frame) and returns a snapshot; no thread, no UI type.
 
 use super::mesh::InteractionMesh;
