@@ -11,65 +11,27 @@
 //! - `retarget/one_frame`: one warm-started frame in the middle of the clip.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use meshmimic_core::retarget::terrain::{pieces_mesh, synth_pieces};
-use meshmimic_core::retarget::{RetargetProfile, RetargetSettings, Retargeter, retarget};
+use meshmimic_core::retarget::{RetargetProfile, RetargetSettings, Retargeter, SynthInputs};
 use meshmimic_core::robot::RobotModel;
-use meshmimic_core::skeleton::BODY_JOINT_NAMES;
-use meshmimic_core::synth::body::BodyModel;
-use meshmimic_core::synth::{SceneKind, scene_motion};
-use nalgebra::Vector3;
+use meshmimic_core::synth::SceneKind;
 use std::time::Duration;
 
 fn bench(c: &mut Criterion) {
     // One core, as the goal says.
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build();
     let Ok(pool) = pool else { return };
-    let body = BodyModel::new();
-    let m = scene_motion(SceneKind::Cb1, &body);
-    let pieces = synth_pieces(&m.terrain);
-    let mesh = pieces_mesh(&pieces);
-    let joints: Vec<Vec<Vector3<f64>>> = m
-        .poses
-        .iter()
-        .map(|p| p.position.iter().map(|x| x.coords).collect())
-        .collect();
-    let names: Vec<String> = BODY_JOINT_NAMES.iter().map(|s| s.to_string()).collect();
+    let inputs = SynthInputs::new(SceneKind::Cb1);
     let robot = RobotModel::g1();
-    let Ok(profile) = RetargetProfile::g1(&robot, &names) else {
+    let Ok(profile) = RetargetProfile::g1(&robot, &inputs.joint_names) else {
         return;
     };
+    let run = || inputs.retarget(&robot, &profile, RetargetSettings::default());
     let mut g = c.benchmark_group("retarget");
     g.sample_size(10).measurement_time(Duration::from_secs(20));
     g.bench_function("cb1_whole_clip", |b| {
-        b.iter(|| {
-            pool.install(|| {
-                retarget(
-                    robot.clone(),
-                    profile.clone(),
-                    RetargetSettings::default(),
-                    &pieces,
-                    &mesh,
-                    &joints,
-                    &m.contacts,
-                    30.0,
-                    &mut |_| {},
-                )
-                .frames
-                .len()
-            })
-        });
+        b.iter(|| pool.install(|| run().frames.len()));
     });
-    let whole = retarget(
-        robot.clone(),
-        profile.clone(),
-        RetargetSettings::default(),
-        &pieces,
-        &mesh,
-        &joints,
-        &m.contacts,
-        30.0,
-        &mut |_| {},
-    );
+    let whole = run();
     let mid = whole.frames.len() / 2;
     g.bench_function("one_frame", |b| {
         b.iter_batched(

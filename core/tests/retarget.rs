@@ -3,62 +3,29 @@
 //! gradient of the objective equals finite differences.
 #![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests")]
 
-use meshmimic_core::retarget::terrain::{pieces_mesh, synth_pieces};
 use meshmimic_core::retarget::{
-    RetargetProfile, RetargetSettings, Retargeter, RobotConfig, retarget, robot_quality,
+    HumanMotion, RetargetProblem, RetargetProfile, RetargetSettings, Retargeter, RobotConfig,
+    SynthInputs, TerrainSdf, robot_quality,
 };
 use meshmimic_core::robot::RobotModel;
-use meshmimic_core::skeleton::BODY_JOINT_NAMES as JOINT_NAMES;
-use meshmimic_core::synth::body::BodyModel;
-use meshmimic_core::synth::{SceneKind, scene_motion};
+use meshmimic_core::synth::SceneKind;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::sync::Arc;
-
-fn joint_names() -> Vec<String> {
-    JOINT_NAMES.iter().map(|s| s.to_string()).collect()
-}
-
-struct Case {
-    retarget: meshmimic_core::retarget::Retarget,
-}
-
-fn run_scene(kind: SceneKind) -> Case {
-    let body = BodyModel::new();
-    let m = scene_motion(kind, &body);
-    let pieces = synth_pieces(&m.terrain);
-    let mesh = pieces_mesh(&pieces);
-    let joints: Vec<Vec<Vector3<f64>>> = m
-        .poses
-        .iter()
-        .map(|p| p.position.iter().map(|x| x.coords).collect())
-        .collect();
-    let robot = RobotModel::g1();
-    let profile = RetargetProfile::g1(&robot, &joint_names()).unwrap();
-    let r = retarget(
-        robot,
-        profile,
-        RetargetSettings::default(),
-        &pieces,
-        &mesh,
-        &joints,
-        &m.contacts,
-        30.0,
-        &mut |_| {},
-    );
-    Case { retarget: r }
-}
 
 #[test]
 fn constraints_hold_on_every_scene_and_hands_reach_the_boxes() {
     let mut table = Vec::new();
     for kind in SceneKind::ALL {
-        let c = run_scene(kind);
-        let q = robot_quality(&c.retarget.problem, &c.retarget.configs());
-        let fps = c.retarget.frames.len() as f64 / (c.retarget.solve_ms / 1e3);
+        let inputs = SynthInputs::new(kind);
+        let robot = RobotModel::g1();
+        let profile = RetargetProfile::g1(&robot, &inputs.joint_names).unwrap();
+        let r = inputs.retarget(&robot, &profile, RetargetSettings::default());
+        let q = robot_quality(&r.problem, &r.configs());
+        let fps = r.frames.len() as f64 / (r.solve_ms / 1e3);
         table.push(format!(
             "{:6} frames {:3} fps {:6.0} pen {:.4} skate {:.4} viol {}/{} hand {:?}/{:?} kp {:.3} slack {:.4}",
             kind.name(),
-            c.retarget.frames.len(),
+            r.frames.len(),
             fps,
             q.common.penetration_max_m,
             q.common.foot_skate_m,
@@ -67,7 +34,7 @@ fn constraints_hold_on_every_scene_and_hands_reach_the_boxes() {
             q.hand_contact_frames,
             q.hand_contact_distance_mean_m,
             q.keypoint_error_mean_m,
-            c.retarget.frames.iter().map(|f| f.slack).sum::<f64>(),
+            r.frames.iter().map(|f| f.slack).sum::<f64>(),
         ));
         assert!(
             q.common.penetration_max_m <= 0.01,
@@ -96,29 +63,20 @@ fn constraints_hold_on_every_scene_and_hands_reach_the_boxes() {
 
 #[test]
 fn objective_gradient_matches_finite_differences() {
-    let body = BodyModel::new();
-    let m = scene_motion(SceneKind::Jb1, &body);
-    let pieces = synth_pieces(&m.terrain);
-    let mesh = pieces_mesh(&pieces);
-    let joints: Vec<Vec<Vector3<f64>>> = m
-        .poses
-        .iter()
-        .map(|p| p.position.iter().map(|x| x.coords).collect())
-        .collect();
+    let inputs = SynthInputs::new(SceneKind::Jb1);
     let robot = RobotModel::g1();
-    let profile = RetargetProfile::g1(&robot, &joint_names()).unwrap();
-    let terrain = meshmimic_core::retarget::TerrainSdf::new(&pieces);
-    let human = meshmimic_core::retarget::HumanMotion {
+    let profile = RetargetProfile::g1(&robot, &inputs.joint_names).unwrap();
+    let human = HumanMotion {
         fps: 30.0,
-        joints: &joints,
-        contacts: &m.contacts,
+        joints: &inputs.joints,
+        contacts: &inputs.contacts,
     };
-    let problem = Arc::new(meshmimic_core::retarget::RetargetProblem::new(
+    let problem = Arc::new(RetargetProblem::new(
         robot,
         profile,
         RetargetSettings::default(),
-        terrain,
-        &mesh,
+        TerrainSdf::new(&inputs.pieces),
+        &inputs.mesh,
         &human,
     ));
     let mut solver = Retargeter::new(problem.clone());

@@ -97,16 +97,9 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
         for h in 0..2 {
             if p.hand_contact[t][h] {
                 // The hand's collision surface: its body's nearest sphere.
-                let body = p.profile.hands[h].first().map(|pt| pt.body);
                 let d = p
-                    .spheres
-                    .iter()
-                    .filter(|s| Some(s.body) == body)
-                    .map(|s| {
-                        let c = (poses[t][s.body] * Point3::from(s.center)).coords;
-                        p.terrain.distance(&c) - s.radius
-                    })
-                    .fold(f64::INFINITY, f64::min);
+                    .nearest_hand_sphere(&poses[t], h)
+                    .map_or(p.terrain.far_m, |x| x.0);
                 if d.is_finite() {
                     contact.push(d.abs());
                     hand_frames[h] += 1;

@@ -174,18 +174,14 @@ impl RetargetProblem {
         let poses = robot.fk(&Vector3::zeros(), &UnitQuaternion::identity(), &zero);
         let kp_world =
             |i: Option<usize>| i.map(|i| world_point(&poses, &profile.keypoints[i].robot));
+        let spheres = collision_spheres(&robot);
         let foot_bottom = |f: usize| -> Option<f64> {
             let body = profile.feet[f].first()?.body;
-            let mut lowest = f64::INFINITY;
-            for c in &robot.bodies[body].colliders {
-                let (pts, r) = match c {
-                    Collider::Sphere { center, radius } => (vec![*center], *radius),
-                    Collider::Capsule { a, b, radius } => (vec![*a, *b], *radius),
-                };
-                for p in pts {
-                    lowest = lowest.min((poses[body] * Point3::from(p)).z - r);
-                }
-            }
+            let lowest = spheres
+                .iter()
+                .filter(|s| s.body == body)
+                .map(|s| (poses[body] * Point3::from(s.center)).z - s.radius)
+                .fold(f64::INFINITY, f64::min);
             lowest.is_finite().then_some(lowest)
         };
         let mut e_rs = Vec::new();
@@ -275,13 +271,7 @@ impl RetargetProblem {
         } else {
             (Vector3::repeat(-3.0), Vector3::repeat(3.0))
         };
-        let global_samples = super::terrain::surface_samples(
-            terrain_mesh,
-            &terrain,
-            &lo,
-            &hi,
-            settings.global_spacing_m,
-        );
+        // One sampling of the surface: the dense set, thinned again for the global one.
         let dense_samples = super::terrain::surface_samples(
             terrain_mesh,
             &terrain,
@@ -289,9 +279,9 @@ impl RetargetProblem {
             &hi,
             settings.near_spacing_m,
         );
-        let dense_index =
-            PointIndex::new(&dense_samples.iter().map(|p| p.coords).collect::<Vec<_>>());
-        let spheres = collision_spheres(&robot);
+        let dense: Vec<Vector3<f64>> = dense_samples.iter().map(|p| p.coords).collect();
+        let global_samples = super::terrain::thin(&dense, settings.global_spacing_m);
+        let dense_index = PointIndex::new(&dense);
         let contact_bodies: Vec<usize> = profile
             .feet
             .iter()
@@ -322,6 +312,26 @@ impl RetargetProblem {
             dense_samples,
             dense_index,
         }
+    }
+
+    /// The collision sphere of a hand's body nearest the terrain at `poses`:
+    /// (φ = d − r, centre, ∇d, body).
+    pub fn nearest_hand_sphere(
+        &self,
+        poses: &[Isometry3<f64>],
+        hand: usize,
+    ) -> Option<(f64, Vector3<f64>, Vector3<f64>, usize)> {
+        let body = self.profile.hands[hand].first()?.body;
+        self.spheres
+            .iter()
+            .filter(|sp| sp.body == body)
+            .map(|sp| {
+                let c = (poses[sp.body] * Point3::from(sp.center)).coords;
+                let (d, g) = self.terrain.distance_and_gradient(&c);
+                (d - sp.radius, c, g, body)
+            })
+            .filter(|x| x.2.norm_squared() > 0.0)
+            .min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
     /// Number of frames.
@@ -432,11 +442,27 @@ pub struct Retargeter {
     /// Finished frames, in order.
     pub frames: Vec<FrameResult>,
     current: RobotConfig,
-    mesh: Option<InteractionMesh>,
+    state: Option<FrameState>,
     iteration: usize,
-    slack: f64,
     /// Trust-region radius of the frame being solved.
     radius: f64,
+}
+
+/// One foot's sole points against the previous frame's result.
+struct FootAnchor {
+    /// In the human's stance in this frame and the previous one: hard anchoring.
+    anchored: bool,
+    /// Each sole point, its previous-frame position, and whether that was within the
+    /// stance band of the terrain (anti-skate applies to those when not anchored).
+    points: Vec<(RobotPoint, Vector3<f64>, bool)>,
+}
+
+/// What a frame's iterations share: its interaction mesh and the previous frame's feet,
+/// computed once when the frame starts.
+struct FrameState {
+    mesh: InteractionMesh,
+    /// Empty on frame 0.
+    feet: Vec<FootAnchor>,
 }
 
 struct Linearisation {
@@ -456,9 +482,8 @@ impl Retargeter {
             problem,
             frames: Vec::new(),
             current,
-            mesh: None,
+            state: None,
             iteration: 0,
-            slack: 0.0,
             radius: 0.0,
         }
     }
@@ -470,9 +495,8 @@ impl Retargeter {
             .frames
             .last()
             .map_or_else(|| self.problem.initial_config(), |f| f.config.clone());
-        self.mesh = None;
+        self.state = None;
         self.iteration = 0;
-        self.slack = 0.0;
     }
 
     /// The frame being solved (== frames() when finished).
@@ -521,21 +545,20 @@ impl Retargeter {
                 finished: true,
             };
         }
-        let mesh = match self.mesh.take() {
-            Some(m) => m,
+        let state = match self.state.take() {
+            Some(st) => st,
             None => {
                 self.iteration = 0;
-                self.slack = 0.0;
                 self.radius = p.settings.trust_region;
-
-                p.frame_mesh(t)
+                self.frame_state(t)
             }
         };
-        let lin = self.linearise(&mesh, t);
+        let lin = self.linearise(&state, t);
         // Trust-region SQP: a step is accepted when it lowers the merit (objective + exact
         // penalty on the violated hard constraints); otherwise the region shrinks and the
         // QP is solved again from the same point.
-        let merit0 = self.merit(&mesh, t, &self.current);
+        let merit0 = self.merit(&state, t, &self.current);
+        let mut merit1 = merit0;
         let mut radius = self.radius;
         let mut step = 0.0;
         let mut slack = 0.0;
@@ -543,11 +566,12 @@ impl Retargeter {
         for _ in 0..4 {
             let (delta, sl) = self.solve_qp(&lin, t, radius);
             let trial = self.applied(&self.current, &delta, t);
-            let m1 = self.merit(&mesh, t, &trial);
+            let m1 = self.merit(&state, t, &trial);
             let size = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             if m1 <= merit0 || size < p.settings.step_tolerance {
                 step = size;
                 slack = sl;
+                merit1 = m1;
                 self.current = trial;
                 accepted = true;
                 radius = (radius * 2.0).min(p.settings.trust_region);
@@ -560,14 +584,12 @@ impl Retargeter {
         }
         self.radius = radius;
         self.iteration += 1;
-        self.slack = slack;
         let limit = if t == 0 {
             p.settings.first_frame_iterations
         } else {
             p.settings.max_iterations
         }
         .max(1.0) as usize;
-        let merit1 = self.merit(&mesh, t, &self.current);
         let small_gain =
             merit0 - merit1 <= p.settings.objective_tolerance * merit0.abs().max(1e-12);
         // A small gain only ends the frame when the step was not cut by the region.
@@ -601,7 +623,7 @@ impl Retargeter {
                 .iter()
                 .map(|k| world_point(&poses, &k.robot))
                 .collect();
-            let laplacian = mesh.energy(&kps);
+            let laplacian = state.mesh.energy(&kps);
             self.frames.push(FrameResult {
                 config: self.current.clone(),
                 laplacian,
@@ -613,7 +635,7 @@ impl Retargeter {
             snap.frame_done = true;
             snap.finished = self.is_finished();
         } else {
-            self.mesh = Some(mesh);
+            self.state = Some(state);
         }
         snap
     }
@@ -626,42 +648,48 @@ impl Retargeter {
             .frames
             .len()
             .min(self.problem.frames().saturating_sub(1));
-        let mesh = self
-            .mesh
-            .take()
-            .unwrap_or_else(|| self.problem.frame_mesh(t));
+        let state = self.state.take().unwrap_or_else(|| self.frame_state(t));
         let saved = std::mem::replace(&mut self.current, config.clone());
-        let lin = self.linearise(&mesh, t);
+        let lin = self.linearise(&state, t);
         self.current = saved;
-        self.mesh = Some(mesh);
+        self.state = Some(state);
         (lin.total, lin.g)
     }
 
-    /// The sphere of a hand's body nearest the terrain: (φ = d − r, centre, ∇d, body).
-    fn nearest_hand_sphere(
-        &self,
-        poses: &[Isometry3<f64>],
-        hand: usize,
-    ) -> Option<(f64, Vector3<f64>, Vector3<f64>, usize)> {
+    /// The state frame `t`'s iterations share (see [`FrameState`]).
+    fn frame_state(&self, t: usize) -> FrameState {
         let p = &self.problem;
-        let body = p.profile.hands[hand].first()?.body;
-        p.spheres
-            .iter()
-            .filter(|sp| sp.body == body)
-            .map(|sp| {
-                let c = (poses[sp.body] * Point3::from(sp.center)).coords;
-                let (d, g) = p.terrain.distance_and_gradient(&c);
-                (d - sp.radius, c, g, body)
-            })
-            .filter(|x| x.2.norm_squared() > 0.0)
-            .min_by(|a, b| a.0.total_cmp(&b.0))
+        let mut feet = Vec::new();
+        if t > 0
+            && let Some(prev) = self.prev()
+        {
+            let prev_poses = p.robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
+            for f in 0..2 {
+                feet.push(FootAnchor {
+                    anchored: p.stance[t][f] && p.stance[t - 1][f],
+                    points: p.profile.feet[f]
+                        .iter()
+                        .map(|pt| {
+                            let before = world_point(&prev_poses, pt);
+                            let near = p.terrain.distance(&before) <= crate::quality::STANCE_BAND_M;
+                            (pt.clone(), before, near)
+                        })
+                        .collect(),
+                });
+            }
+        }
+        FrameState {
+            mesh: p.frame_mesh(t),
+            feet,
+        }
     }
 
     fn prev(&self) -> Option<&RobotConfig> {
         self.frames.last().map(|f| &f.config)
     }
 
-    fn linearise(&self, mesh: &InteractionMesh, t: usize) -> Linearisation {
+    fn linearise(&self, state: &FrameState, t: usize) -> Linearisation {
+        let mesh = &state.mesh;
         let p = &self.problem;
         let s = &p.settings;
         let robot = &p.robot;
@@ -737,7 +765,7 @@ impl Retargeter {
             if !p.hand_contact[t][hand] {
                 continue;
             }
-            if let Some((phi, centre, grad, body)) = self.nearest_hand_sphere(&poses, hand) {
+            if let Some((phi, centre, grad, body)) = p.nearest_hand_sphere(&poses, hand) {
                 let j = robot.point_jacobian(&poses, &c.q, body, &centre);
                 let a: DVector<f64> = j.transpose() * grad;
                 let r = phi - s.collision_margin_m;
@@ -783,52 +811,31 @@ impl Retargeter {
             collision.push((a, phi - s.collision_margin_m));
         }
         let active = collision.len();
-        // Feet near the terrain outside the human's stance: a soft pull against sliding
-        // (w_skate ‖Δxy‖² of each sole point that was within 2 cm of the terrain).
-        if t > 0
-            && let Some(prev) = self.prev()
-        {
-            let prev_poses = robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
-            for f in 0..2 {
-                if p.stance[t][f] && p.stance[t - 1][f] {
+        // Feet against the previous frame: anchored (stance in both frames) → hard rows;
+        // otherwise sole points that rested within 2 cm of the terrain get a soft pull
+        // against sliding (w_skate ‖Δxy‖²).
+        let mut stance = Vec::new();
+        for foot in &state.feet {
+            for (pt, before, near) in &foot.points {
+                if !foot.anchored && !near {
                     continue;
                 }
-                for pt in &p.profile.feet[f] {
-                    let before = world_point(&prev_poses, pt);
-                    if p.terrain.distance(&before) > crate::quality::STANCE_BAND_M {
-                        continue;
+                let now = world_point(&poses, pt);
+                let j = robot.point_jacobian(&poses, &c.q, pt.body, &now);
+                if foot.anchored {
+                    for k in 0..3 {
+                        let row: DVector<f64> = j.row(k).transpose();
+                        let want = before[k] - now[k];
+                        stance.push((row.clone(), want + s.stance_tolerance_m));
+                        stance.push((-row, -want + s.stance_tolerance_m));
                     }
-                    let now = world_point(&poses, pt);
-                    let j = robot.point_jacobian(&poses, &c.q, pt.body, &now);
+                } else {
                     for k in 0..2 {
                         let a: DVector<f64> = j.row(k).transpose();
                         let r = now[k] - before[k];
                         h += &a * a.transpose() * (2.0 * s.skate_weight);
                         g += &a * (2.0 * s.skate_weight * r);
                         total += s.skate_weight * r * r;
-                    }
-                }
-            }
-        }
-        // Soft rows: stance anchoring against the previous frame's sole points.
-        let mut stance = Vec::new();
-        if t > 0
-            && let Some(prev) = self.prev()
-        {
-            let prev_poses = robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
-            for f in 0..2 {
-                if !(p.stance[t][f] && p.stance[t - 1][f]) {
-                    continue;
-                }
-                for pt in &p.profile.feet[f] {
-                    let now = world_point(&poses, pt);
-                    let target = world_point(&prev_poses, pt);
-                    let j = robot.point_jacobian(&poses, &c.q, pt.body, &now);
-                    for k in 0..3 {
-                        let row: DVector<f64> = j.row(k).transpose();
-                        let want = target[k] - now[k];
-                        stance.push((row.clone(), want + s.stance_tolerance_m));
-                        stance.push((-row, -want + s.stance_tolerance_m));
                     }
                 }
             }
@@ -1003,7 +1010,8 @@ impl Retargeter {
     /// Merit of a configuration for frame `t`: the objective (Laplacian + smoothness) plus
     /// `slack_penalty` × the violation of the hard constraints (collision below the
     /// margin, stance points beyond their tolerance).
-    fn merit(&self, mesh: &InteractionMesh, t: usize, c: &RobotConfig) -> f64 {
+    fn merit(&self, state: &FrameState, t: usize, c: &RobotConfig) -> f64 {
+        let mesh = &state.mesh;
         let p = &self.problem;
         let s = &p.settings;
         let poses = p.robot.fk(&c.root_pos, &c.root_rot, &c.q);
@@ -1017,7 +1025,7 @@ impl Retargeter {
             + s.rest_weight * c.q.iter().map(|q| q * q).sum::<f64>();
         for hand in 0..2 {
             if p.hand_contact[t][hand]
-                && let Some((phi, ..)) = self.nearest_hand_sphere(&poses, hand)
+                && let Some((phi, ..)) = p.nearest_hand_sphere(&poses, hand)
             {
                 total += s.hand_contact_weight * (phi - s.collision_margin_m).powi(2);
             }
@@ -1027,27 +1035,17 @@ impl Retargeter {
             for (q, q0) in c.q.iter().zip(&prev.q) {
                 total += s.smooth_weight * (q - q0) * (q - q0);
             }
-            if t > 0 {
-                let prev_poses = p.robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
-                for f in 0..2 {
-                    if !(p.stance[t][f] && p.stance[t - 1][f]) {
-                        for pt in &p.profile.feet[f] {
-                            let before = world_point(&prev_poses, pt);
-                            if p.terrain.distance(&before) <= crate::quality::STANCE_BAND_M {
-                                let d = world_point(&poses, pt) - before;
-                                total += s.skate_weight * d.xy().norm_squared();
-                            }
-                        }
-                    }
-                    if p.stance[t][f] && p.stance[t - 1][f] {
-                        for pt in &p.profile.feet[f] {
-                            let d = world_point(&poses, pt) - world_point(&prev_poses, pt);
-                            violation += d
-                                .iter()
-                                .map(|v| (v.abs() - s.stance_tolerance_m).max(0.0))
-                                .fold(0.0, f64::max);
-                        }
-                    }
+        }
+        for foot in &state.feet {
+            for (pt, before, near) in &foot.points {
+                let d = world_point(&poses, pt) - before;
+                if foot.anchored {
+                    violation += d
+                        .iter()
+                        .map(|v| (v.abs() - s.stance_tolerance_m).max(0.0))
+                        .fold(0.0, f64::max);
+                } else if *near {
+                    total += s.skate_weight * d.xy().norm_squared();
                 }
             }
         }
