@@ -87,25 +87,9 @@ impl<'c> Elem<'c> {
         let Some(text) = self.get(attr) else {
             return Ok(None);
         };
-        let expected = if N == 1 {
-            "a number".to_owned()
-        } else {
-            format!("{N} numbers")
-        };
-        let mut out = [0.0; N];
-        let mut n = 0;
-        for tok in text.split_whitespace() {
-            let v: f64 = tok.parse().map_err(|_| self.bad(attr, &expected, text))?;
-            if n >= N || !v.is_finite() {
-                return Err(self.bad(attr, &expected, text));
-            }
-            out[n] = v;
-            n += 1;
-        }
-        if n != N {
-            return Err(self.bad(attr, &expected, text));
-        }
-        Ok(Some(out))
+        super::parse_numbers(text)
+            .map(Some)
+            .ok_or_else(|| self.bad(attr, &super::numbers_expected(N), text))
     }
 
     /// 1 to `N` numbers (MuJoCo `size`), padded with 0.
@@ -113,21 +97,9 @@ impl<'c> Elem<'c> {
         let Some(text) = self.get(attr) else {
             return Ok(None);
         };
-        let expected = format!("1 to {N} numbers");
-        let mut out = [0.0; N];
-        let mut n = 0;
-        for tok in text.split_whitespace() {
-            let v: f64 = tok.parse().map_err(|_| self.bad(attr, &expected, text))?;
-            if n >= N || !v.is_finite() {
-                return Err(self.bad(attr, &expected, text));
-            }
-            out[n] = v;
-            n += 1;
-        }
-        if n == 0 {
-            return Err(self.bad(attr, &expected, text));
-        }
-        Ok(Some((out, n)))
+        super::parse_upto(text)
+            .map(Some)
+            .ok_or_else(|| self.bad(attr, &format!("1 to {N} numbers"), text))
     }
 
     fn v3(&self, attr: &str) -> Result<Option<Vector3<f64>>, RobotError> {

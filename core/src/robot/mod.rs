@@ -338,6 +338,36 @@ impl RobotModel {
     }
 }
 
+/// 1 to `N` finite numbers separated by whitespace (an MJCF or URDF attribute), padded
+/// with 0, and how many there were; `None` for anything else.
+pub(crate) fn parse_upto<const N: usize>(text: &str) -> Option<([f64; N], usize)> {
+    let mut out = [0.0; N];
+    let mut n = 0;
+    for tok in text.split_whitespace() {
+        let v: f64 = tok.parse().ok()?;
+        if n >= N || !v.is_finite() {
+            return None;
+        }
+        out[n] = v;
+        n += 1;
+    }
+    (n > 0).then_some((out, n))
+}
+
+/// Exactly `N` finite numbers (see [`parse_upto`]).
+pub(crate) fn parse_numbers<const N: usize>(text: &str) -> Option<[f64; N]> {
+    parse_upto::<N>(text).and_then(|(v, n)| (n == N).then_some(v))
+}
+
+/// How an attribute of `N` numbers is described in an error.
+pub(crate) fn numbers_expected(n: usize) -> String {
+    if n == 1 {
+        "a number".to_owned()
+    } else {
+        format!("{n} numbers")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

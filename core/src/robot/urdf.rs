@@ -50,27 +50,9 @@ impl P<'_> {
         let Some(text) = node.attribute(attr) else {
             return Ok(None);
         };
-        let expected = if N == 1 {
-            "a number".to_owned()
-        } else {
-            format!("{N} numbers")
-        };
-        let mut out = [0.0; N];
-        let mut n = 0;
-        for tok in text.split_whitespace() {
-            let v: f64 = tok
-                .parse()
-                .map_err(|_| self.bad(node, attr, &expected, text))?;
-            if n >= N || !v.is_finite() {
-                return Err(self.bad(node, attr, &expected, text));
-            }
-            out[n] = v;
-            n += 1;
-        }
-        if n != N {
-            return Err(self.bad(node, attr, &expected, text));
-        }
-        Ok(Some(out))
+        super::parse_numbers(text)
+            .map(Some)
+            .ok_or_else(|| self.bad(node, attr, &super::numbers_expected(N), text))
     }
 
     fn num(&self, node: Node, attr: &str) -> Result<Option<f64>, RobotError> {
