@@ -126,15 +126,7 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
         contact.iter().sum::<f64>() / contact.len() as f64
     };
     // Jitter and tracking of the keypoints.
-    let kps: Vec<Vec<Vector3<f64>>> = (0..t_len)
-        .map(|t| {
-            p.profile
-                .keypoints
-                .iter()
-                .map(|k| at(t, &k.robot))
-                .collect()
-        })
-        .collect();
+    let kps: Vec<Vec<Vector3<f64>>> = poses.iter().map(|ps| p.keypoints_at(ps)).collect();
     let jitter = quality::jitter(&kps, p.fps);
     let keypoints: Vec<KeypointError> = p
         .profile

@@ -314,6 +314,15 @@ impl RetargetProblem {
         }
     }
 
+    /// World positions of the keypoints (profile order) at body `poses`.
+    pub fn keypoints_at(&self, poses: &[Isometry3<f64>]) -> Vec<Vector3<f64>> {
+        self.profile
+            .keypoints
+            .iter()
+            .map(|k| world_point(poses, &k.robot))
+            .collect()
+    }
+
     /// The collision sphere of a hand's body nearest the terrain at `poses`:
     /// (φ = d − r, centre, ∇d, body).
     pub fn nearest_hand_sphere(
@@ -617,12 +626,7 @@ impl Retargeter {
                 &self.current.root_rot,
                 &self.current.q,
             );
-            let kps: Vec<Vector3<f64>> = p
-                .profile
-                .keypoints
-                .iter()
-                .map(|k| world_point(&poses, &k.robot))
-                .collect();
+            let kps = p.keypoints_at(&poses);
             let laplacian = state.mesh.energy(&kps);
             self.frames.push(FrameResult {
                 config: self.current.clone(),
@@ -697,12 +701,7 @@ impl Retargeter {
         let n = 6 + nq;
         let c = &self.current;
         let poses = robot.fk(&c.root_pos, &c.root_rot, &c.q);
-        let kps: Vec<Vector3<f64>> = p
-            .profile
-            .keypoints
-            .iter()
-            .map(|k| world_point(&poses, &k.robot))
-            .collect();
+        let kps = p.keypoints_at(&poses);
         let jac: Vec<nalgebra::Matrix3xX<f64>> = p
             .profile
             .keypoints
@@ -1015,12 +1014,7 @@ impl Retargeter {
         let p = &self.problem;
         let s = &p.settings;
         let poses = p.robot.fk(&c.root_pos, &c.root_rot, &c.q);
-        let kps: Vec<Vector3<f64>> = p
-            .profile
-            .keypoints
-            .iter()
-            .map(|k| world_point(&poses, &k.robot))
-            .collect();
+        let kps = p.keypoints_at(&poses);
         let mut total = mesh.energy(&kps) * s.laplacian_weight
             + s.rest_weight * c.q.iter().map(|q| q * q).sum::<f64>();
         for hand in 0..2 {
