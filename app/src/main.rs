@@ -1,6 +1,6 @@
-//! `meshmimic`: the MeshMimic Studio command line (and, in a later build, the studio GUI).
+//! `meshmimic`: MeshMimic Studio — the studio GUI (no arguments, or `studio`) and the headless command line.
 
-mod cli;
+use meshmimic_app::cli;
 
 use std::process::ExitCode;
 

@@ -29,6 +29,12 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Run the scene stage alone: planar polygon primitives, export frame, TSDFs, terrain files.
     Scene(scene::SceneArgs),
+    /// Open the studio on a project file or on clip bundle folders.
+    #[cfg(feature = "gui")]
+    Studio {
+        /// A project file, or one or more clip bundle folders.
+        paths: Vec<PathBuf>,
+    },
     /// Check a clip bundle and print what it holds.
     Inspect {
         /// The clip bundle folder.
@@ -47,11 +53,20 @@ pub fn run() -> anyhow::Result<()> {
         Some(Command::Run(a)) => run::run(&a),
         Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
-        None => {
-            // The studio GUI is not built yet; say so instead of silently exiting.
-            anyhow::bail!(
-                "this build has no studio GUI yet; try `meshmimic synth --scene jb1 --out demo/jb1` or `meshmimic --help`"
-            )
-        }
+        #[cfg(feature = "gui")]
+        Some(Command::Studio { paths }) => studio_open(&paths),
+        #[cfg(feature = "gui")]
+        None => studio_open(&[]),
+        #[cfg(not(feature = "gui"))]
+        None => anyhow::bail!(
+            "this build has no studio GUI (built without the `gui` feature); see `meshmimic --help`"
+        ),
     }
+}
+
+/// Opens the studio on a project file, on clip folders, or (no paths) on the demo project.
+#[cfg(feature = "gui")]
+fn studio_open(paths: &[PathBuf]) -> anyhow::Result<()> {
+    let (project, path) = crate::studio::open_paths(paths)?;
+    crate::studio::run(project, path)
 }

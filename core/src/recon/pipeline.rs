@@ -51,6 +51,10 @@ pub enum TsdfSource {
 pub struct ReconEdits {
     pub band: BandEdits,
     pub parts: PartOverrides,
+    /// Terrain edits, applied in order to the fitted primitives.
+    pub terrain: Vec<crate::scene::primitives::PrimitiveEdit>,
+    /// The clip's frame range `[start, end)`; `None` = all frames.
+    pub trim: Option<[usize; 2]>,
 }
 
 /// Per-stage wall times, ms.
@@ -240,7 +244,7 @@ pub fn optimised_frame(clip: &Clip, scene: &SceneStage, state: &State) -> Export
     ExportFrame::new(up, scene.fit.ground_offset, facing, origin_pi3, state.alpha)
 }
 
-fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
+pub fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
     Arc::new(match settings.tsdf_source {
         TsdfSource::Primitives => scene.tsdf_mesh.clone(),
         TsdfSource::Points => scene.tsdf_points.clone(),

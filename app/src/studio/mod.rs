@@ -1,0 +1,1517 @@
+//! MeshMimic Studio: the GUI. A clip library, the video panel, the 3D viewport, a timeline
+//! under them and an inspector, over the same stage code the command line runs. Every edit
+//! is a command with undo/redo; the pipeline runs on a worker thread and streams snapshots,
+//! and an edit warm-restarts only the stages downstream of it.
+
+pub mod commands;
+pub mod history;
+pub mod inspector;
+pub mod live;
+pub mod pipeline;
+pub mod project;
+pub mod scene3d;
+pub mod timeline;
+pub mod video;
+pub mod viewport;
+pub mod worker;
+
+use commands::Command;
+use eframe::egui::{self, Color32, RichText};
+use eframe::egui_wgpu;
+use history::{History, Step};
+use live::{Live, Summary};
+use meshmimic_core::bundle::{Clip, read_bundle};
+use meshmimic_core::recon::contacts::BandStroke;
+use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId, PrimitiveSet};
+use pipeline::{StageId, first_affected};
+use project::{ClipStatus, Project, ProjectClip};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use viewport::{Geometry, OrbitCamera, SceneCallback};
+
+/// Where the pointer acts on the video and in 3D.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tool {
+    Select,
+    Paint,
+    Erase,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tab {
+    Weights,
+    Losses,
+    Clip,
+    Terrain,
+}
+
+/// Measured UI figures (shown in the status bar, read by tests and the bench tool).
+#[derive(Clone, Debug, Default)]
+pub struct UiMetrics {
+    pub created: Option<Instant>,
+    /// From `StudioApp::new` to the end of the first UI frame, ms.
+    pub first_frame_ms: Option<f64>,
+    /// CPU time of the last UI frames (ms), newest last.
+    pub frame_ms: Vec<f64>,
+    /// From an edit or weight change to the first 3D frame showing its result, ms.
+    pub edit_to_update_ms: Vec<f64>,
+    pending_edit: Option<(u64, Instant)>,
+}
+
+impl UiMetrics {
+    pub fn median_frame_ms(&self) -> Option<f64> {
+        median(&self.frame_ms)
+    }
+}
+
+pub fn median(v: &[f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    Some(s[s.len() / 2])
+}
+
+/// A background export of the approved clips.
+struct ExportJob {
+    progress: Arc<std::sync::Mutex<(usize, usize, String)>>,
+    done: std::sync::mpsc::Receiver<Result<usize, String>>,
+}
+
+/// The studio.
+pub struct StudioApp {
+    pub project: Project,
+    pub project_path: Option<PathBuf>,
+    clips: Vec<Option<Arc<Clip>>>,
+    load_errors: Vec<Option<String>>,
+    pub current: usize,
+    pub playhead: usize,
+    pub playing: bool,
+    play_accum: f64,
+    history: History,
+    worker: worker::Worker,
+    pub live: Live,
+    summaries: Vec<Option<Summary>>,
+    frames: video::FrameCache,
+    overlay_tex: Option<((usize, usize, u64), egui::TextureHandle)>,
+    depth_tex: Option<((usize, usize), egui::TextureHandle)>,
+    geometry: Arc<Geometry>,
+    geometry_key: Option<(usize, usize, u64, u64, scene3d::Layers, Option<PrimitiveId>)>,
+    geometry_version: u64,
+    pub camera: OrbitCamera,
+    framed: bool,
+    pub layers: scene3d::Layers,
+    pub overlays: video::Overlays,
+    pub tool: Tool,
+    pub brush_radius_px: f32,
+    /// The clip's state when the current drag began (a drag is one undo step).
+    drag_before: Option<ProjectClip>,
+    pub tab: Tab,
+    pub show_help: bool,
+    pub selected_polygon: Option<PrimitiveId>,
+    drag_vertex: Option<(PrimitiveId, usize)>,
+    timeline: timeline::TimelineState,
+    pub metrics: UiMetrics,
+    pub status: String,
+    export: Option<ExportJob>,
+    /// Where "export approved" writes (one folder per clip).
+    pub export_dir: PathBuf,
+    dirty: bool,
+    last_autosave: Instant,
+    /// The last drawn rect of the video image (tests aim the brush with it).
+    pub video_rect: Option<egui::Rect>,
+    pub viewport_rect: Option<egui::Rect>,
+    pub timeline_rect: Option<egui::Rect>,
+    /// Hide wall-clock figures (image snapshot tests).
+    pub deterministic: bool,
+    /// Drop keyboard focus on the next frame (tests).
+    pub clear_focus: bool,
+    edits_version: u64,
+    ctx: Option<egui::Context>,
+    primitives_cache: Option<(u64, Arc<PrimitiveSet>)>,
+}
+
+impl StudioApp {
+    /// Opens a project (or an unsaved one over `project`) and starts solving its first clip.
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        project: Project,
+        project_path: Option<PathBuf>,
+    ) -> Self {
+        let created = Instant::now();
+        if let Some(rs) = cc.wgpu_render_state.as_ref() {
+            viewport::SceneRenderer::install(rs);
+        }
+        let ctx = cc.egui_ctx.clone();
+        let ctx2 = cc.egui_ctx.clone();
+        let worker = worker::Worker::spawn(move || ctx.request_repaint());
+        let frames = video::FrameCache::new(move || ctx2.request_repaint());
+        let n = project.clips.len();
+        let export_dir = project_path
+            .as_ref()
+            .and_then(|p| p.parent())
+            .map_or_else(|| PathBuf::from("export"), |d| d.join("export"));
+        let mut app = Self {
+            project,
+            project_path,
+            clips: vec![None; n],
+            load_errors: vec![None; n],
+            current: 0,
+            playhead: 0,
+            playing: false,
+            play_accum: 0.0,
+            history: History::default(),
+            worker,
+            live: Live::default(),
+            summaries: vec![None; n],
+            frames,
+            overlay_tex: None,
+            depth_tex: None,
+            geometry: Arc::new(Geometry::default()),
+            geometry_key: None,
+            geometry_version: 0,
+            camera: OrbitCamera::default(),
+            framed: false,
+            layers: scene3d::Layers::default(),
+            overlays: video::Overlays::default(),
+            tool: Tool::Select,
+            brush_radius_px: 3.0,
+            drag_before: None,
+            tab: Tab::Weights,
+            show_help: false,
+            selected_polygon: None,
+            drag_vertex: None,
+            timeline: timeline::TimelineState::default(),
+            metrics: UiMetrics {
+                created: Some(created),
+                ..Default::default()
+            },
+            status: String::new(),
+            export: None,
+            export_dir,
+            dirty: false,
+            last_autosave: Instant::now(),
+            video_rect: None,
+            viewport_rect: None,
+            timeline_rect: None,
+            deterministic: false,
+            clear_focus: false,
+            edits_version: 0,
+            ctx: Some(cc.egui_ctx.clone()),
+            primitives_cache: None,
+        };
+        app.open_clip(0);
+        app
+    }
+
+    fn clip_dir(&self, i: usize) -> PathBuf {
+        let src = &self.project.clips[i].source;
+        match &self.project_path {
+            Some(p) if src.is_relative() => p.parent().unwrap_or(Path::new(".")).join(src),
+            _ => src.clone(),
+        }
+    }
+
+    fn load(&mut self, i: usize) -> Option<Arc<Clip>> {
+        if i >= self.clips.len() {
+            return None;
+        }
+        if self.clips[i].is_none() && self.load_errors[i].is_none() {
+            let dir = self.clip_dir(i);
+            match read_bundle(&dir) {
+                Ok(c) => self.clips[i] = Some(Arc::new(c)),
+                Err(e) => self.load_errors[i] = Some(format!("{}: {e}", dir.display())),
+            }
+        }
+        self.clips[i].clone()
+    }
+
+    /// The open clip.
+    pub fn clip(&self) -> Option<&Arc<Clip>> {
+        self.clips.get(self.current)?.as_ref()
+    }
+
+    /// Opens clip `i` and starts its pipeline.
+    pub fn open_clip(&mut self, i: usize) {
+        if i >= self.project.clips.len() {
+            return;
+        }
+        if let Some(s) = self.live.summary {
+            self.summaries[self.current] = Some(s);
+        }
+        self.current = i;
+        self.playhead = self.trim_range().0;
+        self.live = Live::default();
+        self.framed = false;
+        self.selected_polygon = None;
+        self.primitives_cache = None;
+        if self.project.clips[i].status == ClipStatus::New {
+            self.project.clips[i].status = ClipStatus::InReview;
+            self.dirty = true;
+        }
+        match self.load(i) {
+            Some(clip) => {
+                let pc = &self.project.clips[i];
+                self.live.generation =
+                    self.worker
+                        .open(clip, pc.settings.clone(), pc.edits.clone());
+                self.status = format!("opened {}", pc.name);
+            }
+            None => {
+                self.status = self.load_errors[i].clone().unwrap_or_default();
+            }
+        }
+    }
+
+    fn trim_range(&self) -> (usize, usize) {
+        let n = self
+            .clips
+            .get(self.current)
+            .and_then(|c| c.as_ref())
+            .map_or(1, |c| c.meta.frames);
+        match self
+            .project
+            .clips
+            .get(self.current)
+            .and_then(|c| c.edits.trim)
+        {
+            Some([a, b]) if a < b && b <= n => (a, b),
+            _ => (0, n),
+        }
+    }
+
+    /// Applies a new state of the open clip: records an undo step (unless `record` is
+    /// false: a drag in progress) and restarts the pipeline downstream of the change.
+    pub fn change_clip(&mut self, label: &str, after: ProjectClip, record: bool) {
+        let i = self.current;
+        let before = self.project.clips[i].clone();
+        if before == after {
+            return;
+        }
+        if record {
+            let b = self.drag_before.take().unwrap_or_else(|| before.clone());
+            self.history.push(Step {
+                clip: i,
+                label: label.into(),
+                before: b,
+                after: after.clone(),
+            });
+        }
+        self.restart_for(&before, &after);
+        self.project.clips[i] = after;
+        self.dirty = true;
+    }
+
+    fn restart_for(&mut self, before: &ProjectClip, after: &ProjectClip) {
+        if before.edits != after.edits {
+            self.edits_version += 1;
+        }
+        if let Some(from) = first_affected(
+            (&before.settings, &before.edits),
+            (&after.settings, &after.edits),
+        ) {
+            self.live.restart(from);
+            self.live.generation = self
+                .worker
+                .update(after.settings.clone(), after.edits.clone());
+            self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
+        }
+    }
+
+    /// Begins a drag: the state now is what its single undo step will restore.
+    fn begin_drag(&mut self) {
+        if self.drag_before.is_none() {
+            self.drag_before = Some(self.project.clips[self.current].clone());
+        }
+    }
+
+    pub fn undo(&mut self) {
+        if let Some(step) = self.history.undo().cloned() {
+            self.restore(
+                step.clip,
+                step.after,
+                step.before,
+                &format!("undid {}", step.label),
+            );
+        }
+    }
+
+    pub fn redo(&mut self) {
+        if let Some(step) = self.history.redo().cloned() {
+            self.restore(
+                step.clip,
+                step.before,
+                step.after,
+                &format!("redid {}", step.label),
+            );
+        }
+    }
+
+    fn restore(&mut self, clip: usize, from: ProjectClip, to: ProjectClip, msg: &str) {
+        if clip != self.current {
+            self.project.clips[clip] = to;
+            self.open_clip(clip);
+        } else {
+            self.restart_for(&from, &to);
+            self.project.clips[clip] = to;
+        }
+        self.dirty = true;
+        self.status = msg.into();
+    }
+
+    fn set_status(&mut self, s: ClipStatus) {
+        let mut c = self.project.clips[self.current].clone();
+        c.status = s;
+        let label = format!("mark {:?}", s).to_lowercase();
+        self.change_clip(&label, c, true);
+    }
+
+    /// Writes the project file (atomic: temp + rename; the previous file kept as .bak).
+    pub fn save(&mut self) -> anyhow::Result<()> {
+        let Some(p) = self.project_path.clone() else {
+            anyhow::bail!("this project has no file yet");
+        };
+        self.project.save(&p)?;
+        self.dirty = false;
+        self.status = format!("saved {}", p.display());
+        Ok(())
+    }
+
+    fn autosave(&mut self) {
+        if self.dirty && self.last_autosave.elapsed().as_secs_f64() > 5.0 {
+            self.last_autosave = Instant::now();
+            if let Some(p) = &self.project_path
+                && let Err(e) = self.project.autosave(p)
+            {
+                self.status = format!("autosave failed: {e}");
+            }
+        }
+    }
+
+    /// Starts writing every approved clip's export folder under `export_dir`.
+    pub fn export_approved(&mut self) {
+        if self.export.is_some() {
+            return;
+        }
+        let jobs: Vec<(String, PathBuf, ProjectClip)> = self
+            .project
+            .clips
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.status == ClipStatus::Approved)
+            .map(|(i, c)| (c.name.clone(), self.clip_dir(i), c.clone()))
+            .collect();
+        let out = self.export_dir.clone();
+        let progress = Arc::new(std::sync::Mutex::new((0, jobs.len(), String::new())));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p2 = progress.clone();
+        std::thread::spawn(move || {
+            let r = (|| -> anyhow::Result<usize> {
+                for (k, (name, dir, pc)) in jobs.iter().enumerate() {
+                    if let Ok(mut g) = p2.lock() {
+                        *g = (k, g.1, name.clone());
+                    }
+                    let clip = read_bundle(dir)?;
+                    project::export_clip(
+                        dir,
+                        &clip,
+                        &pc.settings,
+                        &pc.edits,
+                        &out.join(name),
+                        &mut |_, _| {},
+                    )?;
+                }
+                Ok(jobs.len())
+            })();
+            let _ = tx.send(r.map_err(|e| format!("{e:#}")));
+        });
+        self.export = Some(ExportJob { progress, done: rx });
+    }
+
+    /// Waits for a running export (tests).
+    pub fn wait_export(&mut self) -> Option<Result<usize, String>> {
+        let job = self.export.take()?;
+        let r = job.done.recv().ok();
+        if let Some(r) = &r {
+            self.status = match r {
+                Ok(n) => format!(
+                    "exported {n} approved clip(s) to {}",
+                    self.export_dir.display()
+                ),
+                Err(e) => format!("export failed: {e}"),
+            };
+        }
+        r
+    }
+
+    /// Blocks until the playhead's video frame is decoded (tests and screenshots).
+    pub fn wait_for_frame(&mut self) {
+        if let Some(clip) = self.clip().cloned()
+            && let Some(ctx) = self.ctx.clone()
+        {
+            self.frames.wait_for(&ctx, &clip, self.playhead);
+        }
+    }
+
+    /// Selects the highest horizontal polygon (a box top, when there is one).
+    pub fn select_highest_polygon(&mut self) {
+        let (Some(set), Some(frame)) = (self.primitives(), self.live.frame.clone()) else {
+            return;
+        };
+        let ex = frame.primitives(&set);
+        self.selected_polygon = ex
+            .polygons
+            .iter()
+            .filter(|p| p.normal().z > 0.9)
+            .max_by(|a, b| a.centroid().z.total_cmp(&b.centroid().z))
+            .map(|p| p.id);
+    }
+
+    /// Takes the worker's updates; `block_until_done` waits for the run to finish (tests).
+    pub fn pump(&mut self, block_until_done: Option<std::time::Duration>) {
+        let Some(clip) = self.clip().cloned() else {
+            return;
+        };
+        let deadline = block_until_done.map(|d| Instant::now() + d);
+        loop {
+            let mut batch = self.worker.poll();
+            if batch.is_empty()
+                && let Some(d) = deadline
+            {
+                if self.live.done_ms.is_some() || self.live.error.is_some() || Instant::now() > d {
+                    break;
+                }
+                if let Some(u) = self.worker.wait(std::time::Duration::from_millis(50)) {
+                    batch.push(u);
+                }
+            }
+            if batch.is_empty() && deadline.is_none() {
+                break;
+            }
+            for (g, u) in batch {
+                if matches!(u, pipeline::Update::Contacts(_)) && self.live.consistency.is_empty() {
+                    // Metric from here on: frame the camera on the aligned human.
+                    self.framed = false;
+                }
+                if g == self.worker.generation() {
+                    self.live.apply(&clip, u);
+                }
+            }
+            if deadline.is_none() {
+                break;
+            }
+        }
+        if let Some(s) = self.live.summary {
+            self.summaries[self.current] = Some(s);
+        }
+    }
+
+    fn run_command(&mut self, ctx: &egui::Context, c: Command) {
+        let (lo, hi) = self.trim_range();
+        let last = hi.saturating_sub(1);
+        match c {
+            Command::PlayPause => self.playing = !self.playing,
+            Command::NextFrame => self.playhead = (self.playhead + 1).min(last),
+            Command::PrevFrame => self.playhead = self.playhead.saturating_sub(1).max(lo),
+            Command::NextFrame10 => self.playhead = (self.playhead + 10).min(last),
+            Command::PrevFrame10 => self.playhead = self.playhead.saturating_sub(10).max(lo),
+            Command::FirstFrame => self.playhead = lo,
+            Command::LastFrame => self.playhead = last,
+            Command::NextClip => {
+                if self.current + 1 < self.project.clips.len() {
+                    self.open_clip(self.current + 1);
+                }
+            }
+            Command::PrevClip => {
+                if self.current > 0 {
+                    self.open_clip(self.current - 1);
+                }
+            }
+            Command::Undo => self.undo(),
+            Command::Redo => self.redo(),
+            Command::Approve => self.set_status(ClipStatus::Approved),
+            Command::Reject => self.set_status(ClipStatus::Rejected),
+            Command::Reopen => self.set_status(ClipStatus::InReview),
+            Command::Save => {
+                if let Err(e) = self.save() {
+                    self.status = format!("save failed: {e:#}");
+                }
+            }
+            Command::ExportApproved => self.export_approved(),
+            Command::FrameClip => self.framed = false,
+            Command::ToggleHelp => self.show_help = !self.show_help,
+            Command::PaintTool => self.tool = Tool::Paint,
+            Command::EraseTool => self.tool = Tool::Erase,
+            Command::SelectTool => self.tool = Tool::Select,
+            Command::CancelSolve => {
+                self.worker.cancel();
+                self.status = "solve cancelled".into();
+            }
+            Command::ToggleGhosts => self.layers.ghosts = !self.layers.ghosts,
+            Command::TogglePoints => self.layers.points = !self.layers.points,
+        }
+        ctx.request_repaint();
+    }
+
+    /// Bounds of where the action is: the human's joints over the whole clip (export
+    /// frame), padded; the terrain around it stays in view without the whole ground.
+    fn action_bounds(&self, clip: &Clip) -> Option<([f32; 3], [f32; 3])> {
+        let (state, frame) = (self.live.state.as_ref()?, self.live.frame.as_ref()?);
+        if state.delta.len() != clip.meta.frames {
+            return None;
+        }
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for t in (0..clip.meta.frames).step_by(5) {
+            for p in meshmimic_core::recon::solver::world_joints(clip, t, state) {
+                let e = live::metric_to_export(frame, &p.coords);
+                for k in 0..3 {
+                    lo[k] = lo[k].min(e[k] as f32);
+                    hi[k] = hi[k].max(e[k] as f32);
+                }
+            }
+        }
+        lo[2] = lo[2].min(0.0);
+        lo.iter().all(|v| v.is_finite()).then_some((lo, hi))
+    }
+
+    /// The terrain as edited (π³ world), cached per edit version.
+    fn primitives(&mut self) -> Option<Arc<PrimitiveSet>> {
+        let scene = self.live.scene.as_ref()?;
+        if let Some((v, p)) = &self.primitives_cache
+            && *v == self.edits_version
+        {
+            return Some(p.clone());
+        }
+        let mut set = scene.stage.fit.primitives.clone();
+        for e in &self.project.clips[self.current].edits.terrain {
+            let _ = set.apply(e);
+        }
+        let set = Arc::new(set);
+        self.primitives_cache = Some((self.edits_version, set.clone()));
+        Some(set)
+    }
+
+    fn push_terrain_edit(&mut self, label: &str, edit: PrimitiveEdit, record: bool) {
+        let mut c = self.project.clips[self.current].clone();
+        c.edits.terrain.push(edit);
+        self.change_clip(label, c, record);
+        self.primitives_cache = None;
+    }
+
+    // -------------------------------------------------------------------------------
+    // Panels.
+
+    fn top_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.heading("MeshMimic Studio");
+            ui.separator();
+            let ctx = ui.ctx().clone();
+            if ui
+                .add_enabled(self.history.can_undo(), egui::Button::new("Undo"))
+                .on_hover_text(commands::label_with_shortcut(&ctx, Command::Undo))
+                .clicked()
+            {
+                self.undo();
+            }
+            if ui
+                .add_enabled(self.history.can_redo(), egui::Button::new("Redo"))
+                .on_hover_text(commands::label_with_shortcut(&ctx, Command::Redo))
+                .clicked()
+            {
+                self.redo();
+            }
+            if ui
+                .button("Save")
+                .on_hover_text(commands::label_with_shortcut(&ctx, Command::Save))
+                .clicked()
+            {
+                self.run_command(&ctx, Command::Save);
+            }
+            if ui
+                .button("Export approved")
+                .on_hover_text(commands::label_with_shortcut(&ctx, Command::ExportApproved))
+                .clicked()
+            {
+                self.export_approved();
+            }
+            ui.separator();
+            for (t, name, c) in [
+                (Tool::Select, "Select", Command::SelectTool),
+                (Tool::Paint, "Paint band", Command::PaintTool),
+                (Tool::Erase, "Erase band", Command::EraseTool),
+            ] {
+                if ui
+                    .selectable_label(self.tool == t, name)
+                    .on_hover_text(commands::label_with_shortcut(&ctx, c))
+                    .clicked()
+                {
+                    self.tool = t;
+                }
+            }
+            ui.add(egui::Slider::new(&mut self.brush_radius_px, 0.5..=12.0).text("brush px"));
+            ui.separator();
+            if ui.button("?").on_hover_text("Keyboard help").clicked() {
+                self.show_help = !self.show_help;
+            }
+        });
+    }
+
+    fn library(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Clips");
+        let mut open = None;
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            for (i, c) in self.project.clips.iter().enumerate() {
+                let (badge, color) = match c.status {
+                    ClipStatus::New => ("new", Color32::from_rgb(150, 150, 150)),
+                    ClipStatus::InReview => ("in review", Color32::from_rgb(230, 180, 60)),
+                    ClipStatus::Approved => ("approved", Color32::from_rgb(80, 200, 110)),
+                    ClipStatus::Rejected => ("rejected", Color32::from_rgb(230, 80, 80)),
+                };
+                let sel = i == self.current;
+                ui.horizontal(|ui| {
+                    if ui.selectable_label(sel, &c.name).clicked() && !sel {
+                        open = Some(i);
+                    }
+                    ui.label(RichText::new(badge).small().color(color));
+                });
+                let summary = if sel {
+                    self.live.summary
+                } else {
+                    self.summaries[i]
+                };
+                if let Some(s) = summary {
+                    ui.label(
+                        RichText::new(format!(
+                            "pen {:.1}/{:.1} cm · skate {:.1} mm",
+                            s.human_penetration_max_m * 100.0,
+                            s.robot_penetration_max_m * 100.0,
+                            s.human_skate_m * 1000.0
+                        ))
+                        .small()
+                        .weak(),
+                    );
+                }
+                if let Some(e) = &self.load_errors[i] {
+                    ui.label(RichText::new(e).small().color(Color32::RED));
+                }
+                if !c.notes.is_empty() {
+                    ui.label(RichText::new(format!("“{}”", c.notes)).small().italics());
+                }
+                ui.separator();
+            }
+        });
+        if let Some(i) = open {
+            self.open_clip(i);
+        }
+    }
+
+    fn video_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(clip) = self.clip().cloned() else {
+            ui.label("no clip");
+            return;
+        };
+        ui.horizontal_wrapped(|ui| {
+            let o = &mut self.overlays;
+            ui.checkbox(&mut o.mask, "mask");
+            ui.checkbox(&mut o.keypoints, "2D keypoints");
+            ui.checkbox(&mut o.solution, "solution joints");
+            ui.checkbox(&mut o.band, "contact band");
+            ui.checkbox(&mut o.depth_edges, "depth edges");
+            ui.checkbox(&mut o.terrain, "terrain");
+        });
+        let t = self.playhead.min(clip.meta.frames.saturating_sub(1));
+        let ctx = ui.ctx().clone();
+        let tex = match self.frames.get(&ctx, &clip, t) {
+            Some(t) => t,
+            None => {
+                if self
+                    .depth_tex
+                    .as_ref()
+                    .is_none_or(|(k, _)| *k != (self.current, t))
+                {
+                    let img = video::depth_image(&clip, t);
+                    self.depth_tex = Some((
+                        (self.current, t),
+                        ctx.load_texture("depth", img, egui::TextureOptions::NEAREST),
+                    ));
+                }
+                match &self.depth_tex {
+                    Some((_, h)) => h.clone(),
+                    None => return,
+                }
+            }
+        };
+        let [iw, ih] = clip.meta.image_size;
+        let aspect = iw.max(1) as f32 / ih.max(1) as f32;
+        let avail = ui.available_size();
+        let w = avail.x.min(avail.y * aspect).max(50.0);
+        let size = egui::vec2(w, w / aspect);
+        let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "video frame"));
+        self.video_rect = Some(rect);
+        let painter = ui.painter_at(rect);
+        painter.image(
+            tex.id(),
+            rect,
+            egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+            Color32::WHITE,
+        );
+        let pc = &self.project.clips[self.current];
+        let key = (
+            self.current,
+            t,
+            self.edits_version * 64 + overlay_bits(self.overlays),
+        );
+        if self.overlay_tex.as_ref().is_none_or(|(k, _)| *k != key) {
+            let img = video::overlay_image(
+                &clip,
+                t,
+                self.overlays,
+                &pc.settings.contacts,
+                &pc.edits.band,
+            );
+            self.overlay_tex = Some((
+                key,
+                ctx.load_texture("overlay", img, egui::TextureOptions::NEAREST),
+            ));
+        }
+        if let Some((_, h)) = &self.overlay_tex {
+            painter.image(
+                h.id(),
+                rect,
+                egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                Color32::WHITE,
+            );
+        }
+        let prims = self.primitives();
+        video::paint_vectors(
+            &painter,
+            rect,
+            &clip,
+            t,
+            self.overlays,
+            self.live.state.as_deref(),
+            prims.as_deref(),
+        );
+        // The brush.
+        if matches!(self.tool, Tool::Paint | Tool::Erase) {
+            if let Some(p) = resp.hover_pos() {
+                let r = self.brush_radius_px / clip.meta.depth_w() as f32 * rect.width();
+                painter.circle_stroke(p, r, egui::Stroke::new(1.0, Color32::WHITE));
+            }
+            if resp.drag_started() {
+                self.begin_drag();
+            }
+            if (resp.dragged() || resp.clicked())
+                && let Some(p) = resp.interact_pointer_pos()
+            {
+                let [u, v] = video::screen_to_depth_px(&clip, rect, p);
+                let mut c = self.project.clips[self.current].clone();
+                c.edits.band.push(
+                    t,
+                    BandStroke {
+                        u,
+                        v,
+                        radius_px: self.brush_radius_px,
+                        add: self.tool == Tool::Paint,
+                    },
+                );
+                let label = if self.tool == Tool::Paint {
+                    "paint contact band"
+                } else {
+                    "erase contact band"
+                };
+                // During a drag the strokes accumulate; the step is recorded on release.
+                self.change_clip(label, c, resp.clicked());
+            }
+            if resp.drag_stopped()
+                && let Some(before) = self.drag_before.take()
+            {
+                let after = self.project.clips[self.current].clone();
+                let label = if self.tool == Tool::Paint {
+                    "paint contact band"
+                } else {
+                    "erase contact band"
+                };
+                self.history.push(Step {
+                    clip: self.current,
+                    label: label.into(),
+                    before,
+                    after,
+                });
+            }
+        }
+    }
+
+    fn viewport(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            let l = &mut self.layers;
+            ui.checkbox(&mut l.terrain, "terrain");
+            ui.checkbox(&mut l.points, "points");
+            ui.checkbox(&mut l.human, "human");
+            ui.checkbox(&mut l.robot, "robot");
+            ui.checkbox(&mut l.contacts, "contacts");
+            ui.checkbox(&mut l.cameras, "camera path");
+            ui.checkbox(&mut l.ghosts, "ghost trail");
+            if ui.button("Frame").clicked() {
+                self.framed = false;
+            }
+        });
+        let (rect, resp) =
+            ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
+        resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "3D viewport"));
+        self.viewport_rect = Some(rect);
+        let Some(clip) = self.clip().cloned() else {
+            return;
+        };
+        let t = self.playhead.min(clip.meta.frames.saturating_sub(1));
+        let prims = self.primitives();
+        let key = (
+            self.current,
+            t,
+            self.live.version,
+            self.edits_version,
+            self.layers,
+            self.selected_polygon,
+        );
+        if self.geometry_key != Some(key) {
+            self.geometry = Arc::new(scene3d::build(
+                &clip,
+                &self.live,
+                prims.as_deref(),
+                t,
+                self.layers,
+                self.selected_polygon,
+            ));
+            self.geometry_key = Some(key);
+            self.geometry_version += 1;
+            if let Some((g, at)) = self.metrics.pending_edit
+                && self.live.generation == g
+                && self.live.state.is_some()
+                && (!self.live.alignment.is_empty()
+                    || !self.live.consistency.is_empty()
+                    || !self.live.retarget.is_empty())
+            {
+                self.metrics
+                    .edit_to_update_ms
+                    .push(at.elapsed().as_secs_f64() * 1e3);
+                self.metrics.pending_edit = None;
+            }
+        }
+        if !self.framed
+            && let Some((lo, hi)) = self.action_bounds(&clip)
+        {
+            self.camera.frame_bounds(lo, hi);
+            self.framed = true;
+        }
+        let ppp = ui.ctx().pixels_per_point();
+        let size_px = [
+            (rect.width() * ppp).round().max(1.0) as u32,
+            (rect.height() * ppp).round().max(1.0) as u32,
+        ];
+        let bg = ui.visuals().extreme_bg_color;
+        let lin = |c: u8| (f64::from(c) / 255.0).powf(2.2);
+        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
+            rect,
+            SceneCallback {
+                geometry: self.geometry.clone(),
+                version: self.geometry_version,
+                view_proj: self
+                    .camera
+                    .view_proj(f64::from(rect.width() / rect.height().max(1.0))),
+                size_px,
+                background: [lin(bg.r()), lin(bg.g()), lin(bg.b()), 1.0],
+            },
+        ));
+        // Terrain vertex handles of the selected polygon (Select tool).
+        let mut handle_hit = false;
+        if self.tool == Tool::Select
+            && let (Some(id), Some(set), Some(frame)) = (
+                self.selected_polygon,
+                prims.clone(),
+                self.live.frame.clone(),
+            )
+            && let Some(poly) = set.get(id)
+        {
+            let ex = frame.primitives(&PrimitiveSet::clone(&set));
+            if let Some(ep) = ex.get(id) {
+                let pts: Vec<nalgebra::Vector3<f64>> =
+                    ep.world_outline().iter().map(|p| p.coords).collect();
+                if resp.drag_started()
+                    && let Some(p) = resp.interact_pointer_pos()
+                {
+                    let hit = pts.iter().enumerate().find(|(_, q)| {
+                        self.camera
+                            .project(rect, q)
+                            .is_some_and(|s| s.distance(p) < 10.0)
+                    });
+                    if let Some((k, _)) = hit {
+                        self.drag_vertex = Some((id, k));
+                        self.begin_drag();
+                    }
+                }
+                if let Some((_, k)) = self.drag_vertex
+                    && resp.dragged()
+                    && let Some(p) = resp.interact_pointer_pos()
+                    && let Some((o, d)) = self.camera.ray(rect, p)
+                {
+                    handle_hit = true;
+                    // Intersect with the polygon's plane (export frame), back to π³.
+                    let n = ep.normal();
+                    let denom = n.dot(&d);
+                    if denom.abs() > 1e-6 {
+                        let s = n.dot(&(ep.origin.coords - o)) / denom;
+                        let hit_ex = o + d * s;
+                        let pi3 =
+                            frame.rotation.transpose() * (hit_ex / frame.scale - frame.translation);
+                        let to = poly.to_plane(&nalgebra::Point3::from(pi3));
+                        let mut c = self
+                            .drag_before
+                            .clone()
+                            .unwrap_or_else(|| self.project.clips[self.current].clone());
+                        c.edits
+                            .terrain
+                            .push(PrimitiveEdit::MoveVertex { id, index: k, to });
+                        self.change_clip("move terrain vertex", c, false);
+                        self.primitives_cache = None;
+                    }
+                }
+                if resp.drag_stopped() && self.drag_vertex.take().is_some() {
+                    handle_hit = true;
+                    if let Some(before) = self.drag_before.take() {
+                        let after = self.project.clips[self.current].clone();
+                        self.history.push(Step {
+                            clip: self.current,
+                            label: "move terrain vertex".into(),
+                            before,
+                            after,
+                        });
+                    }
+                }
+                let painter = ui.painter_at(rect);
+                for q in &pts {
+                    if let Some(s) = self.camera.project(rect, q) {
+                        painter.circle_filled(s, 5.0, Color32::from_rgb(255, 200, 60));
+                        painter.circle_stroke(s, 5.0, egui::Stroke::new(1.0, Color32::BLACK));
+                    }
+                }
+            }
+        }
+        if !handle_hit && self.drag_vertex.is_none() {
+            self.camera.handle_input(ui, &resp, true);
+            // Click to select the polygon under the pointer.
+            if resp.clicked()
+                && self.tool == Tool::Select
+                && let (Some(p), Some(set), Some(frame)) = (
+                    resp.interact_pointer_pos(),
+                    prims.clone(),
+                    self.live.frame.clone(),
+                )
+                && let Some((o, d)) = self.camera.ray(rect, p)
+            {
+                self.selected_polygon = pick_polygon(&frame.primitives(&set), o, d);
+            }
+        }
+    }
+
+    fn inspector(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.selectable_value(&mut self.tab, Tab::Weights, "Weights");
+            ui.selectable_value(&mut self.tab, Tab::Losses, "Losses");
+            ui.selectable_value(&mut self.tab, Tab::Clip, "Clip");
+            ui.selectable_value(&mut self.tab, Tab::Terrain, "Terrain");
+        });
+        ui.separator();
+        // Solver status and cancel, whatever the tab.
+        ui.horizontal(|ui| {
+            let stage = self.live.stage.map_or("waiting", StageId::label);
+            if let Some(e) = &self.live.error {
+                ui.colored_label(Color32::RED, e);
+            } else if let Some(ms) = self.live.done_ms {
+                if self.deterministic {
+                    ui.label("solved");
+                } else {
+                    ui.label(format!("solved in {:.1} s", ms / 1e3));
+                }
+            } else {
+                ui.add(
+                    egui::ProgressBar::new(self.live.fraction as f32)
+                        .text(stage)
+                        .desired_width(160.0),
+                );
+                if ui.button("Cancel").clicked() {
+                    self.worker.cancel();
+                }
+            }
+        });
+        ui.separator();
+        match self.tab {
+            Tab::Weights => {
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    let mut s = self.project.clips[self.current].settings.clone();
+                    let ch = inspector::weights(ui, &mut s);
+                    if ch.changed {
+                        if !ch.commit {
+                            self.begin_drag();
+                        }
+                        let mut c = self.project.clips[self.current].clone();
+                        c.settings = s;
+                        self.change_clip("change weights", c, ch.commit);
+                    } else if ch.commit
+                        && let Some(before) = self.drag_before.take()
+                    {
+                        let after = self.project.clips[self.current].clone();
+                        self.history.push(Step {
+                            clip: self.current,
+                            label: "change weights".into(),
+                            before,
+                            after,
+                        });
+                    }
+                });
+            }
+            Tab::Losses => inspector::losses(ui, &self.live),
+            Tab::Clip => self.clip_tab(ui),
+            Tab::Terrain => self.terrain_tab(ui),
+        }
+    }
+
+    fn clip_tab(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        let pc = self.project.clips[self.current].clone();
+        ui.label(format!("{} — {:?}", pc.name, pc.status));
+        ui.horizontal(|ui| {
+            for (c, name) in [
+                (Command::Approve, "Approve"),
+                (Command::Reject, "Reject"),
+                (Command::Reopen, "Reopen"),
+            ] {
+                if ui
+                    .button(name)
+                    .on_hover_text(commands::label_with_shortcut(&ctx, c))
+                    .clicked()
+                {
+                    self.run_command(&ctx, c);
+                }
+            }
+        });
+        ui.separator();
+        ui.label("Notes");
+        let mut notes = pc.notes.clone();
+        let r = ui.add(
+            egui::TextEdit::multiline(&mut notes)
+                .desired_rows(3)
+                .hint_text("notes on this clip"),
+        );
+        if r.gained_focus() {
+            self.begin_drag();
+        }
+        if r.changed() {
+            let mut c = self.project.clips[self.current].clone();
+            c.notes = notes;
+            self.change_clip("edit notes", c, false);
+        }
+        if r.lost_focus()
+            && let Some(before) = self.drag_before.take()
+        {
+            let after = self.project.clips[self.current].clone();
+            self.history.push(Step {
+                clip: self.current,
+                label: "edit notes".into(),
+                before,
+                after,
+            });
+        }
+        ui.separator();
+        let n = self.clip().map_or(1, |c| c.meta.frames);
+        let (mut a, mut b) = self.trim_range();
+        ui.label("Trim (frames kept)");
+        let r1 = ui.add(egui::Slider::new(&mut a, 0..=n.saturating_sub(1)).text("first frame"));
+        let r2 = ui.add(egui::Slider::new(&mut b, 1..=n).text("end frame"));
+        if (r1.drag_stopped()
+            || r2.drag_stopped()
+            || ((r1.changed() || r2.changed()) && !r1.dragged() && !r2.dragged()))
+            && a < b
+        {
+            let mut c = self.project.clips[self.current].clone();
+            c.edits.trim = if a == 0 && b == n { None } else { Some([a, b]) };
+            self.change_clip("trim clip", c, true);
+            self.playhead = self.playhead.clamp(a, b - 1);
+        }
+        ui.separator();
+        if !self.deterministic {
+            ui.label(format!(
+                "UI: first frame {} ms · frame median {} ms · edit → update {} ms",
+                self.metrics
+                    .first_frame_ms
+                    .map_or("–".into(), |v| format!("{v:.0}")),
+                self.metrics
+                    .median_frame_ms()
+                    .map_or("–".into(), |v| format!("{v:.1}")),
+                median(&self.metrics.edit_to_update_ms).map_or("–".into(), |v| format!("{v:.0}")),
+            ));
+        }
+    }
+
+    fn terrain_tab(&mut self, ui: &mut egui::Ui) {
+        let Some(set) = self.primitives() else {
+            ui.label("the scene stage is still running");
+            return;
+        };
+        let alpha = self.live.frame.as_ref().map_or(1.0, |f| f.scale);
+        ui.label("Click a polygon in 3D (Select tool) or here; drag its yellow vertices.");
+        egui::ScrollArea::vertical()
+            .max_height(160.0)
+            .show(ui, |ui| {
+                for p in &set.polygons {
+                    let label = format!(
+                        "#{} {:?} · {:.2} m²",
+                        p.id.0,
+                        p.kind,
+                        p.area() * alpha * alpha
+                    );
+                    if ui
+                        .selectable_label(self.selected_polygon == Some(p.id), label)
+                        .clicked()
+                    {
+                        self.selected_polygon = Some(p.id);
+                    }
+                }
+            });
+        let Some(id) = self.selected_polygon else {
+            return;
+        };
+        let Some(poly) = set.get(id).cloned() else {
+            return;
+        };
+        let step = 0.01 / alpha; // 1 cm in π³ units
+        ui.horizontal(|ui| {
+            if ui.button("Raise 1 cm").clicked() {
+                self.push_terrain_edit(
+                    "raise polygon",
+                    PrimitiveEdit::Translate {
+                        id,
+                        offset: poly.normal() * step,
+                    },
+                    true,
+                );
+            }
+            if ui.button("Lower 1 cm").clicked() {
+                self.push_terrain_edit(
+                    "lower polygon",
+                    PrimitiveEdit::Translate {
+                        id,
+                        offset: -poly.normal() * step,
+                    },
+                    true,
+                );
+            }
+        });
+        ui.horizontal(|ui| {
+            for (name, axis, sign) in [
+                ("Tilt +u", poly.u, 1.0),
+                ("Tilt −u", poly.u, -1.0),
+                ("Tilt +v", poly.v, 1.0),
+                ("Tilt −v", poly.v, -1.0),
+            ] {
+                if ui.button(name).clicked() {
+                    self.push_terrain_edit(
+                        "tilt polygon",
+                        PrimitiveEdit::Rotate {
+                            id,
+                            axis,
+                            angle: sign * 1f64.to_radians(),
+                            pivot: poly.centroid(),
+                        },
+                        true,
+                    );
+                }
+            }
+        });
+        ui.horizontal(|ui| {
+            if ui.button("Extrude 40 cm").clicked() {
+                self.push_terrain_edit(
+                    "extrude polygon",
+                    PrimitiveEdit::Extrude {
+                        id,
+                        depth: 0.4 / alpha,
+                    },
+                    true,
+                );
+            }
+            if ui.button("Delete").clicked() {
+                self.push_terrain_edit("delete polygon", PrimitiveEdit::Delete { id }, true);
+                self.selected_polygon = None;
+            }
+            // Merge with the nearest other polygon on a near-parallel plane.
+            let other = set
+                .polygons
+                .iter()
+                .filter(|q| q.id != id && q.normal().dot(&poly.normal()) > 0.98)
+                .min_by(|a, b| {
+                    let da = (a.centroid() - poly.centroid()).norm();
+                    let db = (b.centroid() - poly.centroid()).norm();
+                    da.total_cmp(&db)
+                })
+                .map(|q| q.id);
+            if ui
+                .add_enabled(other.is_some(), egui::Button::new("Merge with nearest"))
+                .clicked()
+                && let Some(b) = other
+            {
+                self.push_terrain_edit("merge polygons", PrimitiveEdit::Merge { a: id, b }, true);
+            }
+            if ui.button("Add copy 50 cm over").clicked() {
+                let mut q = poly.clone();
+                let mut s2 = PrimitiveSet::clone(&set);
+                q.id = s2.allocate_id();
+                q.solid = None;
+                q.origin += poly.u * (0.5 / alpha);
+                self.push_terrain_edit("add polygon", PrimitiveEdit::Add { polygon: q }, true);
+            }
+        });
+    }
+
+    fn help_window(&mut self, ctx: &egui::Context) {
+        let mut open = self.show_help;
+        egui::Window::new("Keyboard")
+            .open(&mut open)
+            .collapsible(false)
+            .show(ctx, |ui| {
+                egui::Grid::new("help").striped(true).show(ui, |ui| {
+                    for c in commands::COMMANDS {
+                        ui.label(
+                            c.shortcut
+                                .map_or(String::new(), |s| ctx.format_shortcut(&s)),
+                        );
+                        ui.label(c.label);
+                        ui.label(RichText::new(c.help).weak());
+                        ui.end_row();
+                    }
+                });
+            });
+        self.show_help = open;
+    }
+}
+
+fn overlay_bits(o: video::Overlays) -> u64 {
+    u64::from(o.mask) | u64::from(o.band) << 1 | u64::from(o.depth_edges) << 2
+}
+
+/// The polygon a ray hits first (export frame).
+fn pick_polygon(
+    set: &PrimitiveSet,
+    o: nalgebra::Vector3<f64>,
+    d: nalgebra::Vector3<f64>,
+) -> Option<PrimitiveId> {
+    let mut best: Option<(f64, PrimitiveId)> = None;
+    for p in &set.polygons {
+        let n = p.normal();
+        let denom = n.dot(&d);
+        if denom.abs() < 1e-9 {
+            continue;
+        }
+        let s = n.dot(&(p.origin.coords - o)) / denom;
+        if s <= 0.0 {
+            continue;
+        }
+        let hit = nalgebra::Point3::from(o + d * s);
+        let uv = p.to_plane(&hit);
+        if p.outline.contains(uv) && best.is_none_or(|(b, _)| s < b) {
+            best = Some((s, p.id));
+        }
+    }
+    best.map(|(_, id)| id)
+}
+
+impl eframe::App for StudioApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let t0 = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.pump(None);
+        if let Some(job) = &self.export {
+            if let Ok(r) = job.done.try_recv() {
+                self.status = match r {
+                    Ok(n) => format!(
+                        "exported {n} approved clip(s) to {}",
+                        self.export_dir.display()
+                    ),
+                    Err(e) => format!("export failed: {e}"),
+                };
+                self.export = None;
+            } else {
+                ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            }
+        }
+        if self.clear_focus {
+            ctx.memory_mut(|m| {
+                if let Some(id) = m.focused() {
+                    m.surrender_focus(id);
+                }
+            });
+            self.clear_focus = false;
+        }
+        // Shortcuts, unless a text field has the keyboard.
+        if !ctx.text_edit_focused() {
+            for c in commands::pressed(&ctx, ctx.egui_wants_keyboard_input()) {
+                self.run_command(&ctx, c);
+            }
+        }
+        if self.playing {
+            let fps = self.clip().map_or(30.0, |c| c.meta.fps);
+            self.play_accum += f64::from(ctx.input(|i| i.stable_dt)) * fps;
+            let (lo, hi) = self.trim_range();
+            while self.play_accum >= 1.0 {
+                self.play_accum -= 1.0;
+                self.playhead = if self.playhead + 1 >= hi {
+                    lo
+                } else {
+                    self.playhead + 1
+                };
+            }
+            ctx.request_repaint();
+        }
+        egui::Panel::top("top").show(ui, |ui| self.top_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.label(&self.status);
+                if let Some(job) = &self.export
+                    && let Ok(g) = job.progress.lock()
+                {
+                    ui.add(
+                        egui::ProgressBar::new(g.0 as f32 / g.1.max(1) as f32)
+                            .text(format!("exporting {} ({}/{})", g.2, g.0 + 1, g.1))
+                            .desired_width(240.0),
+                    );
+                }
+            });
+        });
+        egui::Panel::left("library")
+            .default_size(190.0)
+            .resizable(true)
+            .show(ui, |ui| self.library(ui));
+        egui::Panel::right("inspector")
+            .default_size(330.0)
+            .resizable(true)
+            .show(ui, |ui| self.inspector(ui));
+        let (frames, predicted, overrides, trim) = {
+            let pc = &self.project.clips[self.current];
+            (
+                self.clip().map_or(1, |c| c.meta.frames),
+                self.live.contacts.clone(),
+                pc.edits.parts.clone(),
+                pc.edits.trim,
+            )
+        };
+        egui::Panel::bottom("timeline")
+            .resizable(false)
+            .show(ui, |ui| {
+                self.timeline_rect = Some(ui.max_rect());
+                let actions = timeline::show(
+                    ui,
+                    &mut self.timeline,
+                    frames,
+                    self.playhead,
+                    trim,
+                    predicted.as_ref().map(|c| &c.state[..]),
+                    &overrides,
+                    self.live.strips.as_ref(),
+                );
+                for a in actions {
+                    match a {
+                        timeline::TimelineAction::Scrub(f) => self.playhead = f,
+                        timeline::TimelineAction::SetContact { part, frames, on } => {
+                            let mut c = self.project.clips[self.current].clone();
+                            c.edits.parts.push(part, frames, on);
+                            self.change_clip(
+                                if on {
+                                    "force contact on"
+                                } else {
+                                    "force contact off"
+                                },
+                                c,
+                                true,
+                            );
+                        }
+                    }
+                }
+            });
+        egui::CentralPanel::default().show(ui, |ui| {
+            let w = ui.available_width();
+            ui.columns(2, |cols| {
+                cols[0].set_max_width(w * 0.5);
+                self.video_panel(&mut cols[0]);
+                self.viewport(&mut cols[1]);
+            });
+        });
+        if self.show_help {
+            self.help_window(&ctx);
+        }
+        self.autosave();
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        if self.metrics.first_frame_ms.is_none() {
+            self.metrics.first_frame_ms = self
+                .metrics
+                .created
+                .map(|c| c.elapsed().as_secs_f64() * 1e3);
+        }
+        self.metrics.frame_ms.push(ms);
+        if self.metrics.frame_ms.len() > 600 {
+            self.metrics.frame_ms.remove(0);
+        }
+    }
+
+    fn on_exit(&mut self) {
+        if self.dirty
+            && let Some(p) = &self.project_path
+        {
+            let _ = self.project.autosave(p);
+        }
+    }
+}
+
+/// Opens the studio window.
+pub fn run(project: Project, project_path: Option<PathBuf>) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("MeshMimic Studio")
+            .with_inner_size([1600.0, 960.0]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "MeshMimic Studio",
+        options,
+        Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, project, project_path)))),
+    )
+    .map_err(|e| anyhow::anyhow!("the studio window could not start: {e}"))
+}
+
+/// The project to open for `meshmimic studio PATHS` (a project file, or clip folders as an
+/// unsaved project); no paths: the built-in demo project.
+pub fn open_paths(paths: &[PathBuf]) -> anyhow::Result<(Project, Option<PathBuf>)> {
+    if let [p] = paths
+        && p.is_file()
+    {
+        return Ok((Project::load(p)?, Some(p.clone())));
+    }
+    if paths.is_empty() {
+        anyhow::bail!("the demo project is not wired yet; pass clip folders");
+    }
+    let mut project = Project {
+        version: 1,
+        clips: Vec::new(),
+    };
+    for p in paths {
+        let meta = meshmimic_core::bundle::read_clip_meta(p)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        project.clips.push(ProjectClip {
+            name: meta.name,
+            source: p.clone(),
+            ..Default::default()
+        });
+    }
+    Ok((project, None))
+}

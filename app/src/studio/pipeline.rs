@@ -1,0 +1,435 @@
+//! The studio's live pipeline: the same stage code `meshmimic run` uses, cut into bounded
+//! steps (one solver iteration, one retarget iteration) so a worker thread (native) or a
+//! frame budget (web) can drive it and stream what it finds. Each stage's result is cached
+//! with the inputs it came from, so an edit restarts only the stages downstream of it.
+
+use meshmimic_core::bundle::Clip;
+use meshmimic_core::mesh::TriangleMesh;
+use meshmimic_core::recon::contacts::{Candidate, ContactPairs, contact_candidates};
+use meshmimic_core::recon::pipeline::{
+    ReconEdits, RunSettings, contacts_for_state, export_human, optimised_frame, problem_tsdf,
+};
+use meshmimic_core::recon::solver::{Problem, Snapshot, Solver, Stage, State};
+use meshmimic_core::retarget::solver::{HumanMotion, RetargetProblem, Retargeter};
+use meshmimic_core::retarget::terrain::pieces_mesh;
+use meshmimic_core::retarget::{RetargetProfile, RetargetSnapshot, RobotConfig, TerrainSdf};
+use meshmimic_core::robot::RobotModel;
+use meshmimic_core::scene::export::{ConvexPiece, convex_pieces, terrain_mesh};
+use meshmimic_core::scene::fit::ExportFrame;
+use meshmimic_core::scene::stage::{SceneStage, run_scene_stage};
+use nalgebra::Vector3;
+use std::sync::Arc;
+
+/// The stages in pipeline order; an edit restarts from the first one it affects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum StageId {
+    Scene,
+    Alignment,
+    Contacts,
+    Consistency,
+    Retarget,
+    Done,
+}
+
+impl StageId {
+    pub fn label(self) -> &'static str {
+        match self {
+            StageId::Scene => "scene",
+            StageId::Alignment => "alignment",
+            StageId::Contacts => "contacts",
+            StageId::Consistency => "consistency",
+            StageId::Retarget => "retarget",
+            StageId::Done => "done",
+        }
+    }
+}
+
+/// The first stage whose inputs differ between two (settings, edits) pairs, or `None`
+/// when nothing the pipeline reads changed (notes, status).
+pub fn first_affected(
+    a: (&RunSettings, &ReconEdits),
+    b: (&RunSettings, &ReconEdits),
+) -> Option<StageId> {
+    let (sa, ea) = a;
+    let (sb, eb) = b;
+    if sa.scene != sb.scene {
+        Some(StageId::Scene)
+    } else if sa.tsdf_source != sb.tsdf_source || sa.recon != sb.recon {
+        // The terrain feeds the TSDF, which the alignment's problem holds.
+        Some(StageId::Alignment)
+    } else if sa.contacts != sb.contacts || ea.band != eb.band || ea.parts != eb.parts {
+        Some(StageId::Contacts)
+    } else if sa.retarget != sb.retarget {
+        Some(StageId::Retarget)
+    } else {
+        None
+    }
+}
+
+/// What the pipeline reports as it goes.
+#[derive(Clone)]
+pub enum Update {
+    Stage {
+        stage: StageId,
+        fraction: f64,
+    },
+    Scene(Arc<SceneView>),
+    Recon {
+        stage: Stage,
+        snapshot: Snapshot,
+        state: Arc<State>,
+        frame: Arc<ExportFrame>,
+    },
+    Contacts(Arc<ContactPairs>),
+    RobotSetup(Arc<RetargetProblem>),
+    Robot {
+        frame: usize,
+        config: RobotConfig,
+        snapshot: RetargetSnapshot,
+    },
+    Done {
+        ms: f64,
+    },
+    Failed(String),
+}
+
+/// The scene stage's result with the user's terrain edits applied, in the export frame's
+/// axes where the viewport wants them.
+pub struct SceneView {
+    pub stage: SceneStage,
+    /// Terrain triangles, π³ world (the viewport maps them with the current frame).
+    pub terrain_pi3: TriangleMesh,
+}
+
+/// The steppable pipeline of one clip.
+pub struct LivePipeline {
+    clip: Arc<Clip>,
+    settings: RunSettings,
+    edits: ReconEdits,
+    robot: RobotModel,
+    next: StageId,
+    scene: Option<Arc<SceneView>>,
+    problem: Option<Arc<Problem>>,
+    solver: Option<Solver>,
+    aligned: Option<State>,
+    /// The last consistency result: the warm start after a contact edit.
+    consistent: Option<State>,
+    candidates: Option<Arc<Vec<Vec<Candidate>>>>,
+    contacts: Option<Arc<ContactPairs>>,
+    retargeter: Option<Retargeter>,
+    started: web_time_instant::Instant,
+    iterations: usize,
+}
+
+/// `std::time::Instant` natively; a stand-in the web build can swap.
+mod web_time_instant {
+    pub use std::time::Instant;
+}
+
+impl LivePipeline {
+    pub fn new(clip: Arc<Clip>, settings: RunSettings, edits: ReconEdits) -> Self {
+        Self {
+            clip,
+            settings,
+            edits,
+            robot: RobotModel::g1(),
+            next: StageId::Scene,
+            scene: None,
+            problem: None,
+            solver: None,
+            aligned: None,
+            consistent: None,
+            candidates: None,
+            contacts: None,
+            retargeter: None,
+            started: web_time_instant::Instant::now(),
+            iterations: 0,
+        }
+    }
+
+    pub fn clip(&self) -> &Arc<Clip> {
+        &self.clip
+    }
+
+    pub fn stage(&self) -> StageId {
+        self.next
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.next == StageId::Done
+    }
+
+    /// New settings and edits: keeps what is upstream of the first affected stage and
+    /// restarts from there (warm: the solvers start from their last state).
+    pub fn update(&mut self, settings: RunSettings, edits: ReconEdits) {
+        let from = first_affected((&self.settings, &self.edits), (&settings, &edits));
+        self.settings = settings;
+        self.edits = edits;
+        if let Some(from) = from {
+            self.restart_from(from);
+        }
+    }
+
+    /// Forgets the stages from `from` on.
+    pub fn restart_from(&mut self, from: StageId) {
+        self.started = web_time_instant::Instant::now();
+        if from <= StageId::Scene {
+            // The frames may have changed: no warm start survives.
+            self.scene = None;
+            self.aligned = None;
+            self.consistent = None;
+        }
+        if from <= StageId::Alignment {
+            // `aligned` stays as the warm start of the new alignment.
+            self.problem = None;
+            self.solver = None;
+        }
+        if from <= StageId::Contacts {
+            self.candidates = None;
+            self.contacts = None;
+            if let Some(s) = self.solver.take() {
+                self.consistent = Some(s.state);
+            }
+        }
+        self.retargeter = None;
+        self.next = self.next.min(from);
+    }
+
+    /// One bounded piece of work; returns what it produced.
+    pub fn step(&mut self) -> Vec<Update> {
+        let mut out = Vec::new();
+        match self.next {
+            StageId::Scene => {
+                out.push(Update::Stage {
+                    stage: StageId::Scene,
+                    fraction: 0.0,
+                });
+                let stage = run_scene_stage(&self.clip, &self.settings.scene);
+                let terrain_pi3 = terrain_mesh(&stage.fit.primitives);
+                let view = Arc::new(SceneView { stage, terrain_pi3 });
+                self.scene = Some(view.clone());
+                out.push(Update::Scene(view));
+                self.next = StageId::Alignment;
+            }
+            StageId::Alignment => {
+                let Some(scene) = &self.scene else {
+                    self.next = StageId::Scene;
+                    return out;
+                };
+                if self.solver.is_none() || self.problem.is_none() {
+                    let problem = Arc::new(Problem::new(
+                        &self.clip,
+                        problem_tsdf(&scene.stage, &self.settings),
+                        &self.settings.recon,
+                    ));
+                    let init = self
+                        .aligned
+                        .take()
+                        .filter(|s| s.delta.len() == problem.frames())
+                        .unwrap_or_else(|| problem.initial_state());
+                    self.solver = Some(Solver::new(
+                        problem.clone(),
+                        self.settings.recon.clone(),
+                        Stage::Alignment,
+                        init,
+                    ));
+                    self.problem = Some(problem);
+                }
+                if let Some(s) = &mut self.solver {
+                    let snap = s.step();
+                    self.iterations += 1;
+                    let max = self.settings.recon.max_iterations.max(1.0) as usize;
+                    let done = snap.converged || s.iteration() >= max;
+                    let fraction = (s.iteration() as f64 / max as f64).min(1.0);
+                    out.push(self.recon_update(Stage::Alignment, snap));
+                    out.push(Update::Stage {
+                        stage: StageId::Alignment,
+                        fraction,
+                    });
+                    if done {
+                        self.aligned = self.solver.take().map(|s| s.state);
+                        self.next = StageId::Contacts;
+                    }
+                }
+            }
+            StageId::Contacts => {
+                let Some(aligned) = self.aligned.clone() else {
+                    self.next = StageId::Alignment;
+                    return out;
+                };
+                let candidates = self
+                    .candidates
+                    .get_or_insert_with(|| {
+                        Arc::new(contact_candidates(
+                            &self.clip,
+                            &self.settings.contacts,
+                            &self.edits.band,
+                        ))
+                    })
+                    .clone();
+                let (pairs, solver_pairs) = contacts_for_state(
+                    &self.clip,
+                    &candidates,
+                    &aligned,
+                    &self.settings.contacts,
+                    &self.edits.parts,
+                );
+                let Some(scene) = &self.scene else {
+                    self.next = StageId::Scene;
+                    return out;
+                };
+                let mut problem = Problem::new(
+                    &self.clip,
+                    problem_tsdf(&scene.stage, &self.settings),
+                    &self.settings.recon,
+                );
+                problem.set_contacts(solver_pairs);
+                let problem = Arc::new(problem);
+                let init = self
+                    .consistent
+                    .take()
+                    .filter(|s| s.delta.len() == aligned.delta.len())
+                    .unwrap_or(aligned);
+                self.solver = Some(Solver::new(
+                    problem.clone(),
+                    self.settings.recon.clone(),
+                    Stage::Consistency,
+                    init,
+                ));
+                self.problem = Some(problem);
+                let pairs = Arc::new(pairs);
+                self.contacts = Some(pairs.clone());
+                out.push(Update::Contacts(pairs));
+                self.next = StageId::Consistency;
+            }
+            StageId::Consistency => {
+                let Some(s) = &mut self.solver else {
+                    self.next = StageId::Contacts;
+                    return out;
+                };
+                let snap = s.step();
+                self.iterations += 1;
+                let max = self.settings.recon.max_iterations.max(1.0) as usize;
+                let done = snap.converged || s.iteration() >= max;
+                let frac = (s.iteration() as f64 / max as f64).min(1.0);
+                out.push(self.recon_update(Stage::Consistency, snap));
+                out.push(Update::Stage {
+                    stage: StageId::Consistency,
+                    fraction: frac,
+                });
+                if done {
+                    self.next = StageId::Retarget;
+                }
+            }
+            StageId::Retarget => {
+                if self.retargeter.is_none() {
+                    match self.retarget_problem() {
+                        Some(p) => {
+                            out.push(Update::RobotSetup(p.clone()));
+                            self.retargeter = Some(Retargeter::new(p));
+                        }
+                        None => {
+                            self.next = StageId::Consistency;
+                            return out;
+                        }
+                    }
+                }
+                if let Some(r) = &mut self.retargeter {
+                    // A few iterations per step: one retarget iteration is ~2 ms.
+                    for _ in 0..8 {
+                        let frame = r.frame();
+                        let snap = r.step();
+                        if snap.frame_done {
+                            let config = r
+                                .frames
+                                .last()
+                                .map_or_else(|| r.current().clone(), |f| f.config.clone());
+                            out.push(Update::Robot {
+                                frame,
+                                config,
+                                snapshot: snap,
+                            });
+                        }
+                        if r.is_finished() {
+                            break;
+                        }
+                    }
+                    let n = r.problem.frames().max(1);
+                    out.push(Update::Stage {
+                        stage: StageId::Retarget,
+                        fraction: r.frame() as f64 / n as f64,
+                    });
+                    if r.is_finished() {
+                        self.next = StageId::Done;
+                        out.push(Update::Done {
+                            ms: self.started.elapsed().as_secs_f64() * 1e3,
+                        });
+                    }
+                }
+            }
+            StageId::Done => {}
+        }
+        out
+    }
+
+    fn recon_update(&self, stage: Stage, snapshot: Snapshot) -> Update {
+        let state = self
+            .solver
+            .as_ref()
+            .map(|s| s.state.clone())
+            .unwrap_or_else(|| State {
+                delta: Vec::new(),
+                alpha: 1.0,
+            });
+        let frame = self
+            .scene
+            .as_ref()
+            .map(|sc| optimised_frame(&self.clip, &sc.stage, &state))
+            .unwrap_or_else(|| {
+                ExportFrame::new(
+                    Vector3::z(),
+                    0.0,
+                    Vector3::x(),
+                    nalgebra::Point3::origin(),
+                    1.0,
+                )
+            });
+        Update::Recon {
+            stage,
+            snapshot,
+            state: Arc::new(state),
+            frame: Arc::new(frame),
+        }
+    }
+
+    /// The retarget problem over the current consistency result (as `meshmimic run`
+    /// builds it).
+    fn retarget_problem(&self) -> Option<Arc<RetargetProblem>> {
+        let scene = self.scene.as_ref()?;
+        let state = &self.solver.as_ref()?.state;
+        let contacts = self.contacts.as_ref()?;
+        let frame = optimised_frame(&self.clip, &scene.stage, state);
+        let (joints, _) = export_human(&self.clip, state, &frame);
+        let nj = self.clip.meta.joint_names.len().max(1);
+        let human_joints: Vec<Vec<Vector3<f64>>> = joints
+            .chunks(nj)
+            .map(|c| c.iter().map(|p| p.coords).collect())
+            .collect();
+        let set = frame.primitives(&scene.stage.fit.primitives);
+        let pieces: Vec<ConvexPiece> = convex_pieces(&set, 0.0);
+        let profile = RetargetProfile::g1(&self.robot, &self.clip.meta.joint_names).ok()?;
+        let human = HumanMotion {
+            fps: self.clip.meta.fps,
+            joints: &human_joints,
+            contacts: &contacts.state,
+        };
+        Some(Arc::new(RetargetProblem::new(
+            self.robot.clone(),
+            profile,
+            self.settings.retarget.clone(),
+            TerrainSdf::new(&pieces),
+            &pieces_mesh(&pieces),
+            &human,
+        )))
+    }
+}

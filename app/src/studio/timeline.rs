@@ -1,0 +1,301 @@
+//! The timeline under the video and 3D views: a frame ruler (click or drag to scrub), the
+//! trim range, per-part contact lanes (predicted contact state, the user's overrides;
+//! drag across a lane to force contact on, Alt+drag to force it off) and per-frame quality
+//! strips (foot skate, human and robot penetration, floating feet, joint-limit hits).
+
+use super::live::Strips;
+use eframe::egui::{self, Color32, Rect, Sense, Stroke, StrokeKind, pos2, vec2};
+use meshmimic_core::recon::contacts::{ContactPart, PartOverrides};
+
+pub const PARTS: [(ContactPart, &str); 4] = [
+    (ContactPart::LeftFoot, "L foot"),
+    (ContactPart::RightFoot, "R foot"),
+    (ContactPart::LeftHand, "L hand"),
+    (ContactPart::RightHand, "R hand"),
+];
+
+/// What the user did on the timeline this frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TimelineAction {
+    Scrub(usize),
+    /// A finished drag across a contact lane.
+    SetContact {
+        part: ContactPart,
+        frames: std::ops::Range<usize>,
+        on: bool,
+    },
+}
+
+/// Drag state that lives between frames.
+#[derive(Default)]
+pub struct TimelineState {
+    drag: Option<(usize, usize, usize, bool)>, // lane, start frame, current frame, on
+}
+
+const LABEL_W: f32 = 92.0;
+const ROW_H: f32 = 16.0;
+
+/// Strip rows: label, values, the value that reads as fully bad (colour saturation).
+fn strip_rows(s: &Strips) -> Vec<(&'static str, &[f64], f64)> {
+    vec![
+        ("foot skate", &s.human_skate[..], 0.01),
+        ("human pen.", &s.human_penetration[..], 0.02),
+        ("floating feet", &s.floating_feet[..], 0.05),
+        ("robot pen.", &s.robot_penetration[..], 0.01),
+        ("robot skate", &s.robot_skate[..], 0.01),
+        ("joint limits", &s.joint_limit_hits[..], 3.0),
+    ]
+}
+
+/// Draws the timeline; returns what was done.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the timeline's inputs, each distinct"
+)]
+pub fn show(
+    ui: &mut egui::Ui,
+    st: &mut TimelineState,
+    frames: usize,
+    playhead: usize,
+    trim: Option<[usize; 2]>,
+    predicted: Option<&[[bool; 4]]>,
+    overrides: &PartOverrides,
+    strips: Option<&Strips>,
+) -> Vec<TimelineAction> {
+    let mut out = Vec::new();
+    let n_strips = strips.map_or(0, |s| strip_rows(s).len());
+    let rows = 1 + PARTS.len() + n_strips;
+    let height = rows as f32 * ROW_H + 8.0;
+    let (rect, _) = ui.allocate_exact_size(vec2(ui.available_width(), height), Sense::hover());
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
+    let track = Rect::from_min_max(pos2(rect.left() + LABEL_W, rect.top()), rect.right_bottom());
+    let n = frames.max(1);
+    let x_of = |f: f64| track.left() + (f / n as f64) as f32 * track.width();
+    let frame_at = |x: f32| -> usize {
+        (((x - track.left()) / track.width()) * n as f32)
+            .floor()
+            .clamp(0.0, (n - 1) as f32) as usize
+    };
+    let row_rect = |r: usize| {
+        Rect::from_min_size(
+            pos2(track.left(), rect.top() + 4.0 + r as f32 * ROW_H),
+            vec2(track.width(), ROW_H - 2.0),
+        )
+    };
+    let text = ui.visuals().text_color();
+    let font = egui::FontId::proportional(11.0);
+    // Ruler: the scrub row.
+    let ruler = row_rect(0);
+    painter.text(
+        pos2(rect.left() + 4.0, ruler.center().y),
+        egui::Align2::LEFT_CENTER,
+        format!("frame {playhead}/{}", n - 1),
+        font.clone(),
+        text,
+    );
+    let tick_every = if n > 200 {
+        50
+    } else if n > 60 {
+        10
+    } else {
+        5
+    };
+    for f in (0..n).step_by(tick_every) {
+        let x = x_of(f as f64);
+        painter.line_segment(
+            [pos2(x, ruler.bottom() - 5.0), pos2(x, ruler.bottom())],
+            Stroke::new(1.0, text),
+        );
+        painter.text(
+            pos2(x + 2.0, ruler.top()),
+            egui::Align2::LEFT_TOP,
+            f.to_string(),
+            egui::FontId::proportional(9.0),
+            text,
+        );
+    }
+    if let Some([a, b]) = trim {
+        for r in [
+            Rect::from_min_max(
+                pos2(track.left(), rect.top()),
+                pos2(x_of(a as f64), rect.bottom()),
+            ),
+            Rect::from_min_max(
+                pos2(x_of(b as f64), rect.top()),
+                pos2(track.right(), rect.bottom()),
+            ),
+        ] {
+            painter.rect_filled(r, 0.0, Color32::from_black_alpha(120));
+        }
+    }
+    let scrub = ui.interact(ruler, ui.scope_id().with("scrub"), Sense::click_and_drag());
+    if (scrub.clicked() || scrub.dragged())
+        && let Some(p) = scrub.interact_pointer_pos()
+    {
+        out.push(TimelineAction::Scrub(frame_at(p.x)));
+    }
+    // Contact lanes.
+    for (li, (part, name)) in PARTS.iter().enumerate() {
+        let r = row_rect(1 + li);
+        painter.text(
+            pos2(rect.left() + 4.0, r.center().y),
+            egui::Align2::LEFT_CENTER,
+            *name,
+            font.clone(),
+            text,
+        );
+        painter.rect_filled(r, 1.0, Color32::from_gray(40));
+        if let Some(pred) = predicted {
+            run_spans(pred.iter().map(|s| s[part.index()]), |a, b| {
+                painter.rect_filled(
+                    Rect::from_min_max(
+                        pos2(x_of(a as f64), r.top() + 2.0),
+                        pos2(x_of(b as f64), r.bottom() - 2.0),
+                    ),
+                    1.0,
+                    Color32::from_rgb(60, 160, 90),
+                );
+            });
+        }
+        // Overrides: outlined, green = forced on, red = forced off.
+        run_spans(
+            (0..n).map(|f| overrides.forced(*part, f) == Some(true)),
+            |a, b| {
+                painter.rect_stroke(
+                    Rect::from_min_max(
+                        pos2(x_of(a as f64), r.top()),
+                        pos2(x_of(b as f64), r.bottom()),
+                    ),
+                    1.0,
+                    Stroke::new(1.5, Color32::from_rgb(140, 255, 140)),
+                    StrokeKind::Inside,
+                );
+            },
+        );
+        run_spans(
+            (0..n).map(|f| overrides.forced(*part, f) == Some(false)),
+            |a, b| {
+                painter.rect_filled(
+                    Rect::from_min_max(
+                        pos2(x_of(a as f64), r.top()),
+                        pos2(x_of(b as f64), r.bottom()),
+                    ),
+                    1.0,
+                    Color32::from_rgba_unmultiplied(220, 60, 60, 150),
+                );
+            },
+        );
+        let resp = ui.interact(r, ui.scope_id().with(("lane", li)), Sense::click_and_drag());
+        let resp = resp.on_hover_text(format!(
+            "{name}: green = predicted contact; drag to force contact on, Alt+drag to force it off"
+        ));
+        if resp.drag_started()
+            && let Some(p) = resp.interact_pointer_pos()
+        {
+            let on = !ui.input(|i| i.modifiers.alt);
+            let f = frame_at(p.x);
+            st.drag = Some((li, f, f, on));
+        }
+        if resp.dragged()
+            && let (Some(p), Some(d)) = (resp.interact_pointer_pos(), st.drag.as_mut())
+            && d.0 == li
+        {
+            d.2 = frame_at(p.x);
+        }
+        if let Some((l, a, b, on)) = st.drag
+            && l == li
+        {
+            let (lo, hi) = (a.min(b), a.max(b) + 1);
+            painter.rect_stroke(
+                Rect::from_min_max(
+                    pos2(x_of(lo as f64), r.top()),
+                    pos2(x_of(hi as f64), r.bottom()),
+                ),
+                1.0,
+                Stroke::new(2.0, if on { Color32::WHITE } else { Color32::RED }),
+                StrokeKind::Inside,
+            );
+            if resp.drag_stopped() {
+                out.push(TimelineAction::SetContact {
+                    part: *part,
+                    frames: lo..hi,
+                    on,
+                });
+                st.drag = None;
+            }
+        }
+    }
+    // Quality strips.
+    if let Some(s) = strips {
+        for (si, (name, values, bad)) in strip_rows(s).into_iter().enumerate() {
+            let r = row_rect(1 + PARTS.len() + si);
+            painter.text(
+                pos2(rect.left() + 4.0, r.center().y),
+                egui::Align2::LEFT_CENTER,
+                name,
+                font.clone(),
+                text,
+            );
+            painter.rect_filled(r, 1.0, Color32::from_gray(30));
+            for (f, v) in values.iter().enumerate() {
+                // Dark where fine; yellow from a quarter of the bad level, red at it.
+                let k = (v / bad).clamp(0.0, 1.0) as f32;
+                if k < 0.25 {
+                    continue;
+                }
+                let k = (k - 0.25) / 0.75;
+                let c = Color32::from_rgb(235, (210.0 * (1.0 - k)) as u8 + 20, 40);
+                painter.rect_filled(
+                    Rect::from_min_max(
+                        pos2(x_of(f as f64), r.top()),
+                        pos2(x_of(f as f64 + 1.0).max(x_of(f as f64) + 1.0), r.bottom()),
+                    ),
+                    0.0,
+                    c,
+                );
+            }
+        }
+    }
+    // Playhead across all rows.
+    let x = x_of(playhead as f64 + 0.5);
+    painter.line_segment(
+        [pos2(x, rect.top()), pos2(x, rect.bottom())],
+        Stroke::new(2.0, Color32::from_rgb(255, 80, 80)),
+    );
+    out
+}
+
+/// Calls `f(start, end)` for each run of `true`.
+fn run_spans(values: impl Iterator<Item = bool>, mut f: impl FnMut(usize, usize)) {
+    let mut start = None;
+    let mut n = 0;
+    for (i, v) in values.enumerate() {
+        n = i + 1;
+        match (v, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                f(s, i);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        f(s, n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_spans;
+
+    #[test]
+    fn spans_of_runs() {
+        let mut got = Vec::new();
+        run_spans([false, true, true, false, true].into_iter(), |a, b| {
+            got.push((a, b))
+        });
+        assert_eq!(got, vec![(1, 3), (4, 5)]);
+    }
+}

@@ -1,0 +1,319 @@
+//! Studio UI tests (egui_kittest + wgpu on Mesa's software renderer): image snapshots of
+//! every panel on generated clips, and the real app driven through its accessibility tree —
+//! scrub, paint a contact, drag a weight, undo, approve, export — checked against the
+//! project file and the export folder it writes.
+//!
+//! `UPDATE_SNAPSHOTS=1` rewrites `tests/snapshots/`; `MESHMIMIC_SCREENSHOTS=DIR` also
+//! writes the README's screenshots there.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a failure is a test failure"
+)]
+
+use eframe::egui;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use meshmimic_app::studio::project::{ClipStatus, Project, ProjectClip};
+use meshmimic_app::studio::{StudioApp, Tab, Tool};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+fn synth(scene: &str, dir: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
+        .args([
+            "synth",
+            "--scene",
+            scene,
+            "--out",
+            dir.to_str().unwrap(),
+            "--seed",
+            "1",
+            "--depth-size",
+            "160x120",
+            "--image-size",
+            "320x240",
+        ])
+        .output()
+        .expect("run meshmimic synth");
+    assert!(
+        out.status.success(),
+        "synth {scene}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A project over freshly generated clips, saved in `dir`.
+fn project(dir: &Path, scenes: &[&str]) -> PathBuf {
+    let mut p = Project {
+        version: 1,
+        clips: Vec::new(),
+    };
+    for s in scenes {
+        synth(s, &dir.join(s));
+        p.clips.push(ProjectClip {
+            name: (*s).into(),
+            source: PathBuf::from(s),
+            ..Default::default()
+        });
+    }
+    let path = dir.join("project.mmproj.json");
+    p.save(&path).unwrap();
+    path
+}
+
+fn harness(path: &Path, size: egui::Vec2) -> Harness<'static, StudioApp> {
+    let project = Project::load(path).unwrap();
+    let path = path.to_path_buf();
+    let mut h = Harness::builder()
+        .with_size(size)
+        .wgpu()
+        .build_eframe(move |cc| {
+            let mut app = StudioApp::new(cc, project, Some(path));
+            app.deterministic = true;
+            app
+        });
+    h.run_steps(2);
+    h
+}
+
+/// Lets the solver finish, then settles the UI.
+fn solve(h: &mut Harness<'_, StudioApp>) {
+    h.state_mut().pump(Some(Duration::from_secs(300)));
+    assert!(h.state().live.error.is_none(), "{:?}", h.state().live.error);
+    assert!(
+        h.state().live.done_ms.is_some(),
+        "the solver did not finish"
+    );
+    h.state_mut().wait_for_frame();
+    h.run_steps(3);
+}
+
+fn save_png(img: &image::RgbaImage, name: &str) {
+    if let Ok(dir) = std::env::var("MESHMIMIC_SCREENSHOTS") {
+        let dir = PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        img.save(dir.join(name)).unwrap();
+    }
+}
+
+fn crop(img: &image::RgbaImage, r: egui::Rect, ppp: f32) -> image::RgbaImage {
+    let x = (r.left() * ppp).max(0.0) as u32;
+    let y = (r.top() * ppp).max(0.0) as u32;
+    let w = ((r.width() * ppp) as u32).min(img.width().saturating_sub(x));
+    let h = ((r.height() * ppp) as u32).min(img.height().saturating_sub(y));
+    image::imageops::crop_imm(img, x, y, w, h).to_image()
+}
+
+#[test]
+fn snapshots_of_every_panel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["cb1"]);
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    // Mid-optimisation (a screenshot, not a snapshot: the iteration it catches varies).
+    let t0 = std::time::Instant::now();
+    while h.state().live.consistency.len() < 4 && t0.elapsed() < Duration::from_secs(120) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.state_mut().wait_for_frame();
+    h.step();
+    save_png(&h.render().unwrap(), "studio_solving.png");
+    solve(&mut h);
+    // Mid-clip, on the box.
+    let frames = h.state().clip().unwrap().meta.frames;
+    h.state_mut().playhead = frames / 2;
+    h.state_mut().wait_for_frame();
+    h.run_steps(3);
+    h.snapshot("studio_weights");
+    let img = h.render().unwrap();
+    save_png(&img, "studio.png");
+    let vr = h.state().video_rect.unwrap();
+    save_png(&crop(&img, vr, 1.0), "video_overlays.png");
+    let pr = h.state().viewport_rect.unwrap();
+    save_png(&crop(&img, pr, 1.0), "robot_on_box.png");
+
+    for (tab, name) in [
+        (Tab::Losses, "studio_losses"),
+        (Tab::Clip, "studio_clip"),
+        (Tab::Terrain, "studio_terrain"),
+    ] {
+        h.state_mut().tab = tab;
+        if tab == Tab::Terrain {
+            // Select the box top: its vertex handles show in 3D.
+            h.state_mut().select_highest_polygon();
+        }
+        h.run_steps(3);
+        h.snapshot(name);
+        let img = h.render().unwrap();
+        match tab {
+            Tab::Losses => save_png(&img, "loss_curves.png"),
+            Tab::Terrain => save_png(&img, "polygon_editing.png"),
+            _ => {}
+        }
+    }
+    // The quality strips and contact lanes (timeline).
+    let img = h.render().unwrap();
+    if let Some(r) = h.state().timeline_rect {
+        save_png(&crop(&img, r, 1.0), "quality_strips.png");
+    }
+    // Help sheet.
+    h.state_mut().show_help = true;
+    h.run_steps(2);
+    h.snapshot("studio_help");
+}
+
+#[test]
+fn ui_scrub_paint_weight_undo_approve_export() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["jb1", "walk1"]);
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    solve(&mut h);
+
+    // Scrub: three frames forward with →, ten with Shift+→, back to the start with Home.
+    for _ in 0..3 {
+        h.key_press(egui::Key::ArrowRight);
+        h.run_steps(1);
+    }
+    assert_eq!(h.state().playhead, 3);
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::ArrowRight);
+    h.run_steps(1);
+    assert_eq!(h.state().playhead, 13);
+    h.key_press(egui::Key::Home);
+    h.run_steps(1);
+    assert_eq!(h.state().playhead, 0);
+    h.state_mut().playhead = 20;
+    h.run_steps(2);
+
+    // Paint a contact: the brush tool (B), one drag across the video frame.
+    h.key_press(egui::Key::B);
+    h.run_steps(1);
+    assert_eq!(h.state().tool, Tool::Paint);
+    let r = h.state().video_rect.unwrap();
+    let a = r.lerp_inside(egui::vec2(0.40, 0.80));
+    let b = r.lerp_inside(egui::vec2(0.60, 0.85));
+    h.drag_at(a);
+    h.run_steps(1);
+    for k in 1..=5 {
+        h.hover_at(a + (b - a) * (k as f32 / 5.0));
+        h.run_steps(1);
+    }
+    h.drop_at(b);
+    h.run_steps(2);
+    let img = h.render().unwrap();
+    save_png(&crop(&img, r, 1.0), "contact_painting.png");
+    let strokes: usize = h.state().project.clips[0].edits.band.strokes(20).count();
+    assert!(strokes >= 3, "the drag painted {strokes} strokes");
+
+    // Drag a weight: the contact weight's slider, by keyboard (one step per press).
+    h.state_mut().tab = Tab::Weights;
+    h.run_steps(2);
+    let before = h.state().project.clips[0].settings.recon.lambda_contact;
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "lambda_contact")
+        .focus();
+    h.run_steps(1);
+    h.key_press(egui::Key::ArrowRight);
+    h.run_steps(2);
+    let after = h.state().project.clips[0].settings.recon.lambda_contact;
+    assert!(after > before, "λc {before} → {after}");
+    // Focus away so arrow keys scrub again.
+    h.state_mut().clear_focus = true;
+    h.run_steps(1);
+
+    // Undo: the weight first, then the whole painted drag in one step.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert_eq!(
+        h.state().project.clips[0].settings.recon.lambda_contact,
+        before
+    );
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert_eq!(h.state().project.clips[0].edits.band.strokes(20).count(), 0);
+    // Redo brings the strokes back.
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    h.run_steps(1);
+    assert_eq!(
+        h.state().project.clips[0].edits.band.strokes(20).count(),
+        strokes
+    );
+
+    // Approve through the Clip tab's button, then save.
+    h.state_mut().tab = Tab::Clip;
+    h.run_steps(2);
+    h.get_by_label("Approve").click();
+    h.run_steps(2);
+    assert_eq!(h.state().project.clips[0].status, ClipStatus::Approved);
+    h.get_by_label("Save").click();
+    h.run_steps(2);
+    let saved = Project::load(&path).unwrap();
+    assert_eq!(saved.clips[0].status, ClipStatus::Approved);
+    assert_eq!(saved.clips[0].edits.band.strokes(20).count(), strokes);
+    assert_eq!(saved.clips[1].status, ClipStatus::New);
+
+    // Export approved: only jb1's folder, with the contract's files.
+    let out = tmp.path().join("export");
+    h.state_mut().export_dir = out.clone();
+    h.get_by_label("Export approved").click();
+    h.run_steps(1);
+    let r = h.state_mut().wait_export().expect("an export ran");
+    assert_eq!(r, Ok(1));
+    for f in [
+        "motion.csv",
+        "motion.npz",
+        "motion_gmr.pkl",
+        "terrain.obj",
+        "terrain.stl",
+        "scene.xml",
+        "human.npz",
+        "report.json",
+    ] {
+        assert!(out.join("jb1").join(f).is_file(), "missing {f}");
+    }
+    assert!(!out.join("walk1").exists());
+
+    // A headless run with the saved project reproduces the studio's export bit for bit.
+    let d2 = tmp.path().join("headless");
+    let run = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
+        .args([
+            "run",
+            tmp.path().join("jb1").to_str().unwrap(),
+            "--project",
+            path.to_str().unwrap(),
+            "--out",
+            d2.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for f in [
+        "motion.csv",
+        "motion.npz",
+        "motion_gmr.pkl",
+        "terrain.obj",
+        "terrain.stl",
+        "scene.xml",
+        "human.npz",
+    ] {
+        let a = std::fs::read(out.join("jb1").join(f)).unwrap();
+        let b = std::fs::read(d2.join(f)).unwrap();
+        assert!(
+            a == b,
+            "{f} differs between the studio and the headless run"
+        );
+    }
+
+    // The UI figures were measured.
+    let m = &h.state().metrics;
+    assert!(m.first_frame_ms.is_some());
+    assert!(!m.frame_ms.is_empty());
+}
