@@ -88,6 +88,8 @@ fn solve(h: &mut Harness<'_, StudioApp>) {
         "the solver did not finish"
     );
     h.state_mut().wait_for_frame();
+    // Frame the camera on the final solution (not on whichever snapshot came first).
+    h.state_mut().reframe();
     h.run_steps(3);
 }
 

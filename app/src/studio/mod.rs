@@ -455,6 +455,11 @@ impl StudioApp {
         }
     }
 
+    /// Points the 3D camera at the clip again on the next frame.
+    pub fn reframe(&mut self) {
+        self.framed = false;
+    }
+
     /// Selects the highest horizontal polygon (a box top, when there is one).
     pub fn select_highest_polygon(&mut self) {
         let (Some(set), Some(frame)) = (self.primitives(), self.live.frame.clone()) else {

@@ -668,7 +668,7 @@ impl Solver {
     }
 
     /// Evaluates the losses at `s`; with `sys`, also accumulates the normal equations.
-    /// Frames are evaluated in parallel, each worker into its own partial system.
+    /// Frames are evaluated in parallel, in fixed chunks each into its own partial system.
     fn evaluate(&self, s: &State, sys: Option<&mut BandedSystem>) -> Losses {
         let p = &self.problem;
         let st = &self.settings;
@@ -681,32 +681,28 @@ impl Solver {
             frames: n,
         };
         let want_sys = sys.is_some();
-        let (mut l, partial) = (0..n)
+        // Fixed chunks in parallel, summed in chunk order: the same bits on any number of
+        // threads (rayon's own fold/reduce splits by work stealing, which reorders the
+        // floating-point sums from run to run).
+        const CHUNK: usize = 16;
+        let partials: Vec<(Losses, Option<BandedSystem>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
-            .fold(
-                || (Losses::default(), want_sys.then(|| BandedSystem::new(n))),
-                |(acc, mut part), t| {
-                    let lt = self.frame_terms(s, t, &norm, part.as_mut());
-                    (acc.add(&lt), part)
-                },
-            )
-            .reduce(
-                || (Losses::default(), None),
-                |(a, pa), (b, pb)| {
-                    let merged = match (pa, pb) {
-                        (Some(mut x), Some(y)) => {
-                            x.add_system(&y);
-                            Some(x)
-                        }
-                        (x, None) => x,
-                        (None, y) => y,
-                    };
-                    (a.add(&b), merged)
-                },
-            );
+            .map(|c| {
+                let mut part = want_sys.then(|| BandedSystem::new(n));
+                let mut acc = Losses::default();
+                for t in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    acc = acc.add(&self.frame_terms(s, t, &norm, part.as_mut()));
+                }
+                (acc, part)
+            })
+            .collect();
+        let mut l = Losses::default();
         let mut sys = sys;
-        if let (Some(sys), Some(part)) = (sys.as_deref_mut(), partial.as_ref()) {
-            sys.add_system(part);
+        for (lc, part) in &partials {
+            l = l.add(lc);
+            if let (Some(sys), Some(part)) = (sys.as_deref_mut(), part.as_ref()) {
+                sys.add_system(part);
+            }
         }
         // L_sm: velocity² and |acceleration| of the global (pelvis) trajectory, × fps.
         if self.stage == Stage::Consistency && st.lambda_smooth > 0.0 && n >= 3 {
