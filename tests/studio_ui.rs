@@ -319,3 +319,60 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     assert!(m.first_frame_ms.is_some());
     assert!(!m.frame_ms.is_empty());
 }
+
+/// The UI figures the studio issue asks for, printed as JSON (run with
+/// `cargo test --release -p meshmimic --test studio_ui measure -- --ignored --nocapture`):
+/// start to first frame, CPU time per UI frame while the solver runs, and the time from a
+/// weight change to the first 3D frame that shows its result.
+#[test]
+#[ignore = "a measurement, not a check: run by hand"]
+fn measure_ui_figures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["cb1"]);
+    let t0 = std::time::Instant::now();
+    let mut h = harness(&path, egui::vec2(1600.0, 960.0));
+    let start_to_first_frame_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let app_first_frame_ms = h.state().metrics.first_frame_ms;
+    // UI frames while the solver runs.
+    let mut solving = Vec::new();
+    while h.state().live.done_ms.is_none() && t0.elapsed() < Duration::from_secs(300) {
+        h.step();
+        if let Some(ms) = h.state().metrics.frame_ms.last() {
+            solving.push(*ms);
+        }
+        std::thread::sleep(Duration::from_millis(16));
+    }
+    let solve_ms = h.state().live.done_ms;
+    // A weight change → the first updated 3D frame.
+    let mut edits = Vec::new();
+    for k in 0..5 {
+        let mut c = h.state().project.clips[0].clone();
+        c.settings.recon.lambda_contact = 2.0 + k as f64;
+        h.state_mut().change_clip("weight", c, true);
+        let n = h.state().metrics.edit_to_update_ms.len();
+        let t = std::time::Instant::now();
+        while h.state().metrics.edit_to_update_ms.len() == n
+            && t.elapsed() < Duration::from_secs(60)
+        {
+            h.step();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if let Some(v) = h.state().metrics.edit_to_update_ms.last() {
+            edits.push(*v);
+        }
+    }
+    let med = |v: &[f64]| meshmimic_app::studio::median(v);
+    println!(
+        "{}",
+        serde_json::json!({
+            "start_to_first_frame_ms": start_to_first_frame_ms,
+            "app_first_frame_ms": app_first_frame_ms,
+            "ui_frame_ms_while_solving_median": med(&solving),
+            "ui_frame_ms_while_solving_max": solving.iter().cloned().fold(0.0, f64::max),
+            "ui_frames_while_solving": solving.len(),
+            "solve_ms": solve_ms,
+            "weight_change_to_3d_update_ms_median": med(&edits),
+            "weight_change_to_3d_update_ms": edits,
+        })
+    );
+}

@@ -57,6 +57,8 @@ pub struct UiMetrics {
     /// From an edit or weight change to the first 3D frame showing its result, ms.
     pub edit_to_update_ms: Vec<f64>,
     pending_edit: Option<(u64, Instant)>,
+    /// A solver result of the pending edit's generation arrived (the next 3D build shows it).
+    result_arrived: bool,
 }
 
 impl UiMetrics {
@@ -72,6 +74,25 @@ pub fn median(v: &[f64]) -> Option<f64> {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
     Some(s[s.len() / 2])
+}
+
+/// What the studio remembers of how a project was viewed: kept beside the project file as
+/// `NAME.view.json`, never in the project itself (the project holds only what the export
+/// depends on, plus statuses and notes).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ViewState {
+    pub current: usize,
+    pub playhead: usize,
+    pub camera: Option<[f64; 6]>,
+    pub layers: Option<[bool; 7]>,
+    pub overlays: Option<[bool; 6]>,
+}
+
+fn view_path(project: &Path) -> PathBuf {
+    let mut p = project.as_os_str().to_owned();
+    p.push(".view.json");
+    PathBuf::from(p)
 }
 
 /// A background export of the approved clips.
@@ -202,8 +223,81 @@ impl StudioApp {
             ctx: Some(cc.egui_ctx.clone()),
             primitives_cache: None,
         };
-        app.open_clip(0);
+        let view = app
+            .project_path
+            .as_ref()
+            .and_then(|p| std::fs::read_to_string(view_path(p)).ok())
+            .and_then(|t| serde_json::from_str::<ViewState>(&t).ok())
+            .unwrap_or_default();
+        app.apply_view(&view);
+        app.open_clip(view.current.min(n.saturating_sub(1)));
+        if view.playhead < app.trim_range().1 {
+            app.playhead = view.playhead;
+        }
         app
+    }
+
+    /// The view state now.
+    pub fn view_state(&self) -> ViewState {
+        let c = &self.camera;
+        let l = &self.layers;
+        let o = &self.overlays;
+        ViewState {
+            current: self.current,
+            playhead: self.playhead,
+            camera: Some([
+                c.target.x, c.target.y, c.target.z, c.yaw, c.pitch, c.distance,
+            ]),
+            layers: Some([
+                l.terrain, l.points, l.human, l.robot, l.contacts, l.cameras, l.ghosts,
+            ]),
+            overlays: Some([
+                o.mask,
+                o.keypoints,
+                o.solution,
+                o.band,
+                o.depth_edges,
+                o.terrain,
+            ]),
+        }
+    }
+
+    fn apply_view(&mut self, v: &ViewState) {
+        if let Some([x, y, z, yaw, pitch, d]) = v.camera {
+            self.camera.target = nalgebra::Vector3::new(x, y, z);
+            self.camera.yaw = yaw;
+            self.camera.pitch = pitch;
+            self.camera.distance = d;
+        }
+        if let Some([a, b, c, d, e, f, g]) = v.layers {
+            self.layers = scene3d::Layers {
+                terrain: a,
+                points: b,
+                human: c,
+                robot: d,
+                contacts: e,
+                cameras: f,
+                ghosts: g,
+            };
+        }
+        if let Some([a, b, c, d, e, f]) = v.overlays {
+            self.overlays = video::Overlays {
+                mask: a,
+                keypoints: b,
+                solution: c,
+                band: d,
+                depth_edges: e,
+                terrain: f,
+            };
+        }
+    }
+
+    fn save_view(&self) {
+        if let Some(p) = &self.project_path
+            && let Ok(text) = serde_json::to_string_pretty(&self.view_state())
+        {
+            let _ = std::fs::write(view_path(p), text);
+        }
     }
 
     fn clip_dir(&self, i: usize) -> PathBuf {
@@ -317,6 +411,7 @@ impl StudioApp {
                 .worker
                 .update(after.settings.clone(), after.edits.clone());
             self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
+            self.metrics.result_arrived = false;
         }
     }
 
@@ -374,6 +469,7 @@ impl StudioApp {
             anyhow::bail!("this project has no file yet");
         };
         self.project.save(&p)?;
+        self.save_view();
         self.dirty = false;
         self.status = format!("saved {}", p.display());
         Ok(())
@@ -501,6 +597,14 @@ impl StudioApp {
                     self.framed = false;
                 }
                 if g == self.worker.generation() {
+                    if matches!(
+                        u,
+                        pipeline::Update::Recon { .. } | pipeline::Update::Robot { .. }
+                    ) && let Some((pg, _)) = self.metrics.pending_edit
+                        && pg == g
+                    {
+                        self.metrics.result_arrived = true;
+                    }
                     self.live.apply(&clip, u);
                 }
             }
@@ -1470,6 +1574,7 @@ impl eframe::App for StudioApp {
     }
 
     fn on_exit(&mut self) {
+        self.save_view();
         if self.dirty
             && let Some(p) = &self.project_path
         {
