@@ -1013,7 +1013,8 @@ impl StudioApp {
         if !self.framed
             && let Some((lo, hi)) = self.action_bounds(&clip)
         {
-            self.camera.frame_bounds(lo, hi);
+            self.camera
+                .frame_bounds(lo, hi, f64::from(rect.width() / rect.height().max(1.0)));
             self.framed = true;
         }
         let ppp = ui.ctx().pixels_per_point();
@@ -1549,11 +1550,16 @@ impl eframe::App for StudioApp {
                 }
             });
         egui::CentralPanel::default().show(ui, |ui| {
-            let w = ui.available_width();
-            ui.columns(2, |cols| {
-                cols[0].set_max_width(w * 0.5);
-                self.video_panel(&mut cols[0]);
-                self.viewport(&mut cols[1]);
+            // Video on the left (its aspect), the 3D view gets the rest of the width.
+            let full = ui.available_rect_before_wrap();
+            let split = full.left() + full.width() * 0.42;
+            let left = egui::Rect::from_min_max(full.min, egui::pos2(split - 4.0, full.bottom()));
+            let right = egui::Rect::from_min_max(egui::pos2(split + 4.0, full.top()), full.max);
+            ui.scope_builder(egui::UiBuilder::new().max_rect(left), |ui| {
+                self.video_panel(ui)
+            });
+            ui.scope_builder(egui::UiBuilder::new().max_rect(right), |ui| {
+                self.viewport(ui)
             });
         });
         if self.show_help {

@@ -293,8 +293,8 @@ impl OrbitCamera {
         }
     }
 
-    /// Points the camera at a bounding box.
-    pub fn frame_bounds(&mut self, lo: [f32; 3], hi: [f32; 3]) {
+    /// Points the camera at a bounding box seen in a view of `aspect` = width / height.
+    pub fn frame_bounds(&mut self, lo: [f32; 3], hi: [f32; 3], aspect: f64) {
         let c = Vector3::new(
             f64::from(lo[0] + hi[0]) * 0.5,
             f64::from(lo[1] + hi[1]) * 0.5,
@@ -308,7 +308,11 @@ impl OrbitCamera {
         .norm()
             * 0.5;
         self.target = c;
-        self.distance = (r.max(0.5) / (self.fov_y * 0.5).tan() * 1.1).clamp(0.5, 200.0);
+        // The narrower of the two fields of view decides.
+        let half_y = self.fov_y * 0.5;
+        let half_x = (half_y.tan() * aspect.max(1e-3)).atan();
+        let half = half_x.min(half_y);
+        self.distance = (r.max(0.5) / half.tan() * 1.05).clamp(0.5, 200.0);
     }
 }
 
