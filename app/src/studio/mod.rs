@@ -905,6 +905,7 @@ impl StudioApp {
             self.live.state.as_deref(),
             prims.as_deref(),
         );
+        self.frame_readout(ui, t);
         // The brush.
         if matches!(self.tool, Tool::Paint | Tool::Erase) {
             if let Some(p) = resp.hover_pos() {
@@ -953,6 +954,64 @@ impl StudioApp {
                 });
             }
         }
+    }
+
+    /// What the playhead's frame holds: contact states, the quality strips' values.
+    fn frame_readout(&self, ui: &mut egui::Ui, t: usize) {
+        ui.add_space(6.0);
+        egui::Grid::new("frame readout")
+            .num_columns(2)
+            .striped(true)
+            .show(ui, |ui| {
+                if let Some(c) = self.live.contacts.as_ref().and_then(|c| c.state.get(t)) {
+                    let names = ["L foot", "R foot", "L hand", "R hand"];
+                    let on: Vec<&str> = names
+                        .iter()
+                        .zip(c)
+                        .filter(|(_, b)| **b)
+                        .map(|(n, _)| *n)
+                        .collect();
+                    ui.label("in contact");
+                    ui.label(if on.is_empty() {
+                        "—".to_string()
+                    } else {
+                        on.join(", ")
+                    });
+                    ui.end_row();
+                    ui.label("contact pairs");
+                    ui.label(
+                        self.live
+                            .contacts
+                            .as_ref()
+                            .and_then(|c| c.pairs.get(t))
+                            .map_or(0, Vec::len)
+                            .to_string(),
+                    );
+                    ui.end_row();
+                }
+                if let Some(s) = &self.live.strips {
+                    let mm =
+                        |v: Option<&f64>| v.map_or("—".into(), |v| format!("{:.1} mm", v * 1e3));
+                    for (name, v) in [
+                        ("human penetration", s.human_penetration.get(t)),
+                        ("foot skate", s.human_skate.get(t)),
+                        ("floating feet", s.floating_feet.get(t)),
+                        ("robot penetration", s.robot_penetration.get(t)),
+                        ("robot skate", s.robot_skate.get(t)),
+                    ] {
+                        ui.label(name);
+                        ui.label(mm(v));
+                        ui.end_row();
+                    }
+                    ui.label("joints at a limit");
+                    ui.label(
+                        s.joint_limit_hits
+                            .get(t)
+                            .map_or("—".into(), |v| format!("{v:.0}")),
+                    );
+                    ui.end_row();
+                }
+            });
     }
 
     fn viewport(&mut self, ui: &mut egui::Ui) {
@@ -1533,6 +1592,11 @@ impl eframe::App for StudioApp {
                 for a in actions {
                     match a {
                         timeline::TimelineAction::Scrub(f) => self.playhead = f,
+                        timeline::TimelineAction::AcceptPredicted(part) => {
+                            let mut c = self.project.clips[self.current].clone();
+                            c.edits.parts.entries.retain(|e| e.part != part);
+                            self.change_clip("accept predicted contacts", c, true);
+                        }
                         timeline::TimelineAction::SetContact { part, frames, on } => {
                             let mut c = self.project.clips[self.current].clone();
                             c.edits.parts.push(part, frames, on);

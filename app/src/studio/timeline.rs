@@ -24,6 +24,8 @@ pub enum TimelineAction {
         frames: std::ops::Range<usize>,
         on: bool,
     },
+    /// Drop the user's overrides of a part: the predicted contact state stands.
+    AcceptPredicted(ContactPart),
 }
 
 /// Drag state that lives between frames.
@@ -188,8 +190,17 @@ pub fn show(
         );
         let resp = ui.interact(r, ui.scope_id().with(("lane", li)), Sense::click_and_drag());
         let resp = resp.on_hover_text(format!(
-            "{name}: green = predicted contact; drag to force contact on, Alt+drag to force it off"
+            "{name}: green = predicted contact; drag to force contact on, Alt+drag to force it off; right-click to accept the prediction"
         ));
+        resp.context_menu(|ui| {
+            if ui
+                .button(format!("Accept predicted {name} contacts"))
+                .clicked()
+            {
+                out.push(TimelineAction::AcceptPredicted(*part));
+                ui.close();
+            }
+        });
         if resp.drag_started()
             && let Some(p) = resp.interact_pointer_pos()
         {
