@@ -70,7 +70,7 @@ fn a_wrong_contact_override_pulls_the_swinging_foot_down() {
     let swing_frames: Vec<usize> = swings.iter().flat_map(|r| r.clone()).collect();
     // Per run: the left foot's lowest-sole height per frame, its pairs per frame.
     let run = |edits: &ReconEdits| {
-        let rec = reconstruct(clip, &settings, edits, &mut |_, _| {});
+        let rec = reconstruct(clip, &settings, edits, &mut |_, _| {}).unwrap();
         let (_, verts) = export_human(clip, &rec.state, &rec.frame);
         let sdf = ExportSdf {
             tsdf: &rec.scene.tsdf_mesh,

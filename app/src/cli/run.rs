@@ -72,7 +72,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let rec = reconstruct(&clip, &settings, &edits, &mut |stage, f| {
         bar.set_message(format!("{}: {stage}", clip.meta.name));
         bar.set_position((f * 100.0) as u64);
-    });
+    })?;
     bar.set_message(format!("{}: writing", clip.meta.name));
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let (joints, vertices) = export_human(&clip, &rec.state, &rec.frame);

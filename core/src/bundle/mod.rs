@@ -12,11 +12,13 @@ mod read;
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests;
+mod trim;
 mod validate;
 mod write;
 
 pub use error::BundleError;
 pub use read::{read_bundle, read_bundle_with_warnings, read_clip_meta};
+pub use trim::{TrimError, check_trim};
 pub use validate::validate_clip;
 pub use write::write_bundle;
 

@@ -8,16 +8,20 @@ use super::settings::ReconSettings;
 use super::solver::{
     ContactPair, Problem, Snapshot, Solver, Stage, State, world_joints, world_vertices,
 };
-use crate::bundle::Clip;
+use crate::bundle::{Clip, TrimError};
 use crate::geometry::SignedDistance;
 use crate::quality::{self, QualityFigures};
 use crate::scene::fit::ExportFrame;
-use crate::scene::stage::{SceneSettings, SceneStage, run_scene_stage};
+use crate::scene::primitives::PrimitiveEdit;
+use crate::scene::stage::{
+    SceneSettings, SceneStage, TerrainEditError, apply_terrain_edits, run_scene_stage,
+};
 use crate::skeleton::VertexPart;
 use crate::tsdf::Tsdf;
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -45,12 +49,60 @@ pub enum TsdfSource {
     Points,
 }
 
-/// The user's edits that the reconstruction takes as input.
+/// The user's edits that the reconstruction takes as input. Every field has a default, so
+/// an edits file from an older build (band and parts only) still loads.
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ReconEdits {
+    /// Contact band strokes.
     pub band: BandEdits,
+    /// Per-frame contact part overrides.
     pub parts: PartOverrides,
+    /// Terrain edits, applied in order to the fitted primitives (π³ world units, the frame
+    /// of `SceneStage::fit.primitives`; `ExportFrame::edit_to_world` converts an edit
+    /// made in the metric export frame) after scene fitting and before the primitive
+    /// TSDF, so they change alignment, consistency, retarget and the terrain export.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub terrain: Vec<PrimitiveEdit>,
+    /// The clip's frame range `[start, end)` to use; `None` = every frame. Frame indices
+    /// of the band and part edits count from `start` (the trimmed clip's frames).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trim: Option<[usize; 2]>,
+}
+
+/// Why a reconstruction could not run (bad edits; the input clip is already validated).
+#[derive(Debug, thiserror::Error)]
+pub enum ReconError {
+    #[error(transparent)]
+    Trim(#[from] TrimError),
+    #[error(
+        "the edits trim the clip to [{}, {}) ({} frames) but the clip given has {frames} frames: trim it first (trim_clip)",
+        .trim[0], .trim[1], .trim[1].saturating_sub(.trim[0])
+    )]
+    NotTrimmed { trim: [usize; 2], frames: usize },
+    #[error(transparent)]
+    Terrain(#[from] TerrainEditError),
+}
+
+/// The clip the edits ask for: `clip` itself without a trim, else its frames
+/// `[start, end)` (an empty or out-of-range trim is an error).
+pub fn trim_clip<'a>(clip: &'a Clip, edits: &ReconEdits) -> Result<Cow<'a, Clip>, ReconError> {
+    match edits.trim {
+        None => Ok(Cow::Borrowed(clip)),
+        Some(r) if r == [0, clip.meta.frames] => Ok(Cow::Borrowed(clip)),
+        Some(r) => Ok(Cow::Owned(clip.trimmed(r)?)),
+    }
+}
+
+/// The scene stage with the user's terrain edits applied (see [`apply_terrain_edits`]).
+pub fn edited_scene_stage(
+    clip: &Clip,
+    settings: &SceneSettings,
+    edits: &ReconEdits,
+) -> Result<SceneStage, ReconError> {
+    let mut scene = run_scene_stage(clip, settings);
+    apply_terrain_edits(clip, settings, &mut scene, &edits.terrain)?;
+    Ok(scene)
 }
 
 /// Per-stage wall times, ms.
@@ -140,17 +192,46 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the whole reconstruction. `progress(stage, fraction)` is called as it goes.
+///
+/// `clip` must already be trimmed as `edits.trim` says ([`trim_clip`]; a clip whose frame
+/// count does not match the trim is an error); the terrain edits are applied here, after
+/// scene fitting. A bad terrain edit is an error naming its index.
 pub fn reconstruct(
     clip: &Clip,
     settings: &RunSettings,
     edits: &ReconEdits,
     progress: &mut dyn FnMut(&str, f64),
-) -> Reconstruction {
+) -> Result<Reconstruction, ReconError> {
+    if let Some(trim) = edits.trim
+        && clip.meta.frames != trim[1].saturating_sub(trim[0])
+    {
+        return Err(ReconError::NotTrimmed {
+            trim,
+            frames: clip.meta.frames,
+        });
+    }
     let mut timings = RunTimings::default();
     progress("scene", 0.0);
     let t0 = Instant::now();
-    let scene = run_scene_stage(clip, &settings.scene);
+    let scene = edited_scene_stage(clip, &settings.scene, edits)?;
     timings.scene_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(reconstruct_from_scene(
+        clip, scene, settings, edits, timings, progress,
+    ))
+}
+
+/// The reconstruction downstream of a (possibly edited) scene stage: alignment, contacts,
+/// consistency. For the studio, which re-runs only these after a terrain edit
+/// ([`apply_terrain_edits`]); `timings.scene_ms` is passed through. Ignores
+/// `edits.terrain` and `edits.trim` (already applied to `scene` and `clip`).
+pub fn reconstruct_from_scene(
+    clip: &Clip,
+    scene: SceneStage,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    mut timings: RunTimings,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Reconstruction {
     progress("alignment", 0.2);
     let t1 = Instant::now();
     let mut problem = Arc::new(Problem::new(

@@ -507,6 +507,75 @@ impl ExportFrame {
         self.rotation * v
     }
 
+    /// A point of this frame back in π³ world (the inverse of [`Self::point`]).
+    pub fn inverse_point(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::from(self.rotation.transpose() * (p.coords / self.scale - self.translation))
+    }
+
+    /// A direction of this frame back in π³ world (the inverse of [`Self::vector`]).
+    pub fn inverse_vector(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation.transpose() * v
+    }
+
+    /// A terrain edit made in this frame (e.g. metres, z up, what the studio shows)
+    /// expressed in π³ world units, the frame of the fitted primitives that
+    /// `ReconEdits::terrain` applies to.
+    pub fn edit_to_world(&self, edit: &PrimitiveEdit) -> PrimitiveEdit {
+        let s = self.scale;
+        let outline = |o: &super::polygon::Polygon2| {
+            let mut o = o.clone();
+            for q in &mut o.points {
+                q[0] /= s;
+                q[1] /= s;
+            }
+            o
+        };
+        match edit {
+            PrimitiveEdit::MoveVertex { id, index, to } => PrimitiveEdit::MoveVertex {
+                id: *id,
+                index: *index,
+                to: [to[0] / s, to[1] / s],
+            },
+            PrimitiveEdit::SetOutline { id, outline: o } => PrimitiveEdit::SetOutline {
+                id: *id,
+                outline: outline(o),
+            },
+            PrimitiveEdit::Translate { id, offset } => PrimitiveEdit::Translate {
+                id: *id,
+                offset: self.inverse_vector(offset) / s,
+            },
+            PrimitiveEdit::Rotate {
+                id,
+                axis,
+                angle,
+                pivot,
+            } => PrimitiveEdit::Rotate {
+                id: *id,
+                axis: self.inverse_vector(axis),
+                angle: *angle,
+                pivot: self.inverse_point(pivot),
+            },
+            PrimitiveEdit::Add { polygon } => {
+                let mut p = polygon.clone();
+                p.origin = self.inverse_point(&p.origin);
+                p.u = self.inverse_vector(&p.u);
+                p.v = self.inverse_vector(&p.v);
+                p.outline = outline(&p.outline);
+                PrimitiveEdit::Add { polygon: p }
+            }
+            PrimitiveEdit::Extrude { id, depth } => PrimitiveEdit::Extrude {
+                id: *id,
+                depth: depth / s,
+            },
+            PrimitiveEdit::Delete { .. }
+            | PrimitiveEdit::Merge { .. }
+            | PrimitiveEdit::SetSolid { .. } => edit.clone(),
+            PrimitiveEdit::Batch(edits) => {
+                PrimitiveEdit::Batch(edits.iter().map(|e| self.edit_to_world(e)).collect())
+            }
+        }
+    }
+
     /// The primitives expressed in the export frame (outlines scaled).
     pub fn primitives(&self, set: &PrimitiveSet) -> PrimitiveSet {
         let mut out = set.clone();

@@ -3,7 +3,7 @@
 
 use super::fit::{ExportFrame, FitOptions, SceneFit, camera_up, fit_primitives};
 use super::points::{PointOptions, ScenePoints, background_points, mat4};
-use super::primitives::SurfaceKind;
+use super::primitives::{EditError, PrimitiveEdit, PrimitiveSet, SurfaceKind};
 use crate::bundle::Clip;
 use crate::skeleton::joint;
 use crate::tsdf::Tsdf;
@@ -103,6 +103,41 @@ pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
     let t1 = Instant::now();
     let fit = fit_primitives(&cloud, camera_up(&clip.scene), &settings.fit);
     let fit_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let frame = stage_frame(clip, &fit);
+    let (lo, hi) = tsdf_region(clip, &cloud, &settings.tsdf);
+    let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
+        .points
+        .iter()
+        .zip(&cloud.normals)
+        .filter(|(p, _)| inside(p))
+        .map(|(p, n)| (*p, *n))
+        .unzip();
+    let (voxel, trunc) = tsdf_voxel(&cloud, &settings.tsdf);
+    let t2 = Instant::now();
+    let tsdf_points = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
+    let tsdf_points_ms = t2.elapsed().as_secs_f64() * 1e3;
+    let t3 = Instant::now();
+    let tsdf_mesh = primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi);
+    let tsdf_mesh_ms = t3.elapsed().as_secs_f64() * 1e3;
+    SceneStage {
+        cloud,
+        fit,
+        frame,
+        tsdf_points,
+        tsdf_mesh,
+        timings: SceneTimings {
+            points_ms,
+            fit_ms,
+            tsdf_points_ms,
+            tsdf_mesh_ms,
+        },
+    }
+}
+
+/// The export frame at α = 1 of a fit: its up and ground, x along the bundle human's
+/// facing direction, origin under its first pelvis.
+fn stage_frame(clip: &Clip, fit: &SceneFit) -> ExportFrame {
     let (heading, origin) = human_heading_and_origin(clip, &fit.up).unwrap_or_else(|| {
         // No person: x along the first camera's view, origin under it.
         let m = mat4(&clip.scene.world_from_camera[0]);
@@ -111,10 +146,16 @@ pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
             Point3::from(m.fixed_view::<3, 1>(0, 3).into_owned()),
         )
     });
-    let frame = ExportFrame::new(fit.up, fit.ground_offset, heading, origin, 1.0);
+    ExportFrame::new(fit.up, fit.ground_offset, heading, origin, 1.0)
+}
 
-    // The TSDF region: cameras and person, expanded.
-    let margin = settings.tsdf.region_margin_depths * cloud.median_depth;
+/// The TSDF region (π³ world box): cameras and person, expanded.
+fn tsdf_region(
+    clip: &Clip,
+    cloud: &ScenePoints,
+    options: &TsdfOptions,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let margin = options.region_margin_depths * cloud.median_depth;
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     for t in 0..clip.meta.frames {
@@ -131,25 +172,25 @@ pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
         lo = lo.inf(&pw.coords);
         hi = hi.sup(&pw.coords);
     }
-    let (lo, hi) = (lo - Vector3::repeat(margin), hi + Vector3::repeat(margin));
-    let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
-    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
-        .points
-        .iter()
-        .zip(&cloud.normals)
-        .filter(|(p, _)| inside(p))
-        .map(|(p, n)| (*p, *n))
-        .unzip();
-    let voxel = cloud.voxel * settings.tsdf.voxel_scale;
-    let trunc = voxel * settings.tsdf.truncation_voxels;
-    let t2 = Instant::now();
-    let tsdf_points = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
-    let tsdf_points_ms = t2.elapsed().as_secs_f64() * 1e3;
-    // The mesh TSDF over the same region: clip the ground polygon's far parts away by
-    // building from the mesh restricted to triangles touching the region.
-    let t3 = Instant::now();
-    let mesh = super::export::terrain_mesh(&fit.primitives);
-    // Only the triangles touching the region (the ground may reach much further).
+    (lo - Vector3::repeat(margin), hi + Vector3::repeat(margin))
+}
+
+/// TSDF voxel and truncation band (π³ units) for a point cloud.
+fn tsdf_voxel(cloud: &ScenePoints, options: &TsdfOptions) -> (f64, f64) {
+    let voxel = cloud.voxel * options.voxel_scale;
+    (voxel, voxel * options.truncation_voxels)
+}
+
+/// The exact narrow-band TSDF of the primitives' mesh over the box `[lo, hi]`, built from
+/// the triangles touching the box (the ground may reach much further).
+fn primitive_tsdf(
+    primitives: &PrimitiveSet,
+    voxel: f64,
+    trunc: f64,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+) -> Tsdf {
+    let mesh = super::export::terrain_mesh(primitives);
     let local = crate::mesh::TriangleMesh {
         vertices: mesh.vertices.clone(),
         faces: mesh
@@ -163,21 +204,78 @@ pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
             })
             .collect(),
     };
-    let tsdf_mesh = Tsdf::from_mesh_in_box(&local, voxel, trunc, lo, hi);
-    let tsdf_mesh_ms = t3.elapsed().as_secs_f64() * 1e3;
-    SceneStage {
-        cloud,
-        fit,
-        frame,
-        tsdf_points,
-        tsdf_mesh,
-        timings: SceneTimings {
-            points_ms,
-            fit_ms,
-            tsdf_points_ms,
-            tsdf_mesh_ms,
-        },
+    Tsdf::from_mesh_in_box(&local, voxel, trunc, lo, hi)
+}
+
+/// Why the terrain edits could not be applied (the stage is left unchanged).
+#[derive(Debug, PartialEq, thiserror::Error)]
+#[error("terrain edit {index} ({kind}): {source}")]
+pub struct TerrainEditError {
+    /// Index of the failing edit in the list.
+    pub index: usize,
+    /// The edit's kind (`Translate`, `Delete`, …).
+    pub kind: &'static str,
+    #[source]
+    pub source: EditError,
+}
+
+/// The variant name of an edit, for messages.
+pub fn edit_kind(edit: &PrimitiveEdit) -> &'static str {
+    match edit {
+        PrimitiveEdit::MoveVertex { .. } => "MoveVertex",
+        PrimitiveEdit::SetOutline { .. } => "SetOutline",
+        PrimitiveEdit::Translate { .. } => "Translate",
+        PrimitiveEdit::Rotate { .. } => "Rotate",
+        PrimitiveEdit::Add { .. } => "Add",
+        PrimitiveEdit::Delete { .. } => "Delete",
+        PrimitiveEdit::Merge { .. } => "Merge",
+        PrimitiveEdit::Extrude { .. } => "Extrude",
+        PrimitiveEdit::SetSolid { .. } => "SetSolid",
+        PrimitiveEdit::Batch(_) => "Batch",
     }
+}
+
+/// Applies the user's terrain edits, in order, to the fitted primitives of `stage` (π³
+/// world units, the frame of `stage.fit.primitives`), then re-derives what depends on
+/// them: the ground offset (when the ground polygon was moved), the export frame and the
+/// primitive TSDF (`tsdf_mesh`). The point cloud and its TSDF are untouched, so only the
+/// stages downstream of the terrain (alignment, consistency, retarget, export) need to
+/// run again. `settings` must be the ones the stage was built with. On error nothing is
+/// changed and the error names the failing edit's index.
+pub fn apply_terrain_edits(
+    clip: &Clip,
+    settings: &SceneSettings,
+    stage: &mut SceneStage,
+    edits: &[PrimitiveEdit],
+) -> Result<(), TerrainEditError> {
+    if edits.is_empty() {
+        return Ok(());
+    }
+    let mut fit = stage.fit.clone();
+    for (index, edit) in edits.iter().enumerate() {
+        fit.primitives
+            .apply(edit)
+            .map_err(|source| TerrainEditError {
+                index,
+                kind: edit_kind(edit),
+                source,
+            })?;
+    }
+    let before = stage.fit.ground.and_then(|id| stage.fit.primitives.get(id));
+    if let Some(g) = fit.ground.and_then(|id| fit.primitives.get(id))
+        && before != Some(g)
+    {
+        // The edited ground: its plane through its centroid.
+        fit.ground_offset = g.centroid().coords.dot(&fit.up);
+    }
+    let t = Instant::now();
+    let (lo, hi) = tsdf_region(clip, &stage.cloud, &settings.tsdf);
+    let (voxel, trunc) = tsdf_voxel(&stage.cloud, &settings.tsdf);
+    stage.tsdf_mesh = primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi);
+    stage.timings.tsdf_mesh_ms = t.elapsed().as_secs_f64() * 1e3;
+    stage.frame = stage_frame(clip, &fit);
+    stage.fit = fit;
+    Ok(())
 }
 
 /// Heights above the ground of the horizontal non-ground polygons (box tops, steps), in
