@@ -9,6 +9,7 @@ pub mod geometry;
 pub mod mesh;
 pub mod metrics;
 pub mod npz;
+pub mod project;
 pub mod quality;
 pub mod recon;
 pub mod retarget;

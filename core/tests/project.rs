@@ -1,0 +1,236 @@
+//! The project file: exact round trip, defaults for missing fields, version check,
+//! atomic save with backup, autosave recovery, specific errors.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a failure is a test failure"
+)]
+
+use meshmimic_core::project::{
+    ClipStatus, LoadedFrom, Project, ProjectClip, ProjectError, autosave_path, backup_path,
+};
+use meshmimic_core::recon::contacts::ContactPart;
+use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings, TsdfSource};
+use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+fn sample() -> Project {
+    let mut edits = ReconEdits {
+        trim: Some([3, 117]),
+        terrain: vec![
+            PrimitiveEdit::Translate {
+                id: PrimitiveId(4),
+                offset: nalgebra::Vector3::new(0.1, -0.0123456789012345, 1.0 / 3.0),
+            },
+            PrimitiveEdit::Batch(vec![PrimitiveEdit::Delete { id: PrimitiveId(7) }]),
+        ],
+        ..Default::default()
+    };
+    edits.parts.push(ContactPart::RightHand, 10..20, true);
+    let mut settings = RunSettings {
+        tsdf_source: TsdfSource::Points,
+        ..Default::default()
+    };
+    settings.recon.max_iterations = 17.0;
+    settings.recon.lambda_align = 0.1 + 0.2;
+    let mut a = ProjectClip::new("jb1", "clips/jb1");
+    a.status = ClipStatus::Approved;
+    a.notes = "box edge fixed; \"quoted\" ✓".into();
+    a.edits = edits;
+    a.settings = settings;
+    let b = ProjectClip::new("cb1", PathBuf::from("/data/cb1"));
+    Project {
+        version: 1,
+        clips: vec![a, b],
+    }
+}
+
+#[test]
+fn round_trip_is_exact() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    let p = sample();
+    p.save(&path).unwrap();
+    let q = Project::load(&path).unwrap();
+    assert_eq!(p, q);
+    // And saving the loaded one gives the same bytes.
+    let path2 = tmp.path().join("q.mmproj.json");
+    q.save(&path2).unwrap();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        std::fs::read(&path2).unwrap()
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("\"status\": \"approved\""), "{text}");
+    assert!(text.contains("\"trim\""), "{text}");
+}
+
+#[test]
+fn missing_fields_take_defaults() {
+    let p = Project::from_json(
+        r#"{ "clips": [ { "name": "walk1", "source": "walk1", "edits": { "band": { "frames": [] } } }, {} ] }"#,
+        Path::new("old.mmproj.json"),
+    )
+    .unwrap();
+    assert_eq!(p.version, 1);
+    assert_eq!(p.clips.len(), 2);
+    let c = &p.clips[0];
+    assert_eq!(c.status, ClipStatus::New);
+    assert_eq!(c.notes, "");
+    assert_eq!(c.edits, ReconEdits::default());
+    assert_eq!(c.settings, RunSettings::default());
+    assert_eq!(p.clips[1], ProjectClip::default());
+    // An old edits file (band and parts only) still loads as ReconEdits.
+    let e: ReconEdits =
+        serde_json::from_str(r#"{"band":{"frames":[]},"parts":{"entries":[]}}"#).unwrap();
+    assert_eq!(e.trim, None);
+    assert!(e.terrain.is_empty());
+}
+
+#[test]
+fn unknown_version_and_bad_values_are_specific_errors() {
+    let f = Path::new("x.mmproj.json");
+    let e = Project::from_json(r#"{"version": 2, "clips": []}"#, f).unwrap_err();
+    assert!(matches!(e, ProjectError::Version { found: 2, .. }), "{e}");
+    let m = e.to_string();
+    assert!(
+        m.contains("x.mmproj.json") && m.contains("version 2") && m.contains("version 1"),
+        "{m}"
+    );
+
+    let e = Project::from_json(
+        "{\n  \"version\": 1,\n  \"clips\": [\n    {\"name\": \"a\"},\n    {\"name\": \"b\", \"status\": \"aproved\"}\n  ]\n}",
+        f,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("clips[1].status")
+            && e.contains("aproved")
+            && e.contains("in_review")
+            && e.contains("line 5"),
+        "{e}"
+    );
+    let e = Project::from_json(r#"{"clips": [{"edits": {"trim": [1, "x"]}}]}"#, f)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("clips[0].edits"), "{e}");
+    let e = Project::from_json(
+        r#"{"clips": [{"settings": {"recon": {"no_such_weight": 1}}}]}"#,
+        f,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("clips[0].settings.recon") && e.contains("no_such_weight"),
+        "{e}"
+    );
+    let e = Project::from_json("{\"clips\": [", f).unwrap_err();
+    assert!(matches!(e, ProjectError::Syntax { line: 1, .. }), "{e}");
+    let e = Project::load(Path::new("/no/such/dir/p.mmproj.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/no/such/dir/p.mmproj.json") && e.contains("read"),
+        "{e}"
+    );
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn save_keeps_a_backup_and_leaves_no_temporary_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    let mut p = sample();
+    p.save(&path).unwrap();
+    assert_eq!(names(tmp.path()), ["p.mmproj.json"]);
+    let first = std::fs::read(&path).unwrap();
+    p.clips[1].approve().unwrap();
+    p.save(&path).unwrap();
+    assert_eq!(names(tmp.path()), ["p.mmproj.json", "p.mmproj.json.bak"]);
+    assert_eq!(std::fs::read(backup_path(&path)).unwrap(), first);
+    assert_eq!(Project::load(&path).unwrap(), p);
+    // An autosave is removed by the next save.
+    p.autosave(&path).unwrap();
+    assert!(autosave_path(&path).exists());
+    p.save(&path).unwrap();
+    assert_eq!(names(tmp.path()), ["p.mmproj.json", "p.mmproj.json.bak"]);
+}
+
+#[test]
+fn recover_picks_the_newer_autosave() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    let saved = sample();
+    saved.save(&path).unwrap();
+    let r = Project::recover(&path).unwrap();
+    assert_eq!((r.from, &r.project), (LoadedFrom::Project, &saved));
+
+    let mut edited = saved.clone();
+    edited.clips[0].notes = "autosaved".into();
+    let auto = edited.autosave(&path).unwrap();
+    let now = SystemTime::now();
+    let set = |p: &Path, t: SystemTime| {
+        std::fs::File::options()
+            .write(true)
+            .open(p)
+            .unwrap()
+            .set_modified(t)
+            .unwrap();
+    };
+    set(&path, now - Duration::from_secs(60));
+    set(&auto, now);
+    let r = Project::recover(&path).unwrap();
+    assert_eq!(r.from, LoadedFrom::Autosave);
+    assert_eq!(r.path, auto);
+    assert_eq!(r.project, edited);
+    // An older autosave is ignored.
+    set(&auto, now - Duration::from_secs(120));
+    let r = Project::recover(&path).unwrap();
+    assert_eq!((r.from, &r.project), (LoadedFrom::Project, &saved));
+    // A newer but broken autosave falls back with a warning.
+    std::fs::write(&auto, "{ broken").unwrap();
+    set(&auto, now);
+    let r = Project::recover(&path).unwrap();
+    assert_eq!(r.from, LoadedFrom::Project);
+    assert!(r.warning.unwrap().contains("autosave"));
+}
+
+#[test]
+fn clips_are_found_by_source_then_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    std::fs::create_dir_all(tmp.path().join("clips/jb1")).unwrap();
+    let mut p = Project::new();
+    p.add_clip(&path, "first", &tmp.path().join("clips/jb1"));
+    p.add_clip(&path, "cb1", &tmp.path().join("elsewhere/cb1"));
+    assert_eq!(p.clips[0].source, PathBuf::from("clips/jb1"));
+    assert_eq!(
+        p.find_clip(&path, &tmp.path().join("clips/./jb1"), "jb1")
+            .unwrap(),
+        0
+    );
+    assert_eq!(
+        p.find_clip(&path, Path::new("/nowhere/cb1"), "cb1")
+            .unwrap(),
+        1
+    );
+    let e = p
+        .find_clip(&path, Path::new("/nowhere/x"), "x")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no clip") && e.contains("first") && e.contains("cb1"),
+        "{e}"
+    );
+}
