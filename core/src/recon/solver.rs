@@ -29,6 +29,9 @@ use crate::tsdf::Tsdf;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Frames are evaluated in this many fixed chunks (in parallel), whatever the thread count.
+const EVAL_CHUNKS: usize = 32;
 use std::sync::Arc;
 
 /// A scene contact: a human vertex (camera frame, metres) paired with a scene point (π³
@@ -668,7 +671,7 @@ impl Solver {
     }
 
     /// Evaluates the losses at `s`; with `sys`, also accumulates the normal equations.
-    /// Frames are evaluated in parallel, each worker into its own partial system.
+    /// Frames are evaluated in parallel in fixed chunks, each into its own partial system.
     fn evaluate(&self, s: &State, sys: Option<&mut BandedSystem>) -> Losses {
         let p = &self.problem;
         let st = &self.settings;
@@ -681,29 +684,31 @@ impl Solver {
             frames: n,
         };
         let want_sys = sys.is_some();
-        let (mut l, partial) = (0..n)
+        // Fixed chunks of frames, summed in chunk order: the floating-point sums do not
+        // depend on how rayon splits the work, so a run is bit-reproducible.
+        let chunk = n.div_ceil(EVAL_CHUNKS).max(1);
+        let parts: Vec<(Losses, Option<BandedSystem>)> = (0..n.div_ceil(chunk))
             .into_par_iter()
-            .fold(
-                || (Losses::default(), want_sys.then(|| BandedSystem::new(n))),
-                |(acc, mut part), t| {
+            .map(|c| {
+                let mut acc = Losses::default();
+                let mut part = want_sys.then(|| BandedSystem::new(n));
+                for t in c * chunk..((c + 1) * chunk).min(n) {
                     let lt = self.frame_terms(s, t, &norm, part.as_mut());
-                    (acc.add(&lt), part)
-                },
-            )
-            .reduce(
-                || (Losses::default(), None),
-                |(a, pa), (b, pb)| {
-                    let merged = match (pa, pb) {
-                        (Some(mut x), Some(y)) => {
-                            x.add_system(&y);
-                            Some(x)
-                        }
-                        (x, None) => x,
-                        (None, y) => y,
-                    };
-                    (a.add(&b), merged)
-                },
-            );
+                    acc = acc.add(&lt);
+                }
+                (acc, part)
+            })
+            .collect();
+        let mut l = Losses::default();
+        let mut partial: Option<BandedSystem> = None;
+        for (a, pa) in parts {
+            l = l.add(&a);
+            match (partial.as_mut(), pa) {
+                (Some(x), Some(y)) => x.add_system(&y),
+                (None, y) => partial = y,
+                (Some(_), None) => {}
+            }
+        }
         let mut sys = sys;
         if let (Some(sys), Some(part)) = (sys.as_deref_mut(), partial.as_ref()) {
             sys.add_system(part);
