@@ -1,0 +1,263 @@
+//! The whole pipeline on one clip and its export folder (DESIGN.md "◆ Export folder"):
+//! what `meshmimic run`, `meshmimic export` and the studio's export button all call.
+
+use anyhow::Context;
+use meshmimic_core::bundle::Clip;
+use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
+use meshmimic_core::export::motion::{
+    RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
+};
+use meshmimic_core::export::scene::scene_xml;
+use meshmimic_core::recon::pipeline::{
+    ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct, trim_clip,
+};
+use meshmimic_core::retarget::terrain::pieces_mesh;
+use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality};
+use meshmimic_core::robot::RobotModel;
+use meshmimic_core::scene::export::{convex_pieces, terrain_mesh, write_obj, write_stl};
+use std::path::Path;
+use std::time::Instant;
+
+/// The files every export folder holds (DESIGN.md), all but `report.json` bit-identical
+/// for the same inputs.
+pub const EXPORT_FILES: [&str; 8] = [
+    "motion.csv",
+    "motion.npz",
+    "motion_gmr.pkl",
+    "human.npz",
+    "terrain.obj",
+    "terrain.stl",
+    "scene.xml",
+    "report.json",
+];
+
+/// Share of the progress fraction the reconstruction (scene → consistency) takes; the
+/// retarget takes the rest up to [`WRITE_FRACTION`], writing the files the remainder.
+const RECON_FRACTION: f64 = 0.55;
+const WRITE_FRACTION: f64 = 0.97;
+
+/// Reads a settings file (TOML: `[recon]`, `[contacts]`, `[scene]`, `[retarget]`,
+/// `tsdf_source`; missing fields take defaults, unknown `[recon]` keys are an error).
+pub fn load_settings(path: &Path) -> anyhow::Result<RunSettings> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("settings file {}", path.display()))
+}
+
+/// Reads an edits file: JSON when it ends in `.json`, else TOML (`band`, `parts`,
+/// `terrain`, `trim`; missing fields take defaults).
+pub fn load_edits(path: &Path) -> anyhow::Result<ReconEdits> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    if path.extension().is_some_and(|e| e == "json") {
+        serde_json::from_str(&text).with_context(|| format!("edits file {}", path.display()))
+    } else {
+        toml::from_str(&text).with_context(|| format!("edits file {}", path.display()))
+    }
+}
+
+/// Runs the whole pipeline on `clip` (read from `clip_dir`, which only names it in
+/// errors and metrics) with `settings` and `edits` (trim, terrain edits, contact edits),
+/// and writes the export folder `out` (created if needed): `human.npz`, `terrain.obj`,
+/// `terrain.stl`, `motion.csv`, `motion.npz`, `motion_gmr.pkl`, `scene.xml`,
+/// `report.json`. Returns the report (also written). `progress(stage, fraction)` goes
+/// from 0 to 1 with the stage name (`scene`, `alignment`, `contacts`, `consistency`,
+/// `retarget`, `writing`).
+///
+/// Deterministic: the same inputs give bit-identical files, except the timings in
+/// `report.json` (`timings_ms`).
+pub fn export_clip(
+    clip_dir: &Path,
+    clip: &Clip,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    out: &Path,
+    progress: &mut dyn FnMut(&str, f64),
+) -> anyhow::Result<serde_json::Value> {
+    let t_all = Instant::now();
+    let clip = trim_clip(clip, edits).with_context(|| format!("clip {}: edits", clip.meta.name))?;
+    let clip: &Clip = &clip;
+    let rec = reconstruct(clip, settings, edits, &mut |stage, f| {
+        progress(stage, f * RECON_FRACTION);
+    })
+    .with_context(|| format!("clip {}", clip.meta.name))?;
+    progress("writing", RECON_FRACTION);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let (joints, vertices) = export_human(clip, &rec.state, &rec.frame);
+    let nj = clip.meta.joint_names.len();
+    let f32x3 = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
+    let human = ExportHuman {
+        joint_names: clip.meta.joint_names.clone(),
+        joints: joints.iter().map(f32x3).collect(),
+        vertices: vertices.iter().map(f32x3).collect(),
+        num_vertices: clip.human.num_vertices,
+        faces: clip.human.faces.clone(),
+        scale: rec.state.alpha,
+        translations: (0..clip.meta.frames)
+            .map(|t| f32x3(&joints[t * nj]))
+            .collect(),
+    };
+    human.write(&out.join("human.npz"))?;
+    let set = rec.frame.primitives(&rec.scene.fit.primitives);
+    let mesh = terrain_mesh(&set);
+    write_obj(
+        &out.join("terrain.obj"),
+        &mesh,
+        &format!(
+            "MeshMimic terrain of {}: export frame, z up, metres",
+            clip.meta.name
+        ),
+    )?;
+    write_stl(&out.join("terrain.stl"), &mesh)?;
+    let sdf = ExportSdf {
+        tsdf: &rec.scene.tsdf_mesh,
+        frame: rec.frame.clone(),
+    };
+    let quality = human_quality(clip, &joints, &vertices, &rec.contacts, &sdf);
+
+    // The robot: MeshRetarget over the convex terrain MuJoCo will see.
+    progress("retarget", RECON_FRACTION);
+    let pieces = convex_pieces(&set, 0.0);
+    let robot = RobotModel::g1();
+    let profile = RetargetProfile::g1(&robot, &clip.meta.joint_names)?;
+    let human_joints: Vec<Vec<nalgebra::Vector3<f64>>> = joints
+        .chunks(nj)
+        .map(|c| c.iter().map(|p| p.coords).collect())
+        .collect();
+    let ret = retarget(
+        robot.clone(),
+        profile,
+        settings.retarget.clone(),
+        &pieces,
+        &pieces_mesh(&pieces),
+        &human_joints,
+        &rec.contacts.state,
+        clip.meta.fps,
+        &mut |f| {
+            progress(
+                "retarget",
+                RECON_FRACTION + (WRITE_FRACTION - RECON_FRACTION) * f,
+            );
+        },
+    );
+    progress("writing", WRITE_FRACTION);
+    let configs = ret.configs();
+    let robot_q = robot_quality(&ret.problem, &configs);
+    let motion = robot_motion(&robot, &configs, clip.meta.fps);
+    let fk = |p: &[f64; 3], q: &[f64; 4], j: &[f64]| body_poses(&robot, p, q, j);
+    write_motion_csv(&out.join("motion.csv"), &motion)?;
+    write_motion_npz(&out.join("motion.npz"), &motion, &fk)?;
+    write_motion_gmr_pkl(&out.join("motion_gmr.pkl"), &motion, &fk)?;
+    std::fs::write(
+        out.join("scene.xml"),
+        scene_xml(
+            &robot,
+            &pieces,
+            &format!(
+                "MeshMimic scene of {}: export frame, z up, metres; robot {}",
+                clip.meta.name, robot.name
+            ),
+        ),
+    )
+    .with_context(|| format!("writing {}", out.join("scene.xml").display()))?;
+    let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
+    // Left foot, right foot, left hand, right hand.
+    let frames_in_contact: Vec<usize> = (0..4)
+        .map(|k| rec.contacts.state.iter().filter(|s| s[k]).count())
+        .collect();
+    let mut report = serde_json::json!({
+        "clip": clip.meta.name,
+        "fps": clip.meta.fps,
+        "frames": clip.meta.frames,
+        "trim": edits.trim,
+        "terrain_edits": edits.terrain.len(),
+        "scale": rec.state.alpha,
+        "timings_ms": {
+            "scene": rec.timings.scene_ms,
+            "problem": rec.timings.problem_ms,
+            "alignment": rec.timings.alignment_ms,
+            "contacts": rec.timings.contacts_ms,
+            "consistency": rec.timings.consistency_ms,
+            "consistency_iterations": rec.timings.consistency_iterations,
+            "consistency_step_median": rec.timings.consistency_step_ms_median,
+            "retarget_setup": ret.setup_ms,
+            "retarget": ret.solve_ms,
+            "retarget_frames_per_s": retarget_fps,
+            "total": t_all.elapsed().as_secs_f64() * 1e3,
+        },
+        "losses": {
+            "alignment": rec.alignment.last().map(|s| s.losses),
+            "consistency": rec.consistency.last().map(|s| s.losses),
+            "alignment_history": rec.alignment,
+            "consistency_history": rec.consistency,
+        },
+        "contacts": {
+            "pairs": rec.contacts.pairs.iter().map(Vec::len).sum::<usize>(),
+            "frames_in_contact": frames_in_contact,
+        },
+        "settings": settings,
+        "quality": { "human": quality, "robot": robot_q },
+        "robot": {
+            "name": robot.name,
+            "scale": ret.problem.scale,
+            "joint_names": motion.joint_names,
+            "frames": configs.len(),
+            "slack_total_m": ret.frames.iter().map(|f| f.slack).sum::<f64>(),
+            "translation_corrections": ret.frames.iter().filter(|f| f.correction_m > 0.0).count(),
+            "retarget_iterations": ret.frames.iter().map(|f| f.iterations).sum::<usize>(),
+        },
+    });
+    let write_report = |report: &serde_json::Value| -> anyhow::Result<()> {
+        let path = out.join("report.json");
+        std::fs::write(&path, serde_json::to_string_pretty(report)?)
+            .with_context(|| format!("writing {}", path.display()))
+    };
+    write_report(&report)?;
+    if clip.ground_truth.is_some() {
+        let pred = read_result(out)?;
+        let metrics = evaluate(clip_dir, clip, &pred)?;
+        report["metrics"] = serde_json::to_value(metrics)?;
+        write_report(&report)?;
+    }
+    progress("done", 1.0);
+    Ok(report)
+}
+
+/// The retargeted configurations as the export's motion (MJCF joint and body order).
+pub fn robot_motion(robot: &RobotModel, configs: &[RobotConfig], fps: f64) -> RobotMotion {
+    RobotMotion {
+        fps,
+        joint_names: robot.joints.iter().map(|j| j.name.clone()).collect(),
+        body_names: robot.bodies.iter().map(|b| b.name.clone()).collect(),
+        root_pos: configs.iter().map(|c| c.root_pos.into()).collect(),
+        root_quat_wxyz: configs
+            .iter()
+            .map(|c| {
+                let q = c.root_rot.quaternion();
+                [q.w, q.i, q.j, q.k]
+            })
+            .collect(),
+        joint_pos: configs.iter().map(|c| c.q.clone()).collect(),
+    }
+}
+
+/// World (position, quaternion w x y z) of every body for a root pose and joints.
+pub fn body_poses(
+    robot: &RobotModel,
+    p: &[f64; 3],
+    q: &[f64; 4],
+    joints: &[f64],
+) -> Vec<([f64; 3], [f64; 4])> {
+    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0], q[1], q[2], q[3],
+    ));
+    robot
+        .fk(&nalgebra::Vector3::from(*p), &rot, joints)
+        .iter()
+        .map(|iso| {
+            let t = iso.translation.vector;
+            let r = iso.rotation.quaternion();
+            ([t.x, t.y, t.z], [r.w, r.i, r.j, r.k])
+        })
+        .collect()
+}
