@@ -300,3 +300,198 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
         assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5);
     }
 }
+
+fn synth_no_frames(scene: &str, dir: &Path, size: &str) {
+    let (ok, _, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        scene,
+        "--out",
+        dir.to_str().unwrap(),
+        "--seed",
+        "4",
+        "--depth-size",
+        size,
+        "--image-size",
+        size,
+        "--no-frames",
+    ]);
+    assert!(ok, "synth {scene} failed: {err}");
+}
+
+/// A project with one approved (trimmed) and one new clip: `export` writes exactly the
+/// approved folder, and its files are byte-identical to `run CLIP --project` (two
+/// separate runs of the pipeline: the export is deterministic).
+#[test]
+fn project_export_writes_the_approved_clip_exactly_as_run_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (jb1, walk1) = (tmp.path().join("clips/jb1"), tmp.path().join("clips/walk1"));
+    synth_no_frames("jb1", &jb1, "160x120");
+    synth_no_frames("walk1", &walk1, "48x36");
+    let p = tmp.path().join("p.mmproj.json");
+    let ps = p.to_str().unwrap();
+    let (ok, _, err) = meshmimic(&[
+        "project",
+        "new",
+        ps,
+        jb1.to_str().unwrap(),
+        walk1.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // Refuses to overwrite without --force.
+    let (ok, _, err) = meshmimic(&["project", "new", ps, jb1.to_str().unwrap()]);
+    assert!(!ok && err.contains("--force"), "{err}");
+    let mut v = json(&std::fs::read_to_string(&p).unwrap());
+    assert_eq!(v["version"], 1);
+    assert_eq!(v["clips"][0]["source"], "clips/jb1");
+    assert_eq!(v["clips"][1]["status"], "new");
+    v["clips"][0]["status"] = "approved".into();
+    v["clips"][0]["edits"]["trim"] = serde_json::json!([10, 130]);
+    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+
+    let out = tmp.path().join("export");
+    let (ok, stdout, err) = meshmimic(&["export", ps, "--out", out.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let s = json(&stdout);
+    assert_eq!(s["exported"].as_array().unwrap().len(), 1, "{s}");
+    assert_eq!(s["skipped"], serde_json::json!(["walk1"]), "{s}");
+    let mut folders: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    folders.sort();
+    assert_eq!(folders, ["jb1"]);
+    let a = out.join("jb1");
+    let report = json(&std::fs::read_to_string(a.join("report.json")).unwrap());
+    assert_eq!(report["frames"], 120, "the trim");
+    assert_eq!(
+        std::fs::read_to_string(a.join("motion.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        120
+    );
+
+    let b = tmp.path().join("run");
+    let (ok, _, err) = meshmimic(&[
+        "run",
+        jb1.to_str().unwrap(),
+        "--project",
+        ps,
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    for f in [
+        "motion.csv",
+        "motion.npz",
+        "motion_gmr.pkl",
+        "human.npz",
+        "terrain.obj",
+        "terrain.stl",
+        "scene.xml",
+    ] {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between export and run --project"
+        );
+    }
+    // report.json differs only in its timings.
+    let mut ra = report;
+    let mut rb = json(&std::fs::read_to_string(b.join("report.json")).unwrap());
+    ra["timings_ms"] = serde_json::Value::Null;
+    rb["timings_ms"] = serde_json::Value::Null;
+    assert_eq!(ra, rb);
+
+    // --project with --settings is refused; a clip not in the project is named.
+    let (ok, _, err) = meshmimic(&[
+        "run",
+        jb1.to_str().unwrap(),
+        "--project",
+        ps,
+        "--settings",
+        "x.toml",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.trim().lines().count() == 1 && err.contains("--project"),
+        "{err}"
+    );
+    let other = tmp.path().join("clips/cb1");
+    synth_no_frames("cb1", &other, "48x36");
+    let (ok, _, err) = meshmimic(&[
+        "run",
+        other.to_str().unwrap(),
+        "--project",
+        ps,
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("no clip") && err.contains("cb1"),
+        "{err}"
+    );
+    // A bad project fails with a one-line reason naming the key.
+    v["clips"][1]["status"] = "aproved".into();
+    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let (ok, _, err) = meshmimic(&["export", ps, "--out", out.to_str().unwrap()]);
+    assert!(!ok, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("clips[1].status"), "{err}");
+}
+
+#[test]
+fn demo_project_lists_the_eight_scenes_and_is_written_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demo");
+    let args = [
+        "project",
+        "demo",
+        "--dir",
+        dir.to_str().unwrap(),
+        "--depth-size",
+        "32x24",
+        "--image-size",
+        "32x24",
+        "--no-frames",
+    ];
+    let (ok, stdout, err) = meshmimic(&args);
+    assert!(ok, "{err}");
+    let path = std::path::PathBuf::from(stdout.trim());
+    assert_eq!(path, dir.join("demo.mmproj.json"));
+    let v = json(&std::fs::read_to_string(&path).unwrap());
+    let names: Vec<&str> = v["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            assert_eq!(c["status"], "new");
+            c["name"].as_str().unwrap()
+        })
+        .collect();
+    assert_eq!(
+        names,
+        ["walk1", "jb1", "jb2", "cb1", "cb2", "sv1", "sv2", "jcd1"]
+    );
+    for n in &names {
+        assert!(dir.join(n).join("clip.toml").is_file(), "{n}");
+    }
+    // A second call keeps what is there (the user's review included).
+    let before = std::fs::read(&path).unwrap();
+    let scene_before = std::fs::metadata(dir.join("jb1/scene.npz"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let (ok, stdout2, err) = meshmimic(&args);
+    assert!(ok, "{err}");
+    assert_eq!(stdout2, stdout);
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    assert_eq!(
+        std::fs::metadata(dir.join("jb1/scene.npz"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        scene_before
+    );
+}

@@ -1,6 +1,8 @@
 //! Command-line parsing and dispatch (DESIGN.md "◆ Headless command line").
 
 mod eval;
+mod export;
+mod project;
 mod run;
 mod scene;
 mod synth;
@@ -23,8 +25,12 @@ struct Cli {
 enum Command {
     /// Write a synthetic clip bundle with ground truth (the paper's eight scenes).
     Synth(synth::SynthArgs),
-    /// The whole pipeline on one clip: scene → contacts → alignment → consistency.
+    /// The whole pipeline on one clip: scene → contacts → alignment → consistency → retarget.
     Run(run::RunArgs),
+    /// Export every approved clip of a project to OUT/<clip name>/.
+    Export(export::ExportArgs),
+    /// Create a project from clip folders, or write the demo project.
+    Project(project::ProjectArgs),
     /// Score a result folder (or the naive input) against the clip's ground truth.
     Eval(eval::EvalArgs),
     /// Run the scene stage alone: planar polygon primitives, export frame, TSDFs, terrain files.
@@ -45,6 +51,8 @@ pub fn run() -> anyhow::Result<()> {
         Some(Command::Synth(a)) => synth::run(&a),
         Some(Command::Eval(a)) => eval::run(&a),
         Some(Command::Run(a)) => run::run(&a),
+        Some(Command::Export(a)) => export::run(&a),
+        Some(Command::Project(a)) => project::run(&a),
         Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
         None => {
