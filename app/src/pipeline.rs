@@ -9,7 +9,8 @@ use meshmimic_core::export::motion::{
 };
 use meshmimic_core::export::scene::scene_xml;
 use meshmimic_core::recon::pipeline::{
-    ExportSdf, ReconEdits, RunSettings, export_human, human_quality, reconstruct, trim_clip,
+    ExportSdf, ReconEdits, Reconstruction, RunSettings, export_human, human_quality, reconstruct,
+    trim_clip,
 };
 use meshmimic_core::retarget::terrain::pieces_mesh;
 use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality};
@@ -31,10 +32,10 @@ pub const EXPORT_FILES: [&str; 8] = [
     "report.json",
 ];
 
-/// Share of the progress fraction the reconstruction (scene → consistency) takes; the
-/// retarget takes the rest up to [`WRITE_FRACTION`], writing the files the remainder.
-const RECON_FRACTION: f64 = 0.55;
-const WRITE_FRACTION: f64 = 0.97;
+/// Share of [`export_clip`]'s progress the reconstruction (scene → consistency) takes.
+const RECON_FRACTION: f64 = 0.5;
+/// Share of [`export_reconstruction`]'s progress the retarget ends at; writing the rest.
+const WRITE_FRACTION: f64 = 0.95;
 
 /// Reads a settings file (TOML: `[recon]`, `[contacts]`, `[scene]`, `[retarget]`,
 /// `tsdf_source`; missing fields take defaults, unknown `[recon]` keys are an error).
@@ -74,14 +75,48 @@ pub fn export_clip(
     out: &Path,
     progress: &mut dyn FnMut(&str, f64),
 ) -> anyhow::Result<serde_json::Value> {
-    let t_all = Instant::now();
     let clip = trim_clip(clip, edits).with_context(|| format!("clip {}: edits", clip.meta.name))?;
     let clip: &Clip = &clip;
     let rec = reconstruct(clip, settings, edits, &mut |stage, f| {
         progress(stage, f * RECON_FRACTION);
     })
     .with_context(|| format!("clip {}", clip.meta.name))?;
-    progress("writing", RECON_FRACTION);
+    export_reconstruction(
+        clip_dir,
+        clip,
+        &rec,
+        settings,
+        edits,
+        out,
+        &mut |stage, f| {
+            progress(stage, RECON_FRACTION + (1.0 - RECON_FRACTION) * f);
+        },
+    )
+}
+
+/// The export folder of a finished reconstruction (what [`export_clip`] does after
+/// `reconstruct`): for the studio, which holds a live [`Reconstruction`] and exports it
+/// without re-running it. `clip` is the *trimmed* clip the reconstruction ran on
+/// (`trim_clip`); `edits` and `settings` are the ones it ran with (the retarget reads
+/// `settings.retarget`; the report records both). `progress` goes from 0 to 1
+/// (`retarget`, `writing`, `done`). Same files, bit for bit, as [`export_clip`] for the
+/// same reconstruction.
+pub fn export_reconstruction(
+    clip_dir: &Path,
+    clip: &Clip,
+    rec: &Reconstruction,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    out: &Path,
+    progress: &mut dyn FnMut(&str, f64),
+) -> anyhow::Result<serde_json::Value> {
+    let t_export = Instant::now();
+    let recon_ms = rec.timings.scene_ms
+        + rec.timings.problem_ms
+        + rec.timings.alignment_ms
+        + rec.timings.contacts_ms
+        + rec.timings.consistency_ms;
+    progress("writing", 0.0);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (joints, vertices) = export_human(clip, &rec.state, &rec.frame);
     let nj = clip.meta.joint_names.len();
@@ -116,7 +151,7 @@ pub fn export_clip(
     let quality = human_quality(clip, &joints, &vertices, &rec.contacts, &sdf);
 
     // The robot: MeshRetarget over the convex terrain MuJoCo will see.
-    progress("retarget", RECON_FRACTION);
+    progress("retarget", 0.02);
     let pieces = convex_pieces(&set, 0.0);
     let robot = RobotModel::g1();
     let profile = RetargetProfile::g1(&robot, &clip.meta.joint_names)?;
@@ -134,10 +169,7 @@ pub fn export_clip(
         &rec.contacts.state,
         clip.meta.fps,
         &mut |f| {
-            progress(
-                "retarget",
-                RECON_FRACTION + (WRITE_FRACTION - RECON_FRACTION) * f,
-            );
+            progress("retarget", 0.02 + (WRITE_FRACTION - 0.02) * f);
         },
     );
     progress("writing", WRITE_FRACTION);
@@ -183,7 +215,7 @@ pub fn export_clip(
             "retarget_setup": ret.setup_ms,
             "retarget": ret.solve_ms,
             "retarget_frames_per_s": retarget_fps,
-            "total": t_all.elapsed().as_secs_f64() * 1e3,
+            "total": recon_ms + t_export.elapsed().as_secs_f64() * 1e3,
         },
         "losses": {
             "alignment": rec.alignment.last().map(|s| s.losses),
