@@ -234,3 +234,18 @@ fn clips_are_found_by_source_then_by_name() {
         "{e}"
     );
 }
+
+#[test]
+fn the_readme_example_loads() {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
+            .unwrap();
+    let section = &readme[readme.find("## Projects").unwrap()..];
+    let start = section.find("```json\n").unwrap() + 8;
+    let end = start + section[start..].find("```").unwrap();
+    let p = Project::from_json(&section[start..end], Path::new("README.md")).unwrap();
+    assert_eq!(p.clips[0].status, ClipStatus::Approved);
+    assert_eq!(p.clips[0].edits.trim, Some([10, 200]));
+    assert_eq!(p.clips[0].edits.terrain.len(), 1);
+    assert_eq!(p.clips[0].settings.recon.lambda_smooth, 0.001);
+}
