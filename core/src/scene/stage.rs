@@ -53,7 +53,8 @@ pub struct SceneTimings {
 }
 
 /// Everything the scene stage produces (π³ world units; the export frame maps to metres
-/// for any α without refitting).
+/// for any α without refitting). Clone it to keep the unedited stage while trying edits.
+#[derive(Clone)]
 pub struct SceneStage {
     pub cloud: ScenePoints,
     pub fit: SceneFit,
