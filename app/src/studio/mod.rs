@@ -22,6 +22,7 @@ use history::{History, Step};
 use live::{Live, Summary};
 use meshmimic_core::bundle::{Clip, read_bundle};
 use meshmimic_core::recon::contacts::BandStroke;
+use meshmimic_core::recon::pipeline::trim_clip;
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId, PrimitiveSet};
 use pipeline::{StageId, first_affected};
 use project::{ClipStatus, Project, ProjectClip};
@@ -105,6 +106,8 @@ struct ExportJob {
 pub struct StudioApp {
     pub project: Project,
     pub project_path: Option<PathBuf>,
+    /// Each clip as loaded (all frames) and the view the studio works on (trimmed).
+    full_clips: Vec<Option<Arc<Clip>>>,
     clips: Vec<Option<Arc<Clip>>>,
     load_errors: Vec<Option<String>>,
     pub current: usize,
@@ -177,6 +180,7 @@ impl StudioApp {
         let mut app = Self {
             project,
             project_path,
+            full_clips: vec![None; n],
             clips: vec![None; n],
             load_errors: vec![None; n],
             current: 0,
@@ -312,14 +316,38 @@ impl StudioApp {
         if i >= self.clips.len() {
             return None;
         }
-        if self.clips[i].is_none() && self.load_errors[i].is_none() {
+        if self.full_clips[i].is_none() && self.load_errors[i].is_none() {
             let dir = self.clip_dir(i);
             match read_bundle(&dir) {
-                Ok(c) => self.clips[i] = Some(Arc::new(c)),
+                Ok(c) => self.full_clips[i] = Some(Arc::new(c)),
                 Err(e) => self.load_errors[i] = Some(format!("{}: {e}", dir.display())),
             }
         }
+        self.retrim(i);
         self.clips[i].clone()
+    }
+
+    /// The working view of clip `i`: its frames within the trim.
+    fn retrim(&mut self, i: usize) {
+        let Some(full) = self.full_clips[i].clone() else {
+            return;
+        };
+        self.clips[i] = match trim_clip(&full, &self.project.clips[i].edits) {
+            Ok(std::borrow::Cow::Borrowed(_)) => Some(full),
+            Ok(std::borrow::Cow::Owned(c)) => Some(Arc::new(c)),
+            Err(e) => {
+                self.status = format!("trim ignored: {e}");
+                Some(full)
+            }
+        };
+    }
+
+    /// Frames of the clip as loaded (before the trim).
+    pub fn full_frames(&self) -> usize {
+        self.full_clips
+            .get(self.current)
+            .and_then(|c| c.as_ref())
+            .map_or(1, |c| c.meta.frames)
     }
 
     /// The open clip.
@@ -402,6 +430,22 @@ impl StudioApp {
         if before.edits != after.edits {
             self.edits_version += 1;
         }
+        if before.edits.trim != after.edits.trim {
+            // Other frames: a fresh pipeline on the newly trimmed clip.
+            let i = self.current;
+            self.project.clips[i] = after.clone();
+            self.retrim(i);
+            self.live = Live::default();
+            if let Some(clip) = self.clips[i].clone() {
+                self.playhead = self.playhead.min(clip.meta.frames.saturating_sub(1));
+                self.live.generation =
+                    self.worker
+                        .open(clip, after.settings.clone(), after.edits.clone());
+                self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
+                self.metrics.result_arrived = false;
+            }
+            return;
+        }
         if let Some(from) = first_affected(
             (&before.settings, &before.edits),
             (&after.settings, &after.edits),
@@ -458,9 +502,19 @@ impl StudioApp {
 
     fn set_status(&mut self, s: ClipStatus) {
         let mut c = self.project.clips[self.current].clone();
-        c.status = s;
-        let label = format!("mark {:?}", s).to_lowercase();
-        self.change_clip(&label, c, true);
+        let r = match s {
+            ClipStatus::Approved => c.approve(),
+            ClipStatus::Rejected => c.reject(),
+            ClipStatus::InReview => c.reopen(),
+            ClipStatus::New => Ok(()),
+        };
+        match r {
+            Ok(()) => {
+                self.change_clip(&format!("mark {s}"), c, true);
+                self.status = format!("{} is {s}", self.project.clips[self.current].name);
+            }
+            Err(e) => self.status = e.to_string(),
+        }
     }
 
     /// Writes the project file (atomic: temp + rename; the previous file kept as .bak).
@@ -479,7 +533,7 @@ impl StudioApp {
         if self.dirty && self.last_autosave.elapsed().as_secs_f64() > 5.0 {
             self.last_autosave = Instant::now();
             if let Some(p) = &self.project_path
-                && let Err(e) = self.project.autosave(p)
+                && let Err(e) = self.project.autosave(p).map(|_| ())
             {
                 self.status = format!("autosave failed: {e}");
             }
@@ -510,13 +564,17 @@ impl StudioApp {
                         *g = (k, g.1, name.clone());
                     }
                     let clip = read_bundle(dir)?;
-                    project::export_clip(
+                    crate::pipeline::export_clip(
                         dir,
                         &clip,
                         &pc.settings,
                         &pc.edits,
                         &out.join(name),
-                        &mut |_, _| {},
+                        &mut |stage, _| {
+                            if let Ok(mut g) = p2.lock() {
+                                g.2 = format!("{name}: {stage}");
+                            }
+                        },
                     )?;
                 }
                 Ok(jobs.len())
@@ -694,7 +752,7 @@ impl StudioApp {
         {
             return Some(p.clone());
         }
-        let mut set = scene.stage.fit.primitives.clone();
+        let mut set = scene.raw_primitives.clone();
         for e in &self.project.clips[self.current].edits.terrain {
             let _ = set.apply(e);
         }
@@ -1295,8 +1353,8 @@ impl StudioApp {
             });
         }
         ui.separator();
-        let n = self.clip().map_or(1, |c| c.meta.frames);
-        let (mut a, mut b) = self.trim_range();
+        let n = self.full_frames();
+        let [mut a, mut b] = pc.edits.trim.unwrap_or([0, n]);
         ui.label("Trim (frames kept)");
         let r1 = ui.add(egui::Slider::new(&mut a, 0..=n.saturating_sub(1)).text("first frame"));
         let r2 = ui.add(egui::Slider::new(&mut b, 1..=n).text("end frame"));
@@ -1308,7 +1366,6 @@ impl StudioApp {
             let mut c = self.project.clips[self.current].clone();
             c.edits.trim = if a == 0 && b == n { None } else { Some([a, b]) };
             self.change_clip("trim clip", c, true);
-            self.playhead = self.playhead.clamp(a, b - 1);
         }
         ui.separator();
         if !self.deterministic {
@@ -1648,7 +1705,7 @@ impl eframe::App for StudioApp {
         if self.dirty
             && let Some(p) = &self.project_path
         {
-            let _ = self.project.autosave(p);
+            let _ = self.project.autosave(p).map(|_| ());
         }
     }
 }
@@ -1672,26 +1729,34 @@ pub fn run(project: Project, project_path: Option<PathBuf>) -> anyhow::Result<()
 /// The project to open for `meshmimic studio PATHS` (a project file, or clip folders as an
 /// unsaved project); no paths: the built-in demo project.
 pub fn open_paths(paths: &[PathBuf]) -> anyhow::Result<(Project, Option<PathBuf>)> {
-    if let [p] = paths
-        && p.is_file()
-    {
-        return Ok((Project::load(p)?, Some(p.clone())));
-    }
-    if paths.is_empty() {
-        anyhow::bail!("the demo project is not wired yet; pass clip folders");
-    }
-    let mut project = Project {
-        version: 1,
-        clips: Vec::new(),
+    let file = match paths {
+        [] => {
+            let dir = crate::demo::default_demo_dir()?;
+            eprintln!(
+                "opening the demo project in {} (written on first start)",
+                dir.display()
+            );
+            Some(crate::demo::ensure_demo_project(&dir)?)
+        }
+        [p] if p.is_file() => Some(p.clone()),
+        _ => None,
     };
+    if let Some(p) = file {
+        // A newer autosave (a crash, an unsaved session) wins, and says so.
+        let r = Project::recover(&p)?;
+        if let Some(w) = &r.warning {
+            eprintln!("warning: {w}");
+        }
+        if r.from == project::LoadedFrom::Autosave {
+            eprintln!("recovered unsaved changes from {}", r.path.display());
+        }
+        return Ok((r.project, Some(p)));
+    }
+    let mut project = Project::new();
     for p in paths {
         let meta = meshmimic_core::bundle::read_clip_meta(p)
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-        project.clips.push(ProjectClip {
-            name: meta.name,
-            source: p.clone(),
-            ..Default::default()
-        });
+        project.clips.push(ProjectClip::new(meta.name, p.clone()));
     }
     Ok((project, None))
 }

@@ -4,7 +4,6 @@
 //! with the inputs it came from, so an edit restarts only the stages downstream of it.
 
 use meshmimic_core::bundle::Clip;
-use meshmimic_core::mesh::TriangleMesh;
 use meshmimic_core::recon::contacts::{Candidate, ContactPairs, contact_candidates};
 use meshmimic_core::recon::pipeline::{
     ReconEdits, RunSettings, contacts_for_state, export_human, optimised_frame, problem_tsdf,
@@ -14,9 +13,10 @@ use meshmimic_core::retarget::solver::{HumanMotion, RetargetProblem, Retargeter}
 use meshmimic_core::retarget::terrain::pieces_mesh;
 use meshmimic_core::retarget::{RetargetProfile, RetargetSnapshot, RobotConfig, TerrainSdf};
 use meshmimic_core::robot::RobotModel;
-use meshmimic_core::scene::export::{ConvexPiece, convex_pieces, terrain_mesh};
+use meshmimic_core::scene::export::{ConvexPiece, convex_pieces};
 use meshmimic_core::scene::fit::ExportFrame;
-use meshmimic_core::scene::stage::{SceneStage, run_scene_stage};
+use meshmimic_core::scene::primitives::PrimitiveSet;
+use meshmimic_core::scene::stage::{SceneStage, apply_terrain_edits, run_scene_stage};
 use nalgebra::Vector3;
 use std::sync::Arc;
 
@@ -24,6 +24,8 @@ use std::sync::Arc;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum StageId {
     Scene,
+    /// The user's terrain edits over the fitted scene (and the primitive TSDF).
+    Terrain,
     Alignment,
     Contacts,
     Consistency,
@@ -35,6 +37,7 @@ impl StageId {
     pub fn label(self) -> &'static str {
         match self {
             StageId::Scene => "scene",
+            StageId::Terrain => "terrain",
             StageId::Alignment => "alignment",
             StageId::Contacts => "contacts",
             StageId::Consistency => "consistency",
@@ -52,10 +55,11 @@ pub fn first_affected(
 ) -> Option<StageId> {
     let (sa, ea) = a;
     let (sb, eb) = b;
-    if sa.scene != sb.scene {
+    if sa.scene != sb.scene || ea.trim != eb.trim {
         Some(StageId::Scene)
+    } else if ea.terrain != eb.terrain {
+        Some(StageId::Terrain)
     } else if sa.tsdf_source != sb.tsdf_source || sa.recon != sb.recon {
-        // The terrain feeds the TSDF, which the alignment's problem holds.
         Some(StageId::Alignment)
     } else if sa.contacts != sb.contacts || ea.band != eb.band || ea.parts != eb.parts {
         Some(StageId::Contacts)
@@ -93,12 +97,12 @@ pub enum Update {
     Failed(String),
 }
 
-/// The scene stage's result with the user's terrain edits applied, in the export frame's
-/// axes where the viewport wants them.
+/// The scene stage's result with the user's terrain edits applied.
 pub struct SceneView {
     pub stage: SceneStage,
-    /// Terrain triangles, π³ world (the viewport maps them with the current frame).
-    pub terrain_pi3: TriangleMesh,
+    /// The fitted primitives before the edits (π³ world): the UI draws the current edits
+    /// over them at once, before the worker has re-run anything.
+    pub raw_primitives: PrimitiveSet,
 }
 
 /// The steppable pipeline of one clip.
@@ -108,6 +112,8 @@ pub struct LivePipeline {
     edits: ReconEdits,
     robot: RobotModel,
     next: StageId,
+    /// The fitted scene before the terrain edits.
+    raw_scene: Option<SceneStage>,
     scene: Option<Arc<SceneView>>,
     problem: Option<Arc<Problem>>,
     solver: Option<Solver>,
@@ -134,6 +140,7 @@ impl LivePipeline {
             edits,
             robot: RobotModel::g1(),
             next: StageId::Scene,
+            raw_scene: None,
             scene: None,
             problem: None,
             solver: None,
@@ -175,6 +182,11 @@ impl LivePipeline {
         self.started = web_time_instant::Instant::now();
         if from <= StageId::Scene {
             // The frames may have changed: no warm start survives.
+            self.raw_scene = None;
+            self.aligned = None;
+            self.consistent = None;
+        }
+        if from <= StageId::Terrain {
             self.scene = None;
             self.aligned = None;
             self.consistent = None;
@@ -204,9 +216,29 @@ impl LivePipeline {
                     stage: StageId::Scene,
                     fraction: 0.0,
                 });
-                let stage = run_scene_stage(&self.clip, &self.settings.scene);
-                let terrain_pi3 = terrain_mesh(&stage.fit.primitives);
-                let view = Arc::new(SceneView { stage, terrain_pi3 });
+                self.raw_scene = Some(run_scene_stage(&self.clip, &self.settings.scene));
+                self.next = StageId::Terrain;
+            }
+            StageId::Terrain => {
+                let Some(raw) = &self.raw_scene else {
+                    self.next = StageId::Scene;
+                    return out;
+                };
+                let mut stage = raw.clone();
+                let raw_primitives = raw.fit.primitives.clone();
+                if let Err(e) = apply_terrain_edits(
+                    &self.clip,
+                    &self.settings.scene,
+                    &mut stage,
+                    &self.edits.terrain,
+                ) {
+                    out.push(Update::Failed(e.to_string()));
+                    return out;
+                }
+                let view = Arc::new(SceneView {
+                    stage,
+                    raw_primitives,
+                });
                 self.scene = Some(view.clone());
                 out.push(Update::Scene(view));
                 self.next = StageId::Alignment;
