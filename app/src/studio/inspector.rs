@@ -6,6 +6,7 @@ use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 use meshmimic_core::recon::pipeline::RunSettings;
 use meshmimic_core::recon::settings::{FieldInfo, ReconSettings};
+use meshmimic_core::recon::solver::Losses;
 use meshmimic_core::retarget::RetargetSettings;
 
 /// How a slider changed this frame.
@@ -151,7 +152,7 @@ pub fn weights(ui: &mut egui::Ui, settings: &mut RunSettings) -> SliderChange {
 /// Per-term loss curves of the alignment and consistency iterations (log scale) and the
 /// retarget's per-frame Laplacian energy.
 pub fn losses(ui: &mut egui::Ui, live: &Live) {
-    let hist: Vec<(usize, &meshmimic_core::recon::solver::Losses)> = live
+    let hist: Vec<(usize, &Losses)> = live
         .alignment
         .iter()
         .chain(&live.consistency)
@@ -164,7 +165,8 @@ pub fn losses(ui: &mut egui::Ui, live: &Live) {
         live.consistency.len(),
         live.retarget.len()
     ));
-    let series: [(&str, fn(&meshmimic_core::recon::solver::Losses) -> f64); 7] = [
+    type Term = (&'static str, fn(&Losses) -> f64);
+    let series: [Term; 7] = [
         ("total", |l| l.total),
         ("J2d", |l| l.j2d),
         ("depth", |l| l.depth),
