@@ -134,8 +134,16 @@ fn snapshots_of_every_panel() {
     save_png(&img, "studio.png");
     let vr = h.state().video_rect.unwrap();
     save_png(&crop(&img, vr, 1.0), "video_overlays.png");
+    // The robot alone, close up (a screenshot, not a snapshot).
+    let camera = h.state().camera;
+    h.state_mut().layers.human = false;
+    h.state_mut().focus_playhead(2.2);
+    h.run_steps(3);
     let pr = h.state().viewport_rect.unwrap();
-    save_png(&crop(&img, pr, 1.0), "robot_on_box.png");
+    save_png(&crop(&h.render().unwrap(), pr, 1.0), "robot_on_box.png");
+    h.state_mut().layers.human = true;
+    h.state_mut().camera = camera;
+    h.run_steps(3);
 
     for (tab, name) in [
         (Tab::Losses, "studio_losses"),

@@ -609,6 +609,21 @@ impl StudioApp {
         }
     }
 
+    /// Points the 3D camera at the human's pelvis at the playhead, `distance` metres away.
+    pub fn focus_playhead(&mut self, distance: f64) {
+        let (Some(clip), Some(state), Some(frame)) = (self.clip().cloned(), self.live.state.clone(), self.live.frame.clone()) else {
+            return;
+        };
+        if self.playhead < state.delta.len() {
+            let j = meshmimic_core::recon::solver::world_joints(&clip, self.playhead, &state);
+            if let Some(p) = j.first() {
+                self.camera.target = live::metric_to_export(&frame, &p.coords);
+                self.camera.distance = distance;
+                self.framed = true;
+            }
+        }
+    }
+
     /// Points the 3D camera at the clip again on the next frame.
     pub fn reframe(&mut self) {
         self.framed = false;
