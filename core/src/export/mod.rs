@@ -2,8 +2,10 @@
 //!
 //! - [`motion`]: the robot reference files trainers consume: `motion.csv`, `motion.npz`,
 //!   `motion_gmr.pkl`.
+//! - [`mcap`]: `recording.mcap`, the run for Foxglove.
 //! - [`scene`]: `scene.xml`, the robot and the convex terrain for MuJoCo.
 
+pub mod mcap;
 pub mod motion;
 mod pickle;
 pub mod scene;
