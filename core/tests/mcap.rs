@@ -533,6 +533,52 @@ fn python_check(path: &Path, expected: &BTreeMap<&str, (&str, usize)>) {
         v["library"],
         format!("meshmimic {}", env!("CARGO_PKG_VERSION"))
     );
+
+    // The checker is not vacuous: a message missing a required field fails it.
+    let bad = path.with_file_name("bad_message.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&bad).unwrap(),
+        ))
+        .unwrap();
+        let schema = schemas()
+            .into_iter()
+            .find(|s| s.0 == "foxglove.FrameTransform")
+            .unwrap()
+            .1
+            .to_string();
+        let sid = w
+            .add_schema("foxglove.FrameTransform", "jsonschema", schema.as_bytes())
+            .unwrap();
+        let cid = w.add_channel(sid, "/tf", "json", &BTreeMap::new()).unwrap();
+        let msg = serde_json::json!({"timestamp": {"sec": 0, "nsec": 0},
+            "parent_frame_id": "world", "child_frame_id": "a",
+            "translation": {"x": 0.0, "y": 0.0, "z": 0.0}});
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: cid,
+                sequence: 1,
+                log_time: 0,
+                publish_time: 0,
+            },
+            msg.to_string().as_bytes(),
+        )
+        .unwrap();
+        w.finish().unwrap();
+    }
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap();
+    assert!(!out.status.success(), "{v}");
+    assert_eq!(
+        (v["ok"].clone(), v["invalid"].clone()),
+        (false.into(), 1.into()),
+        "{v}"
+    );
+    assert!(v["errors"][0].as_str().unwrap().contains("rotation"), "{v}");
 }
 
 #[test]
