@@ -362,7 +362,7 @@ fn recording_round_trips_with_foxglove_schemas() {
         for (p, w) in tri["points"].as_array().unwrap().iter().zip(want) {
             for (k, c) in ["x", "y", "z"].iter().zip(w) {
                 assert!(
-                    (p[k].as_f64().unwrap() - f64::from(*c)).abs() <= 1e-5,
+                    (p[k].as_f64().unwrap() - f64::from(*c)).abs() <= 0.5e-4 + 1e-9,
                     "{t} {p}"
                 );
             }

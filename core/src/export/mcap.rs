@@ -19,7 +19,7 @@
 //! | `/contacts/state` | `meshmimic.ContactState` | 1 per frame: the 4 booleans, for Plot / State Transitions |
 //!
 //! A band's `end` event is logged at its last contact frame (inclusive, like Foxglove
-//! events' `end_time`). Mesh coordinates in triangle lists are rounded to 10 µm to keep
+//! events' `end_time`). Mesh coordinates in triangle lists are rounded to 0.1 mm to keep
 //! the JSON short. Chunks are zstd-compressed. The file is written to `PATH.partial` and
 //! renamed, so a failed write never leaves a half-written `PATH`.
 
@@ -409,7 +409,7 @@ struct KeyValuePair {
     value: String,
 }
 
-/// Point3 rounded to 10 µm (shorter JSON; far below any mesh's accuracy).
+/// Point3 rounded to 0.1 mm (shorter JSON; far below any mesh's accuracy).
 #[derive(Serialize, Clone, Copy)]
 struct Point3J {
     x: f64,
@@ -417,8 +417,8 @@ struct Point3J {
     z: f64,
 }
 
-fn point10um(p: [f64; 3]) -> Point3J {
-    let r = |v: f64| (v * 1e5).round() / 1e5;
+fn point_0_1mm(p: [f64; 3]) -> Point3J {
+    let r = |v: f64| (v * 1e4).round() / 1e4;
     Point3J {
         x: r(p[0]),
         y: r(p[1]),
@@ -1233,7 +1233,7 @@ fn write_all(
             .terrain
             .vertices
             .iter()
-            .map(|v| point10um([v.x, v.y, v.z]))
+            .map(|v| point_0_1mm([v.x, v.y, v.z]))
             .collect(),
         color: TERRAIN_COLOR,
         colors: [],
@@ -1330,7 +1330,7 @@ fn write_all(
             let mut e = SceneEntity::new(ts, "human", frame_metadata(t));
             e.triangles.push(TriangleListPrimitive {
                 pose: PoseJ::from(&Pose::IDENTITY),
-                points: vs.iter().map(|p| point10um(p.map(f64::from))).collect(),
+                points: vs.iter().map(|p| point_0_1mm(p.map(f64::from))).collect(),
                 color: HUMAN_COLOR,
                 colors: [],
                 indices: h.faces.iter().flatten().copied().collect(),
@@ -1520,8 +1520,8 @@ fn robot_entity(ts: Time, t: usize, r: &RobotTrack, poses: &[Pose]) -> SceneEnti
     let mut points = Vec::new();
     for (i, parent) in r.parents.iter().enumerate() {
         if let (Some(p), Some(c)) = (parent.and_then(|p| poses.get(p)), poses.get(i)) {
-            points.push(point10um(p.position));
-            points.push(point10um(c.position));
+            points.push(point_0_1mm(p.position));
+            points.push(point_0_1mm(c.position));
         }
     }
     if !points.is_empty() {
