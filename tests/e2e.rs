@@ -279,6 +279,32 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows.len(), r["robot"]["frames"].as_u64().unwrap() as usize);
     assert!(rows.iter().all(|l| l.split(',').count() == 36));
+    // The recording for Foxglove: one message per frame on the per-frame channels; the
+    // reference Python reader validates it against Foxglove's schemas.
+    let frames = r["robot"]["frames"].as_u64().unwrap();
+    let ch = &r["recordings"]["mcap"]["channels"];
+    for topic in ["/human", "/robot", "/camera/tf", "/contacts/state"] {
+        assert_eq!(ch[topic].as_u64(), Some(frames), "{topic}: {ch}");
+    }
+    assert_eq!(ch["/tf"].as_u64(), Some(frames * 30), "{ch}");
+    assert!(out.join("recording.mcap").is_file());
+    if std::env::var_os("MESHMIMIC_MCAP_PY").is_some() {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_mcap.py");
+        let o = Command::new("python3")
+            .arg(&script)
+            .arg(out.join("recording.mcap"))
+            .args(["--sample", "10"])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "check_mcap.py failed:\n{stdout}");
+        let summary = json(stdout.lines().last().unwrap());
+        assert_eq!(summary["ok"], true, "{summary}");
+        assert_eq!(
+            summary["channels"]["/human"]["messages"].as_u64(),
+            Some(frames)
+        );
+    }
     // MuJoCo replays motion.csv on scene.xml: same body positions as motion.npz, no
     // contact deeper than 1 cm; numpy and pickle read motion.npz and motion_gmr.pkl.
     if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
@@ -493,5 +519,28 @@ fn demo_project_lists_the_eight_scenes_and_is_written_once() {
             .modified()
             .unwrap(),
         scene_before
+    );
+}
+
+/// `web/viser_preview.py` builds its scene from a real export folder on loopback and stops
+/// (its own test: hand-worked FK, the export's counts, FK equal to motion.npz's, HTTP 200,
+/// a missing scene.xml named). Runs when `MESHMIMIC_VISER_PY=1` (`.ci/run` installs viser).
+#[test]
+fn viser_preview_builds_its_scene_from_an_export_folder() {
+    if std::env::var_os("MESHMIMIC_VISER_PY").is_none() {
+        eprintln!("skipped: set MESHMIMIC_VISER_PY=1 (needs viser, trimesh, numpy)");
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/test_viser_preview.py");
+    let o = Command::new("python3")
+        .arg(&script)
+        .env("MESHMIMIC_BIN", env!("CARGO_BIN_EXE_meshmimic"))
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "test_viser_preview.py failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
     );
 }

@@ -4,6 +4,10 @@
 use anyhow::Context;
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
+use meshmimic_core::export::mcap::{
+    CameraFrame, HumanTrack, McapSummary, Pose, Recording, RobotTrack, voxel_decimate,
+    write_recording_mcap,
+};
 use meshmimic_core::export::motion::{
     RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
 };
@@ -192,6 +196,10 @@ pub fn export_reconstruction(
         ),
     )
     .with_context(|| format!("writing {}", out.join("scene.xml").display()))?;
+    // The run for Foxglove (recording.mcap): everything above, per frame.
+    let t_rec = Instant::now();
+    let mcap = write_recording(clip, rec, &mesh, &vertices, &robot, &configs, out)?;
+    let recording_ms = t_rec.elapsed().as_secs_f64() * 1e3;
     let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
     // Left foot, right foot, left hand, right hand.
     let frames_in_contact: Vec<usize> = (0..4)
@@ -215,6 +223,7 @@ pub fn export_reconstruction(
             "retarget_setup": ret.setup_ms,
             "retarget": ret.solve_ms,
             "retarget_frames_per_s": retarget_fps,
+            "recording": recording_ms,
             "total": recon_ms + t_export.elapsed().as_secs_f64() * 1e3,
         },
         "losses": {
@@ -228,6 +237,7 @@ pub fn export_reconstruction(
             "frames_in_contact": frames_in_contact,
         },
         "settings": settings,
+        "recordings": { "mcap": { "bytes": mcap.bytes, "messages": mcap.messages, "channels": mcap.channels } },
         "quality": { "human": quality, "robot": robot_q },
         "robot": {
             "name": robot.name,
@@ -253,6 +263,85 @@ pub fn export_reconstruction(
     }
     progress("done", 1.0);
     Ok(report)
+}
+
+/// Writes `recording.mcap` (Foxglove's schemas): terrain, scene points, the cameras and
+/// frames, the human mesh and the robot per frame, contact bands; export frame.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the export's pieces, each distinct"
+)]
+fn write_recording(
+    clip: &Clip,
+    rec: &Reconstruction,
+    terrain: &meshmimic_core::mesh::TriangleMesh,
+    vertices: &[nalgebra::Point3<f64>],
+    robot: &RobotModel,
+    configs: &[RobotConfig],
+    out: &Path,
+) -> anyhow::Result<McapSummary> {
+    let f = &rec.frame;
+    let nv = clip.human.num_vertices.max(1);
+    let points: Vec<[f32; 3]> = rec
+        .scene
+        .cloud
+        .points
+        .iter()
+        .map(|p| {
+            let e = f.point(&nalgebra::Point3::from(*p));
+            [e.x as f32, e.y as f32, e.z as f32]
+        })
+        .collect();
+    let images = clip.frames.as_ref().map(|fr| &fr.paths);
+    let cameras = clip
+        .scene
+        .world_from_camera
+        .iter()
+        .enumerate()
+        .map(|(t, m)| {
+            let r = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+            let p = f.point(&nalgebra::Point3::new(m[0][3], m[1][3], m[2][3]));
+            let rot = nalgebra::UnitQuaternion::from_matrix(&(f.rotation * r));
+            CameraFrame {
+                pose: Pose::from_isometry(&nalgebra::Isometry3::from_parts(p.coords.into(), rot)),
+                image: images.and_then(|v| v.get(t).cloned()),
+            }
+        })
+        .collect();
+    let human = HumanTrack {
+        faces: clip.human.faces.clone(),
+        vertices: vertices
+            .chunks(nv)
+            .map(|c| {
+                c.iter()
+                    .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                    .collect()
+            })
+            .collect(),
+    };
+    let poses = configs
+        .iter()
+        .map(|c| {
+            robot
+                .fk(&c.root_pos, &c.root_rot, &c.q)
+                .iter()
+                .map(Pose::from_isometry)
+                .collect()
+        })
+        .collect();
+    let recording = Recording {
+        clip: clip.meta.name.clone(),
+        fps: clip.meta.fps,
+        frames: clip.meta.frames,
+        terrain: terrain.clone(),
+        scene_points: voxel_decimate(&points, 0.05),
+        cameras,
+        human: Some(human),
+        robot: Some(RobotTrack::from_model(robot, poses)),
+        contacts: rec.contacts.state.clone(),
+    };
+    let path = out.join("recording.mcap");
+    write_recording_mcap(&path, &recording).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The retargeted configurations as the export's motion (MJCF joint and body order).

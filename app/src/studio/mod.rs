@@ -611,7 +611,11 @@ impl StudioApp {
 
     /// Points the 3D camera at the human's pelvis at the playhead, `distance` metres away.
     pub fn focus_playhead(&mut self, distance: f64) {
-        let (Some(clip), Some(state), Some(frame)) = (self.clip().cloned(), self.live.state.clone(), self.live.frame.clone()) else {
+        let (Some(clip), Some(state), Some(frame)) = (
+            self.clip().cloned(),
+            self.live.state.clone(),
+            self.live.frame.clone(),
+        ) else {
             return;
         };
         if self.playhead < state.delta.len() {
