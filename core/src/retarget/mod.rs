@@ -13,6 +13,7 @@
 
 pub mod mesh;
 pub mod profile;
+pub mod qp;
 pub mod quality;
 pub mod settings;
 pub mod solver;
@@ -41,6 +42,9 @@ pub struct Retarget {
     pub snapshots: Vec<RetargetSnapshot>,
     pub setup_ms: f64,
     pub solve_ms: f64,
+    /// Step QPs solved, and how many of them the dense solver failed (clarabel solved).
+    pub qp_solves: usize,
+    pub qp_fallbacks: usize,
 }
 
 impl Retarget {
@@ -95,6 +99,8 @@ pub fn retarget(
     }
     Retarget {
         problem,
+        qp_solves: solver.qp_solves,
+        qp_fallbacks: solver.qp_fallbacks,
         frames: solver.frames,
         snapshots,
         setup_ms,

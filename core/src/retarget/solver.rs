@@ -18,6 +18,7 @@
 
 use super::mesh::InteractionMesh;
 use super::profile::{RetargetProfile, RobotPoint};
+use super::qp::{DenseQp, QpSettings};
 use super::settings::RetargetSettings;
 use super::terrain::TerrainSdf;
 use crate::geometry::PointIndex;
@@ -455,12 +456,21 @@ pub struct Retargeter {
     iteration: usize,
     /// Trust-region radius of the frame being solved.
     radius: f64,
+    /// Step QPs the dense solver could not solve (clarabel solved them).
+    pub qp_fallbacks: usize,
+    /// Step QPs solved.
+    pub qp_solves: usize,
 }
 
 /// One foot's sole points against the previous frame's result.
 struct FootAnchor {
     /// In the human's stance in this frame and the previous one: hard anchoring.
     anchored: bool,
+    /// How far the anchored sole may rise (m): the depth below the collision margin of the
+    /// foot's deepest sphere in the previous frame. Without it a foot that ended a frame
+    /// slightly in the terrain (the translation correction tolerates `tau_safety_m`) is
+    /// held there by its anchoring and pushed out by its collision rows at once.
+    lift: f64,
     /// Each sole point, its previous-frame position, and whether that was within the
     /// stance band of the terrain (anti-skate applies to those when not anchored).
     points: Vec<(RobotPoint, Vector3<f64>, bool)>,
@@ -494,6 +504,8 @@ impl Retargeter {
             state: None,
             iteration: 0,
             radius: 0.0,
+            qp_fallbacks: 0,
+            qp_solves: 0,
         }
     }
 
@@ -573,7 +585,9 @@ impl Retargeter {
         let mut slack = 0.0;
         let mut accepted = false;
         for _ in 0..4 {
-            let (delta, sl) = self.solve_qp(&lin, t, radius);
+            let (delta, sl, fallback) = self.solve_qp(&lin, t, radius);
+            self.qp_fallbacks += usize::from(fallback);
+            self.qp_solves += 1;
             let trial = self.applied(&self.current, &delta, t);
             let m1 = self.merit(&state, t, &trial);
             let size = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -669,8 +683,19 @@ impl Retargeter {
         {
             let prev_poses = p.robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
             for f in 0..2 {
+                let body = p.profile.feet[f].first().map(|pt| pt.body);
+                let lift = p
+                    .spheres
+                    .iter()
+                    .filter(|sp| Some(sp.body) == body)
+                    .map(|sp| {
+                        let c = (prev_poses[sp.body] * Point3::from(sp.center)).coords;
+                        p.settings.collision_margin_m - (p.terrain.distance(&c) - sp.radius)
+                    })
+                    .fold(0.0f64, f64::max);
                 feet.push(FootAnchor {
                     anchored: p.stance[t][f] && p.stance[t - 1][f],
+                    lift,
                     points: p.profile.feet[f]
                         .iter()
                         .map(|pt| {
@@ -825,7 +850,8 @@ impl Retargeter {
                     for k in 0..3 {
                         let row: DVector<f64> = j.row(k).transpose();
                         let want = before[k] - now[k];
-                        stance.push((row.clone(), want + s.stance_tolerance_m));
+                        let up = if k == 2 { foot.lift } else { 0.0 };
+                        stance.push((row.clone(), want + s.stance_tolerance_m + up));
                         stance.push((-row, -want + s.stance_tolerance_m));
                     }
                 } else {
@@ -880,14 +906,76 @@ impl Retargeter {
         (lo, hi)
     }
 
-    fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64) {
+    /// The step's QP: the dense interior-point solver ([`super::qp`]) first, clarabel when
+    /// that fails. Returns the step, the sum of slacks and whether clarabel was needed.
+    fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64, bool) {
+        let n = lin.g.len();
+        let (lo, hi) = self.bounds(t, radius);
+        let ns = 2;
+        let nx = n + ns;
+        let mut pm = DMatrix::zeros(nx, nx);
+        pm.view_mut((0, 0), (n, n)).copy_from(&lin.h);
+        for g in 0..ns {
+            pm[(n + g, n + g)] = 1.0;
+        }
+        let mut q = DVector::zeros(nx);
+        q.rows_mut(0, n).copy_from(&lin.g);
+        for g in 0..ns {
+            q[n + g] = self.problem.settings.slack_penalty;
+        }
+        let n_soft: usize = lin.soft.iter().map(Vec::len).sum();
+        let mut a = DMatrix::zeros(n_soft, nx);
+        let mut row_hi = Vec::with_capacity(n_soft);
+        let mut r = 0;
+        for (g, rows) in lin.soft.iter().enumerate() {
+            for (row, rhs) in rows {
+                a.view_mut((r, 0), (1, n)).copy_from(&row.transpose());
+                a[(r, n + g)] = -1.0;
+                row_hi.push(*rhs);
+                r += 1;
+            }
+        }
+        let mut lb = lo.clone();
+        let mut ub = hi.clone();
+        lb.extend([0.0; 2]);
+        ub.extend([f64::INFINITY; 2]);
+        let qp = DenseQp {
+            p: pm,
+            q,
+            a,
+            row_lo: vec![f64::NEG_INFINITY; n_soft],
+            row_hi,
+            lb,
+            ub,
+        };
+        // The accuracy an SQP step needs (the merit test judges the step; clarabel below
+        // runs at the same level): relative 1e-6.
+        let settings = QpSettings {
+            tolerance: 1e-6,
+            ..QpSettings::default()
+        };
+        if let Ok(sol) = qp.solve(&settings) {
+            let delta = sol.x.rows(0, n).clone_owned();
+            let slack = sol.x.rows(n, ns).iter().map(|v| v.max(0.0)).sum();
+            return (delta, slack, false);
+        }
+        let (delta, slack) = self.solve_qp_clarabel(lin, &lo, &hi);
+        (delta, slack, true)
+    }
+
+    /// The step's QP by clarabel (the fallback of [`Self::solve_qp`]).
+    fn solve_qp_clarabel(
+        &self,
+        lin: &Linearisation,
+        lo: &[f64],
+        hi: &[f64],
+    ) -> (DVector<f64>, f64) {
         let p = &self.problem;
         let n = lin.g.len();
         // One slack per group of soft rows (an L∞ relaxation with an exact L1 penalty):
         // two extra variables instead of one per row keeps the KKT system small.
         let ns = 2;
         let nx = n + ns;
-        let (lo, hi) = self.bounds(t, radius);
         // P: upper triangle of blockdiag(H, ε I) in CSC.
         let mut colptr = Vec::with_capacity(nx + 1);
         let mut rowval = Vec::new();
@@ -1024,7 +1112,10 @@ impl Retargeter {
                 total += s.hand_contact_weight * (phi - s.collision_margin_m).powi(2);
             }
         }
-        let mut violation = 0.0f64;
+        // The violation is measured as the QP's slacks are: per group (stance, collision)
+        // the largest violation of any of its rows. (A sum over the sole points would rate
+        // the QP's chosen step up to 8× worse than the QP does, and refuse it every frame.)
+        let mut stance_worst = 0.0f64;
         if let Some(prev) = self.prev() {
             for (q, q0) in c.q.iter().zip(&prev.q) {
                 total += s.smooth_weight * (q - q0) * (q - q0);
@@ -1034,10 +1125,13 @@ impl Retargeter {
             for (pt, before, near) in &foot.points {
                 let d = world_point(&poses, pt) - before;
                 if foot.anchored {
-                    violation += d
-                        .iter()
-                        .map(|v| (v.abs() - s.stance_tolerance_m).max(0.0))
-                        .fold(0.0, f64::max);
+                    for (k, v) in d.iter().enumerate() {
+                        let up = if k == 2 { foot.lift } else { 0.0 };
+                        let over = (v - s.stance_tolerance_m - up)
+                            .max(-v - s.stance_tolerance_m)
+                            .max(0.0);
+                        stance_worst = stance_worst.max(over);
+                    }
                 } else if *near {
                     total += s.skate_weight * d.xy().norm_squared();
                 }
@@ -1049,7 +1143,7 @@ impl Retargeter {
             let phi = p.terrain.distance(&centre) - sph.radius;
             worst = worst.max(s.collision_margin_m - phi);
         }
-        violation += worst.max(0.0);
+        let violation = stance_worst + worst.max(0.0);
         // Violations within the band are the linearisation's second-order error, which the
         // next iteration removes; only a step that breaks a constraint by more is refused.
         total + s.slack_penalty * (violation - MERIT_BAND_M).max(0.0)
