@@ -911,16 +911,45 @@ impl Retargeter {
     fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64, bool) {
         let n = lin.g.len();
         let (lo, hi) = self.bounds(t, radius);
-        let ns = 2;
+        // The accuracy an SQP step needs (the merit test judges the step; clarabel below
+        // runs at the same level): relative 1e-6.
+        let settings = QpSettings {
+            tolerance: 1e-6,
+            ..QpSettings::default()
+        };
+        // First the hard QP (no slacks): usually feasible, and without the slacks' large
+        // penalty the interior point converges in fewer iterations. Where it fails (an
+        // infeasible linearisation) the QP with the two group slacks.
+        let hard = self.dense_qp(lin, &lo, &hi, false);
+        let quick = QpSettings {
+            max_iterations: 25,
+            ..settings
+        };
+        if let Ok(sol) = hard.solve(&quick) {
+            return (sol.x, 0.0, false);
+        }
+        let qp = self.dense_qp(lin, &lo, &hi, true);
+        if let Ok(sol) = qp.solve(&settings) {
+            let delta = sol.x.rows(0, n).clone_owned();
+            let slack = sol.x.rows(n, 2).iter().map(|v| v.max(0.0)).sum();
+            return (delta, slack, false);
+        }
+        let (delta, slack) = self.solve_qp_clarabel(lin, &lo, &hi);
+        (delta, slack, true)
+    }
+
+    /// The step's QP in the dense solver's form: variables `Δ`, then (with `slacks`) one
+    /// slack per group of soft rows, each with the L1 penalty `slack_penalty`.
+    fn dense_qp(&self, lin: &Linearisation, lo: &[f64], hi: &[f64], slacks: bool) -> DenseQp {
+        let n = lin.g.len();
+        let ns = if slacks { 2 } else { 0 };
         let nx = n + ns;
         let mut pm = DMatrix::zeros(nx, nx);
         pm.view_mut((0, 0), (n, n)).copy_from(&lin.h);
-        for g in 0..ns {
-            pm[(n + g, n + g)] = 1.0;
-        }
         let mut q = DVector::zeros(nx);
         q.rows_mut(0, n).copy_from(&lin.g);
         for g in 0..ns {
+            pm[(n + g, n + g)] = 1.0;
             q[n + g] = self.problem.settings.slack_penalty;
         }
         let n_soft: usize = lin.soft.iter().map(Vec::len).sum();
@@ -930,16 +959,18 @@ impl Retargeter {
         for (g, rows) in lin.soft.iter().enumerate() {
             for (row, rhs) in rows {
                 a.view_mut((r, 0), (1, n)).copy_from(&row.transpose());
-                a[(r, n + g)] = -1.0;
+                if slacks {
+                    a[(r, n + g)] = -1.0;
+                }
                 row_hi.push(*rhs);
                 r += 1;
             }
         }
-        let mut lb = lo.clone();
-        let mut ub = hi.clone();
-        lb.extend([0.0; 2]);
-        ub.extend([f64::INFINITY; 2]);
-        let qp = DenseQp {
+        let mut lb = lo.to_vec();
+        let mut ub = hi.to_vec();
+        lb.extend(std::iter::repeat_n(0.0, ns));
+        ub.extend(std::iter::repeat_n(f64::INFINITY, ns));
+        DenseQp {
             p: pm,
             q,
             a,
@@ -947,20 +978,7 @@ impl Retargeter {
             row_hi,
             lb,
             ub,
-        };
-        // The accuracy an SQP step needs (the merit test judges the step; clarabel below
-        // runs at the same level): relative 1e-6.
-        let settings = QpSettings {
-            tolerance: 1e-6,
-            ..QpSettings::default()
-        };
-        if let Ok(sol) = qp.solve(&settings) {
-            let delta = sol.x.rows(0, n).clone_owned();
-            let slack = sol.x.rows(n, ns).iter().map(|v| v.max(0.0)).sum();
-            return (delta, slack, false);
         }
-        let (delta, slack) = self.solve_qp_clarabel(lin, &lo, &hi);
-        (delta, slack, true)
     }
 
     /// The step's QP by clarabel (the fallback of [`Self::solve_qp`]).
