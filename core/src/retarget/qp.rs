@@ -523,6 +523,7 @@ impl DenseQp {
         s.apply(|v| *v = v.max(floor));
         z.apply(|v| *v = v.max(floor));
 
+        let mut polish_tried = false;
         for it in 0..settings.max_iterations {
             let ax = ws.a_mul(&x);
             let cx = ws.side_values(&ax, &x);
@@ -537,8 +538,15 @@ impl DenseQp {
             let gap_ok = s.dot(&z) <= tol * (1.0 + obj.abs());
             // Near the solution the active set is plain (z ≫ s on the active sides, z ≪ s on
             // the others): the polished answer, when it checks out, is exact.
+            // Tried once: when the active set is degenerate (dependent rows) it fails again.
             let near = primal_ok && s.dot(&z) <= 1e-6 * (1.0 + obj.abs());
-            if near && let Some((x, z)) = ws.polish(&s, &z, &d, tol) {
+            let polished = if near && !polish_tried {
+                polish_tried = true;
+                ws.polish(&s, &z, &d, tol)
+            } else {
+                None
+            };
+            if let Some((x, z)) = polished {
                 let (row_dual, bound_dual) = duals(&z);
                 return Ok(QpSolution {
                     x,
@@ -559,7 +567,17 @@ impl DenseQp {
             // Complementarity at rounding level: further iterations only lose accuracy (the
             // normal matrix's weights z/s grow without bound).
             if s.dot(&z) <= 1e-17 * (1.0 + obj.abs()) {
-                return Err(QpError::NotConverged(it));
+                // The active set is as plain as it gets: a last polish.
+                let (x, z) = ws
+                    .polish(&s, &z, &d, tol)
+                    .ok_or(QpError::NotConverged(it))?;
+                let (row_dual, bound_dual) = duals(&z);
+                return Ok(QpSolution {
+                    x,
+                    row_dual,
+                    bound_dual,
+                    iterations: it,
+                });
             }
             let w = z.component_div(&s);
             let chol = ws.factor(&w).ok_or(QpError::Singular)?;
@@ -592,7 +610,8 @@ impl DenseQp {
             };
             // Predictor (affine scaling).
             let r_aff = s.component_mul(&z);
-            let (_, ds_a, dz_a) = direction(&r_aff);
+            // (It only sets the centring; no refinement.)
+            let (_, ds_a, dz_a) = newton(&r_d, &r_p, &r_aff);
             let alpha_a = step_to_boundary(&s, &ds_a, 1.0).min(step_to_boundary(&z, &dz_a, 1.0));
             let mu_aff = (&s + &ds_a * alpha_a).dot(&(&z + &dz_a * alpha_a)) / k as f64;
             let sigma = (mu_aff / mu.max(1e-300)).clamp(0.0, 1.0).powi(3);

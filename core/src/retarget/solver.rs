@@ -761,9 +761,11 @@ impl Retargeter {
             for l in 0..kn {
                 let mkl = m[(k, l)] * s.laplacian_weight;
                 if mkl != 0.0 {
-                    let src = stacked.view((3 * l, 0), (3, n)).clone_owned();
-                    let mut dst = weighted.view_mut((3 * k, 0), (3, n));
-                    dst += src * mkl;
+                    for col in 0..n {
+                        for r in 0..3 {
+                            weighted[(3 * k + r, col)] += mkl * stacked[(3 * l + r, col)];
+                        }
+                    }
                 }
             }
         }
