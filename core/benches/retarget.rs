@@ -6,7 +6,7 @@
 //! Setup (not timed): the synthetic `cb1` scene's true motion (321 frames at 30 fps, the
 //! two-hand climb onto a 60 cm box) and its terrain as convex pieces; the built-in G1.
 //! - `retarget/cb1_whole_clip`: build the problem (scaling, stance, terrain samples) and
-//!   solve every frame (Delaunay mesh, SQP with clarabel, constraints, translation
+//!   solve every frame (Delaunay mesh, SQP with the dense QP solver, constraints, translation
 //!   correction). Frames per second = 321 / the median.
 //! - `retarget/one_frame`: one warm-started frame in the middle of the clip.
 

@@ -9,6 +9,7 @@
 //! - [`terrain`]: the exact signed distance of the exported convex terrain.
 //! - [`mesh`]: the interaction mesh and its Laplacian coordinates.
 //! - [`solver`]: the steppable per-frame SQP.
+//! - [`qp`]: the small dense QP solver of its steps (clarabel is the fallback).
 //! - [`quality`]: the robot's figures for `report.json`.
 
 pub mod mesh;

@@ -1,16 +1,18 @@
 //! The MeshRetarget solver: per frame, SQP on the interaction-mesh Laplacian energy under
 //! hard linearised constraints, then the TSDF-style global-translation correction.
 //!
-//! Why SQP with a QP solver (clarabel) and not a penalty method: the constraints are the
-//! point of the stage (no penetration, no skating, limits), and a penalty trades them off
-//! against the energy; an interior-point QP on 35 variables and ~100 rows solves in well
-//! under a millisecond, so the hard version is affordable. Infeasible linearisations (a
-//! stance foot that must move, a contact that cannot be kept) are resolved by slack
-//! variables with an exact L1 penalty (`slack_penalty`), one per constraint group
-//! (collision, stance): the QP is always feasible and the constraints hold exactly
-//! whenever they can. A step is kept only when it lowers the merit (objective + penalty on
-//! violations beyond a 1 cm band); otherwise the box trust region shrinks and the QP is
-//! solved again.
+//! Why SQP with a QP solver and not a penalty method: the constraints are the point of the
+//! stage (no penetration, no skating, limits), and a penalty trades them off against the
+//! energy; an interior-point QP on 35 variables and ~100 rows solves in well under a
+//! millisecond with the dense solver of [`super::qp`], so the hard version is affordable.
+//! Each step QP is first solved without slacks (the usual, feasible case); infeasible
+//! linearisations (a stance foot that must move, a contact that cannot be kept) are then
+//! resolved by slack variables with an exact L1 penalty (`slack_penalty`), one per group
+//! (collision, stance): that QP is always feasible and the constraints hold exactly
+//! whenever they can. clarabel solves the slack QP when the dense solver fails. A step is
+//! kept only when it lowers the merit (objective + penalty on violations beyond a 1 cm
+//! band, each group's violation its largest row's, as the QP's slacks measure it);
+//! otherwise the box trust region shrinks and the QP is solved again.
 //!
 //! Variables of one QP: `Δ = [Δp_root (3, world), ω_root (3, world rotation vector),
 //! Δq (nq)]`, then the two group slacks. Steppable: [`Retargeter::step`] runs one SQP
