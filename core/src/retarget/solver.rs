@@ -458,6 +458,8 @@ pub struct Retargeter {
     iteration: usize,
     /// Trust-region radius of the frame being solved.
     radius: f64,
+    /// The merit of `current` in the frame being solved, once known (the accepted trial's).
+    merit_current: Option<f64>,
     /// Step QPs the dense solver could not solve (clarabel solved them).
     pub qp_fallbacks: usize,
     /// Step QPs solved.
@@ -506,6 +508,7 @@ impl Retargeter {
             state: None,
             iteration: 0,
             radius: 0.0,
+            merit_current: None,
             qp_fallbacks: 0,
             qp_solves: 0,
         }
@@ -573,6 +576,7 @@ impl Retargeter {
             None => {
                 self.iteration = 0;
                 self.radius = p.settings.trust_region;
+                self.merit_current = None;
                 self.frame_state(t)
             }
         };
@@ -580,7 +584,10 @@ impl Retargeter {
         // Trust-region SQP: a step is accepted when it lowers the merit (objective + exact
         // penalty on the violated hard constraints); otherwise the region shrinks and the
         // QP is solved again from the same point.
-        let merit0 = self.merit(&state, t, &self.current);
+        let merit0 = match self.merit_current.take() {
+            Some(m) => m,
+            None => self.merit(&state, t, &self.current),
+        };
         let mut merit1 = merit0;
         let mut radius = self.radius;
         let mut step = 0.0;
@@ -608,6 +615,7 @@ impl Retargeter {
             }
         }
         self.radius = radius;
+        self.merit_current = Some(merit1);
         self.iteration += 1;
         let limit = if t == 0 {
             p.settings.first_frame_iterations
@@ -636,6 +644,7 @@ impl Retargeter {
             finished: false,
         };
         if done {
+            self.merit_current = None;
             let correction = self.correct_translation();
             let poses = p.robot.fk(
                 &self.current.root_pos,
