@@ -1,16 +1,18 @@
 //! The MeshRetarget solver: per frame, SQP on the interaction-mesh Laplacian energy under
 //! hard linearised constraints, then the TSDF-style global-translation correction.
 //!
-//! Why SQP with a QP solver (clarabel) and not a penalty method: the constraints are the
-//! point of the stage (no penetration, no skating, limits), and a penalty trades them off
-//! against the energy; an interior-point QP on 35 variables and ~100 rows solves in well
-//! under a millisecond, so the hard version is affordable. Infeasible linearisations (a
-//! stance foot that must move, a contact that cannot be kept) are resolved by slack
-//! variables with an exact L1 penalty (`slack_penalty`), one per constraint group
-//! (collision, stance): the QP is always feasible and the constraints hold exactly
-//! whenever they can. A step is kept only when it lowers the merit (objective + penalty on
-//! violations beyond a 1 cm band); otherwise the box trust region shrinks and the QP is
-//! solved again.
+//! Why SQP with a QP solver and not a penalty method: the constraints are the point of the
+//! stage (no penetration, no skating, limits), and a penalty trades them off against the
+//! energy; an interior-point QP on 35 variables and ~100 rows solves in well under a
+//! millisecond with the dense solver of [`super::qp`], so the hard version is affordable.
+//! Each step QP is first solved without slacks (the usual, feasible case); infeasible
+//! linearisations (a stance foot that must move, a contact that cannot be kept) are then
+//! resolved by slack variables with an exact L1 penalty (`slack_penalty`), one per group
+//! (collision, stance): that QP is always feasible and the constraints hold exactly
+//! whenever they can. clarabel solves the slack QP when the dense solver fails. A step is
+//! kept only when it lowers the merit (objective + penalty on violations beyond a 1 cm
+//! band, each group's violation its largest row's, as the QP's slacks measure it);
+//! otherwise the box trust region shrinks and the QP is solved again.
 //!
 //! Variables of one QP: `Δ = [Δp_root (3, world), ω_root (3, world rotation vector),
 //! Δq (nq)]`, then the two group slacks. Steppable: [`Retargeter::step`] runs one SQP
@@ -18,6 +20,7 @@
 
 use super::mesh::InteractionMesh;
 use super::profile::{RetargetProfile, RobotPoint};
+use super::qp::{DenseQp, QpSettings};
 use super::settings::RetargetSettings;
 use super::terrain::TerrainSdf;
 use crate::geometry::PointIndex;
@@ -455,12 +458,23 @@ pub struct Retargeter {
     iteration: usize,
     /// Trust-region radius of the frame being solved.
     radius: f64,
+    /// The merit of `current` in the frame being solved, once known (the accepted trial's).
+    merit_current: Option<f64>,
+    /// Step QPs the dense solver could not solve (clarabel solved them).
+    pub qp_fallbacks: usize,
+    /// Step QPs solved.
+    pub qp_solves: usize,
 }
 
 /// One foot's sole points against the previous frame's result.
 struct FootAnchor {
     /// In the human's stance in this frame and the previous one: hard anchoring.
     anchored: bool,
+    /// How far the anchored sole may rise (m): the depth below the collision margin of the
+    /// foot's deepest sphere in the previous frame. Without it a foot that ended a frame
+    /// slightly in the terrain (the translation correction tolerates `tau_safety_m`) is
+    /// held there by its anchoring and pushed out by its collision rows at once.
+    lift: f64,
     /// Each sole point, its previous-frame position, and whether that was within the
     /// stance band of the terrain (anti-skate applies to those when not anchored).
     points: Vec<(RobotPoint, Vector3<f64>, bool)>,
@@ -494,6 +508,9 @@ impl Retargeter {
             state: None,
             iteration: 0,
             radius: 0.0,
+            merit_current: None,
+            qp_fallbacks: 0,
+            qp_solves: 0,
         }
     }
 
@@ -559,6 +576,7 @@ impl Retargeter {
             None => {
                 self.iteration = 0;
                 self.radius = p.settings.trust_region;
+                self.merit_current = None;
                 self.frame_state(t)
             }
         };
@@ -566,14 +584,19 @@ impl Retargeter {
         // Trust-region SQP: a step is accepted when it lowers the merit (objective + exact
         // penalty on the violated hard constraints); otherwise the region shrinks and the
         // QP is solved again from the same point.
-        let merit0 = self.merit(&state, t, &self.current);
+        let merit0 = match self.merit_current.take() {
+            Some(m) => m,
+            None => self.merit(&state, t, &self.current),
+        };
         let mut merit1 = merit0;
         let mut radius = self.radius;
         let mut step = 0.0;
         let mut slack = 0.0;
         let mut accepted = false;
         for _ in 0..4 {
-            let (delta, sl) = self.solve_qp(&lin, t, radius);
+            let (delta, sl, fallback) = self.solve_qp(&lin, t, radius);
+            self.qp_fallbacks += usize::from(fallback);
+            self.qp_solves += 1;
             let trial = self.applied(&self.current, &delta, t);
             let m1 = self.merit(&state, t, &trial);
             let size = delta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -592,6 +615,7 @@ impl Retargeter {
             }
         }
         self.radius = radius;
+        self.merit_current = Some(merit1);
         self.iteration += 1;
         let limit = if t == 0 {
             p.settings.first_frame_iterations
@@ -620,6 +644,7 @@ impl Retargeter {
             finished: false,
         };
         if done {
+            self.merit_current = None;
             let correction = self.correct_translation();
             let poses = p.robot.fk(
                 &self.current.root_pos,
@@ -669,8 +694,19 @@ impl Retargeter {
         {
             let prev_poses = p.robot.fk(&prev.root_pos, &prev.root_rot, &prev.q);
             for f in 0..2 {
+                let body = p.profile.feet[f].first().map(|pt| pt.body);
+                let lift = p
+                    .spheres
+                    .iter()
+                    .filter(|sp| Some(sp.body) == body)
+                    .map(|sp| {
+                        let c = (prev_poses[sp.body] * Point3::from(sp.center)).coords;
+                        p.settings.collision_margin_m - (p.terrain.distance(&c) - sp.radius)
+                    })
+                    .fold(0.0f64, f64::max);
                 feet.push(FootAnchor {
                     anchored: p.stance[t][f] && p.stance[t - 1][f],
+                    lift,
                     points: p.profile.feet[f]
                         .iter()
                         .map(|pt| {
@@ -736,9 +772,11 @@ impl Retargeter {
             for l in 0..kn {
                 let mkl = m[(k, l)] * s.laplacian_weight;
                 if mkl != 0.0 {
-                    let src = stacked.view((3 * l, 0), (3, n)).clone_owned();
-                    let mut dst = weighted.view_mut((3 * k, 0), (3, n));
-                    dst += src * mkl;
+                    for col in 0..n {
+                        for r in 0..3 {
+                            weighted[(3 * k + r, col)] += mkl * stacked[(3 * l + r, col)];
+                        }
+                    }
                 }
             }
         }
@@ -825,7 +863,8 @@ impl Retargeter {
                     for k in 0..3 {
                         let row: DVector<f64> = j.row(k).transpose();
                         let want = before[k] - now[k];
-                        stance.push((row.clone(), want + s.stance_tolerance_m));
+                        let up = if k == 2 { foot.lift } else { 0.0 };
+                        stance.push((row.clone(), want + s.stance_tolerance_m + up));
                         stance.push((-row, -want + s.stance_tolerance_m));
                     }
                 } else {
@@ -880,14 +919,94 @@ impl Retargeter {
         (lo, hi)
     }
 
-    fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64) {
+    /// The step's QP: the dense interior-point solver ([`super::qp`]) first, clarabel when
+    /// that fails. Returns the step, the sum of slacks and whether clarabel was needed.
+    fn solve_qp(&self, lin: &Linearisation, t: usize, radius: f64) -> (DVector<f64>, f64, bool) {
+        let n = lin.g.len();
+        let (lo, hi) = self.bounds(t, radius);
+        // The accuracy an SQP step needs (the merit test judges the step; clarabel below
+        // runs at the same level): relative 1e-6.
+        let settings = QpSettings {
+            tolerance: 1e-6,
+            ..QpSettings::default()
+        };
+        // First the hard QP (no slacks): usually feasible, and without the slacks' large
+        // penalty the interior point converges in fewer iterations. Where it fails (an
+        // infeasible linearisation) the QP with the two group slacks.
+        let hard = self.dense_qp(lin, &lo, &hi, false);
+        let quick = QpSettings {
+            max_iterations: 25,
+            ..settings
+        };
+        if let Ok(sol) = hard.solve(&quick) {
+            return (sol.x, 0.0, false);
+        }
+        let qp = self.dense_qp(lin, &lo, &hi, true);
+        if let Ok(sol) = qp.solve(&settings) {
+            let delta = sol.x.rows(0, n).clone_owned();
+            let slack = sol.x.rows(n, 2).iter().map(|v| v.max(0.0)).sum();
+            return (delta, slack, false);
+        }
+        let (delta, slack) = self.solve_qp_clarabel(lin, &lo, &hi);
+        (delta, slack, true)
+    }
+
+    /// The step's QP in the dense solver's form: variables `Δ`, then (with `slacks`) one
+    /// slack per group of soft rows, each with the L1 penalty `slack_penalty`.
+    fn dense_qp(&self, lin: &Linearisation, lo: &[f64], hi: &[f64], slacks: bool) -> DenseQp {
+        let n = lin.g.len();
+        let ns = if slacks { 2 } else { 0 };
+        let nx = n + ns;
+        let mut pm = DMatrix::zeros(nx, nx);
+        pm.view_mut((0, 0), (n, n)).copy_from(&lin.h);
+        let mut q = DVector::zeros(nx);
+        q.rows_mut(0, n).copy_from(&lin.g);
+        for g in 0..ns {
+            pm[(n + g, n + g)] = 1.0;
+            q[n + g] = self.problem.settings.slack_penalty;
+        }
+        let n_soft: usize = lin.soft.iter().map(Vec::len).sum();
+        let mut a = DMatrix::zeros(n_soft, nx);
+        let mut row_hi = Vec::with_capacity(n_soft);
+        let mut r = 0;
+        for (g, rows) in lin.soft.iter().enumerate() {
+            for (row, rhs) in rows {
+                a.view_mut((r, 0), (1, n)).copy_from(&row.transpose());
+                if slacks {
+                    a[(r, n + g)] = -1.0;
+                }
+                row_hi.push(*rhs);
+                r += 1;
+            }
+        }
+        let mut lb = lo.to_vec();
+        let mut ub = hi.to_vec();
+        lb.extend(std::iter::repeat_n(0.0, ns));
+        ub.extend(std::iter::repeat_n(f64::INFINITY, ns));
+        DenseQp {
+            p: pm,
+            q,
+            a,
+            row_lo: vec![f64::NEG_INFINITY; n_soft],
+            row_hi,
+            lb,
+            ub,
+        }
+    }
+
+    /// The step's QP by clarabel (the fallback of [`Self::solve_qp`]).
+    fn solve_qp_clarabel(
+        &self,
+        lin: &Linearisation,
+        lo: &[f64],
+        hi: &[f64],
+    ) -> (DVector<f64>, f64) {
         let p = &self.problem;
         let n = lin.g.len();
         // One slack per group of soft rows (an L∞ relaxation with an exact L1 penalty):
         // two extra variables instead of one per row keeps the KKT system small.
         let ns = 2;
         let nx = n + ns;
-        let (lo, hi) = self.bounds(t, radius);
         // P: upper triangle of blockdiag(H, ε I) in CSC.
         let mut colptr = Vec::with_capacity(nx + 1);
         let mut rowval = Vec::new();
@@ -1024,7 +1143,10 @@ impl Retargeter {
                 total += s.hand_contact_weight * (phi - s.collision_margin_m).powi(2);
             }
         }
-        let mut violation = 0.0f64;
+        // The violation is measured as the QP's slacks are: per group (stance, collision)
+        // the largest violation of any of its rows. (A sum over the sole points would rate
+        // the QP's chosen step up to 8× worse than the QP does, and refuse it every frame.)
+        let mut stance_worst = 0.0f64;
         if let Some(prev) = self.prev() {
             for (q, q0) in c.q.iter().zip(&prev.q) {
                 total += s.smooth_weight * (q - q0) * (q - q0);
@@ -1034,10 +1156,13 @@ impl Retargeter {
             for (pt, before, near) in &foot.points {
                 let d = world_point(&poses, pt) - before;
                 if foot.anchored {
-                    violation += d
-                        .iter()
-                        .map(|v| (v.abs() - s.stance_tolerance_m).max(0.0))
-                        .fold(0.0, f64::max);
+                    for (k, v) in d.iter().enumerate() {
+                        let up = if k == 2 { foot.lift } else { 0.0 };
+                        let over = (v - s.stance_tolerance_m - up)
+                            .max(-v - s.stance_tolerance_m)
+                            .max(0.0);
+                        stance_worst = stance_worst.max(over);
+                    }
                 } else if *near {
                     total += s.skate_weight * d.xy().norm_squared();
                 }
@@ -1049,7 +1174,7 @@ impl Retargeter {
             let phi = p.terrain.distance(&centre) - sph.radius;
             worst = worst.max(s.collision_margin_m - phi);
         }
-        violation += worst.max(0.0);
+        let violation = stance_worst + worst.max(0.0);
         // Violations within the band are the linearisation's second-order error, which the
         // next iteration removes; only a step that breaks a constraint by more is refused.
         total + s.slack_penalty * (violation - MERIT_BAND_M).max(0.0)
