@@ -75,6 +75,8 @@ fn harness(path: &Path, size: egui::Vec2) -> Harness<'static, StudioApp> {
             app.deterministic = true;
             app
         });
+    // The synthetic cursor is drawn with glyphs the default fonts lack (↔ over a slider).
+    h.set_render_cursor(false);
     h.run_steps(2);
     h
 }
@@ -109,11 +111,27 @@ fn crop(img: &image::RgbaImage, r: egui::Rect, ppp: f32) -> image::RgbaImage {
     image::imageops::crop_imm(img, x, y, w, h).to_image()
 }
 
+/// The built-in demo project (the eight scenes), written small into `dir`.
+fn demo(dir: &Path) -> PathBuf {
+    let options = meshmimic_core::synth::SynthOptions {
+        seed: 0,
+        depth_size: [160, 120],
+        image_size: [320, 240],
+        frames: true,
+    };
+    meshmimic_app::demo::ensure_demo_project_with(dir, &options, &mut |_| {}).unwrap()
+}
+
 #[test]
 fn snapshots_of_every_panel() {
     let tmp = tempfile::tempdir().unwrap();
-    let path = project(tmp.path(), &["cb1"]);
+    let path = demo(tmp.path());
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    assert_eq!(h.state().project.clips.len(), 8);
+    // The climb onto a box: the robot ends up on it.
+    let cb1 = h.state().project.clips.iter().position(|c| c.name == "cb1").unwrap();
+    h.state_mut().open_clip(cb1);
+    h.run_steps(2);
     // Mid-optimisation (a screenshot, not a snapshot: the iteration it catches varies).
     let t0 = std::time::Instant::now();
     while h.state().live.consistency.len() < 4 && t0.elapsed() < Duration::from_secs(120) {
@@ -217,17 +235,28 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     let strokes: usize = h.state().project.clips[0].edits.band.strokes(20).count();
     assert!(strokes >= 3, "the drag painted {strokes} strokes");
 
-    // Drag a weight: the contact weight's slider, by keyboard (one step per press).
+    // Drag a weight: the contact weight's slider, with the pointer (one undo step).
     h.state_mut().tab = Tab::Weights;
     h.run_steps(2);
     let before = h.state().project.clips[0].settings.recon.lambda_contact;
-    h.get_by_role_and_label(egui::accesskit::Role::Slider, "lambda_contact")
-        .focus();
+    let generation_before_drag = h.state().live.generation;
+    let knob = h
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "lambda_contact")
+        .rect();
+    // From three quarters along the rail (the slider jumps there), then 24 px further.
+    let start = knob.lerp_inside(egui::vec2(0.75, 0.5));
+    h.drag_at(start);
     h.run_steps(1);
-    h.key_press(egui::Key::ArrowRight);
+    for k in 1..=4 {
+        h.hover_at(start + egui::vec2(6.0 * k as f32, 0.0));
+        h.run_steps(1);
+    }
+    h.drop_at(start + egui::vec2(24.0, 0.0));
     h.run_steps(2);
     let after = h.state().project.clips[0].settings.recon.lambda_contact;
-    assert!(after > before, "λc {before} → {after}");
+    assert!(after > before + 1.0, "λc {before} → {after}");
+    // The drag restarted the solver (a newer generation of the live pipeline).
+    assert!(h.state().live.generation > generation_before_drag);
     // Focus away so arrow keys scrub again.
     h.state_mut().clear_focus = true;
     h.run_steps(1);
