@@ -129,7 +129,13 @@ fn snapshots_of_every_panel() {
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
     assert_eq!(h.state().project.clips.len(), 8);
     // The climb onto a box: the robot ends up on it.
-    let cb1 = h.state().project.clips.iter().position(|c| c.name == "cb1").unwrap();
+    let cb1 = h
+        .state()
+        .project
+        .clips
+        .iter()
+        .position(|c| c.name == "cb1")
+        .unwrap();
     h.state_mut().open_clip(cb1);
     h.run_steps(2);
     // Mid-optimisation (a screenshot, not a snapshot: the iteration it catches varies).

@@ -55,7 +55,11 @@ fn slider(ui: &mut egui::Ui, f: &FieldInfo, value: &mut f64) -> SliderChange {
                 .suffix(unit)
                 .clamping(egui::SliderClamping::Never),
         )
-        .on_hover_text(format!("{} (default {})", f.meaning.replace('↔', "<->"), f.default));
+        .on_hover_text(format!(
+            "{} (default {})",
+            f.meaning.replace('↔', "<->"),
+            f.default
+        ));
     let mut c = SliderChange::default();
     if r.changed() && v.is_finite() {
         *value = v;

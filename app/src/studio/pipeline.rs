@@ -123,13 +123,7 @@ pub struct LivePipeline {
     candidates: Option<Arc<Vec<Vec<Candidate>>>>,
     contacts: Option<Arc<ContactPairs>>,
     retargeter: Option<Retargeter>,
-    started: web_time_instant::Instant,
-    iterations: usize,
-}
-
-/// `std::time::Instant` natively; a stand-in the web build can swap.
-mod web_time_instant {
-    pub use std::time::Instant;
+    started: std::time::Instant,
 }
 
 impl LivePipeline {
@@ -149,8 +143,7 @@ impl LivePipeline {
             candidates: None,
             contacts: None,
             retargeter: None,
-            started: web_time_instant::Instant::now(),
-            iterations: 0,
+            started: std::time::Instant::now(),
         }
     }
 
@@ -179,7 +172,7 @@ impl LivePipeline {
 
     /// Forgets the stages from `from` on.
     pub fn restart_from(&mut self, from: StageId) {
-        self.started = web_time_instant::Instant::now();
+        self.started = std::time::Instant::now();
         if from <= StageId::Scene {
             // The frames may have changed: no warm start survives.
             self.raw_scene = None;
@@ -269,7 +262,6 @@ impl LivePipeline {
                 }
                 if let Some(s) = &mut self.solver {
                     let snap = s.step();
-                    self.iterations += 1;
                     let max = self.settings.recon.max_iterations.max(1.0) as usize;
                     let done = snap.converged || s.iteration() >= max;
                     let fraction = (s.iteration() as f64 / max as f64).min(1.0);
@@ -340,7 +332,6 @@ impl LivePipeline {
                     return out;
                 };
                 let snap = s.step();
-                self.iterations += 1;
                 let max = self.settings.recon.max_iterations.max(1.0) as usize;
                 let done = snap.converged || s.iteration() >= max;
                 let frac = (s.iteration() as f64 / max as f64).min(1.0);
