@@ -260,20 +260,9 @@ impl LivePipeline {
                     ));
                     self.problem = Some(problem);
                 }
-                if let Some(s) = &mut self.solver {
-                    let snap = s.step();
-                    let max = self.settings.recon.max_iterations.max(1.0) as usize;
-                    let done = snap.converged || s.iteration() >= max;
-                    let fraction = (s.iteration() as f64 / max as f64).min(1.0);
-                    out.push(self.recon_update(Stage::Alignment, snap));
-                    out.push(Update::Stage {
-                        stage: StageId::Alignment,
-                        fraction,
-                    });
-                    if done {
-                        self.aligned = self.solver.take().map(|s| s.state);
-                        self.next = StageId::Contacts;
-                    }
+                if self.step_solver(Stage::Alignment, &mut out) {
+                    self.aligned = self.solver.take().map(|s| s.state);
+                    self.next = StageId::Contacts;
                 }
             }
             StageId::Contacts => {
@@ -298,15 +287,22 @@ impl LivePipeline {
                     &self.settings.contacts,
                     &self.edits.parts,
                 );
-                let Some(scene) = &self.scene else {
-                    self.next = StageId::Scene;
-                    return out;
+                // The alignment's problem takes the contacts (no solver holds it now);
+                // only a problem still shared is rebuilt.
+                let mut problem = match self.problem.take().map(Arc::try_unwrap) {
+                    Some(Ok(p)) => p,
+                    _ => {
+                        let Some(scene) = &self.scene else {
+                            self.next = StageId::Scene;
+                            return out;
+                        };
+                        Problem::new(
+                            &self.clip,
+                            problem_tsdf(&scene.stage, &self.settings),
+                            &self.settings.recon,
+                        )
+                    }
                 };
-                let mut problem = Problem::new(
-                    &self.clip,
-                    problem_tsdf(&scene.stage, &self.settings),
-                    &self.settings.recon,
-                );
                 problem.set_contacts(solver_pairs);
                 let problem = Arc::new(problem);
                 let init = self
@@ -327,20 +323,11 @@ impl LivePipeline {
                 self.next = StageId::Consistency;
             }
             StageId::Consistency => {
-                let Some(s) = &mut self.solver else {
+                if self.solver.is_none() {
                     self.next = StageId::Contacts;
                     return out;
-                };
-                let snap = s.step();
-                let max = self.settings.recon.max_iterations.max(1.0) as usize;
-                let done = snap.converged || s.iteration() >= max;
-                let frac = (s.iteration() as f64 / max as f64).min(1.0);
-                out.push(self.recon_update(Stage::Consistency, snap));
-                out.push(Update::Stage {
-                    stage: StageId::Consistency,
-                    fraction: frac,
-                });
-                if done {
+                }
+                if self.step_solver(Stage::Consistency, &mut out) {
                     self.next = StageId::Retarget;
                 }
             }
@@ -393,6 +380,27 @@ impl LivePipeline {
             StageId::Done => {}
         }
         out
+    }
+
+    /// One iteration of the alignment or consistency solver, reported; `true` when the
+    /// stage is finished (converged or at its iteration limit).
+    fn step_solver(&mut self, stage: Stage, out: &mut Vec<Update>) -> bool {
+        let Some(s) = &mut self.solver else {
+            return false;
+        };
+        let snap = s.step();
+        let max = self.settings.recon.max_iterations.max(1.0) as usize;
+        let done = snap.converged || s.iteration() >= max;
+        let fraction = (s.iteration() as f64 / max as f64).min(1.0);
+        out.push(self.recon_update(stage, snap));
+        out.push(Update::Stage {
+            stage: match stage {
+                Stage::Alignment => StageId::Alignment,
+                Stage::Consistency => StageId::Consistency,
+            },
+            fraction,
+        });
+        done
     }
 
     fn recon_update(&self, stage: Stage, snapshot: Snapshot) -> Update {
