@@ -4,9 +4,8 @@
 use super::pipeline::{SceneView, StageId, Update};
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::geometry::SignedDistance;
-use meshmimic_core::quality;
 use meshmimic_core::recon::contacts::ContactPairs;
-use meshmimic_core::recon::pipeline::{ExportSdf, export_human};
+use meshmimic_core::recon::pipeline::{ExportSdf, export_human, human_quality_detail};
 use meshmimic_core::recon::solver::{Snapshot, State};
 use meshmimic_core::retarget::{RetargetProblem, RetargetSnapshot, RobotConfig, robot_quality};
 use meshmimic_core::scene::fit::ExportFrame;
@@ -146,20 +145,15 @@ impl Live {
         };
         let t_n = clip.meta.frames;
         let nv = clip.human.num_vertices;
-        let (_, vertices) = export_human(clip, state, frame);
+        let (joints, vertices) = export_human(clip, state, frame);
         let sdf = ExportSdf {
             tsdf: &scene.stage.tsdf_mesh,
             frame: (**frame).clone(),
         };
-        let frames: Vec<Vec<Vector3<f64>>> = (0..t_n)
-            .map(|f| {
-                vertices[f * nv..(f + 1) * nv]
-                    .iter()
-                    .map(|p| p.coords)
-                    .collect()
-            })
-            .collect();
-        let pen = quality::penetration(&frames, &sdf);
+        let empty = ContactPairs::default();
+        let contacts = self.contacts.as_deref().unwrap_or(&empty);
+        // The same figures report.json carries, with their per-frame parts.
+        let q = human_quality_detail(clip, &joints, &vertices, contacts, &sdf);
         let parts = clip.human.vertex_part.clone().unwrap_or_default();
         let foot = |want: VertexPart| -> Vec<usize> {
             parts
@@ -170,12 +164,6 @@ impl Live {
                 .collect()
         };
         let feet = [foot(VertexPart::LeftFoot), foot(VertexPart::RightFoot)];
-        let tracks: Vec<Vec<Vector3<f64>>> = feet
-            .iter()
-            .flat_map(|f| f.iter().step_by(4))
-            .map(|&i| (0..t_n).map(|f| vertices[f * nv + i].coords).collect())
-            .collect();
-        let skate = quality::foot_skate(&tracks, &sdf);
         let floating: Vec<f64> = (0..t_n)
             .map(|t| {
                 let Some(c) = self.contacts.as_ref().and_then(|c| c.state.get(t)) else {
@@ -194,14 +182,14 @@ impl Live {
             })
             .collect();
         let mut strips = Strips {
-            human_penetration: pen.per_frame_max_m.clone(),
-            human_skate: skate.per_frame_m.clone(),
+            human_penetration: q.penetration.per_frame_max_m,
+            human_skate: q.skate.per_frame_m,
             floating_feet: floating,
             ..Default::default()
         };
         let mut summary = Summary {
-            human_penetration_max_m: pen.max_m,
-            human_skate_m: skate.mean_m,
+            human_penetration_max_m: q.figures.penetration_max_m,
+            human_skate_m: q.figures.foot_skate_m,
             ..Default::default()
         };
         if let (Some(p), Some(configs)) = (&self.robot_problem, self.robot_configs()) {

@@ -365,6 +365,25 @@ pub fn human_quality(
     contacts: &ContactPairs,
     sdf: &dyn SignedDistance,
 ) -> QualityFigures {
+    human_quality_detail(clip, joints, vertices, contacts, sdf).figures
+}
+
+/// [`human_quality`] with the per-frame penetration and foot skate it is made of (the
+/// studio's quality strips).
+pub struct HumanQualityDetail {
+    pub figures: QualityFigures,
+    pub penetration: quality::PenetrationStats,
+    pub skate: quality::FootSkate,
+}
+
+/// [`human_quality`] and its per-frame parts.
+pub fn human_quality_detail(
+    clip: &Clip,
+    joints: &[Point3<f64>],
+    vertices: &[Point3<f64>],
+    contacts: &ContactPairs,
+    sdf: &dyn SignedDistance,
+) -> HumanQualityDetail {
     let nv = clip.human.num_vertices;
     let nj = clip.meta.joint_names.len();
     let t = clip.meta.frames;
@@ -407,5 +426,9 @@ pub fn human_quality(
         })
         .collect();
     let jitter = quality::jitter(&jframes, clip.meta.fps);
-    QualityFigures::new(&pen, &skate, contact, &jitter)
+    HumanQualityDetail {
+        figures: QualityFigures::new(&pen, &skate, contact, &jitter),
+        penetration: pen,
+        skate,
+    }
 }
