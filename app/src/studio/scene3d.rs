@@ -51,11 +51,6 @@ fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// The terrain primitives as edited, in the export frame.
-pub fn export_primitives(live: &Live, set: &PrimitiveSet) -> Option<PrimitiveSet> {
-    Some(live.frame.as_ref()?.primitives(set))
-}
-
 /// The geometry at frame `t`.
 pub fn build(
     clip: &Clip,
