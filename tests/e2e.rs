@@ -408,15 +408,10 @@ fn project_export_writes_the_approved_clip_exactly_as_run_does() {
         b.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    for f in [
-        "motion.csv",
-        "motion.npz",
-        "motion_gmr.pkl",
-        "human.npz",
-        "terrain.obj",
-        "terrain.stl",
-        "scene.xml",
-    ] {
+    for f in meshmimic_app::pipeline::EXPORT_FILES
+        .iter()
+        .filter(|f| **f != "report.json")
+    {
         assert!(
             std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
             "{f} differs between export and run --project"

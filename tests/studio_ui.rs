@@ -15,6 +15,7 @@
 use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
+use meshmimic_app::pipeline::EXPORT_FILES;
 use meshmimic_app::studio::project::{ClipStatus, Project, ProjectClip};
 use meshmimic_app::studio::{StudioApp, Tab, Tool};
 use std::path::{Path, PathBuf};
@@ -308,16 +309,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.run_steps(1);
     let r = h.state_mut().wait_export().expect("an export ran");
     assert_eq!(r, Ok(1));
-    for f in [
-        "motion.csv",
-        "motion.npz",
-        "motion_gmr.pkl",
-        "terrain.obj",
-        "terrain.stl",
-        "scene.xml",
-        "human.npz",
-        "report.json",
-    ] {
+    for f in EXPORT_FILES {
         assert!(out.join("jb1").join(f).is_file(), "missing {f}");
     }
     assert!(!out.join("walk1").exists());
@@ -340,15 +332,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    for f in [
-        "motion.csv",
-        "motion.npz",
-        "motion_gmr.pkl",
-        "terrain.obj",
-        "terrain.stl",
-        "scene.xml",
-        "human.npz",
-    ] {
+    for f in EXPORT_FILES.iter().filter(|f| **f != "report.json") {
         let a = std::fs::read(out.join("jb1").join(f)).unwrap();
         let b = std::fs::read(d2.join(f)).unwrap();
         assert!(
