@@ -777,7 +777,7 @@ mod tests {
     }
 
     #[test]
-    fn capsule_mesh_is_closed_and_bounded() {
+    fn capsule_mesh_spans_its_segment_and_radius() {
         let mut g = Geometry::default();
         let a = Vector3::new(0.0, 0.0, 0.0);
         let b = Vector3::new(0.0, 0.0, 1.0);
