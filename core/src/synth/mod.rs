@@ -821,9 +821,9 @@ mod tests {
                 assert!(c.hand_contact_frames > 5, "{kind}: no hand contact");
                 assert!(c.hand_gap_max_m < 0.01, "{kind}: hands {c:?}");
             }
-            // Measured: 0 in walk1 jb1 jb2 cb1 jcd1, ≈ 1 cm in sv1 sv2 (forearm on the
-            // box top), 1.7 cm in cb2 (thigh on the box edge during the side climb).
-            assert!(c.penetration_max_m < 0.02, "{kind}: penetration {c:?}");
+            // Measured: 0 in walk1 jb1 jb2 cb1 jcd1, 0.2 mm in cb2, 9.5 mm in sv1 sv2
+            // (the forearm on the box top during the vault).
+            assert!(c.penetration_max_m < 0.01, "{kind}: penetration {c:?}");
         }
     }
 }

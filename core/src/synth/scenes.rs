@@ -130,7 +130,16 @@ fn climb(b: &mut ScriptBuilder<'_>, front_x: f64, top: f64, side_yaw: f64) {
     b.land(0, front_x + 0.28, 0.12, b.t);
     let l = b.foot(0);
     let r = b.foot(1);
-    b.key_pelvis(b.t, Point3::new(0.5 * (l.x + r.x), 0.0, r.z + 0.86));
+    // Turned side-on, the trailing hip comes over the front edge; keep the hips behind it
+    // while the rear foot still carries the weight, or the pelvis (which the rear leg holds
+    // low) sinks the thigh and the belly into the edge (the truth penetrated 1.65 cm).
+    let mid_x = 0.5 * (l.x + r.x);
+    let hips_x = if side_yaw != 0.0 {
+        mid_x.min(front_x - 0.15)
+    } else {
+        mid_x
+    };
+    b.key_pelvis(b.t, Point3::new(hips_x, 0.0, r.z + 0.86));
     b.t = t + 1.2;
     b.lift(1);
     b.key_lean(0.55);
