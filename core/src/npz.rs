@@ -287,10 +287,14 @@ struct RawArray {
     data_start: usize,
 }
 
+/// What an archive is read from: a file, or bytes in memory ([`NpzReader::from_bytes`]).
+trait ReadSeek: Read + io::Seek + Send {}
+impl<T: Read + io::Seek + Send> ReadSeek for T {}
+
 /// An open npz archive.
 pub struct NpzReader {
     path: PathBuf,
-    zip: ZipArchive<BufReader<File>>,
+    zip: ZipArchive<Box<dyn ReadSeek>>,
     keys: Vec<String>,
 }
 
@@ -333,7 +337,27 @@ impl NpzReader {
                 },
             });
         }
-        let reader = BufReader::new(file);
+        Self::from_reader(path, Box::new(BufReader::new(file)))
+    }
+
+    /// Reads an npz archive held in memory (fetched over HTTP, say); `path` names it in
+    /// errors. The same checks as [`NpzReader::open`].
+    pub fn from_bytes(path: impl AsRef<Path>, bytes: Vec<u8>) -> Result<Self, NpzError> {
+        let path = path.as_ref().to_path_buf();
+        if bytes.len() < 4 || &bytes[..2] != b"PK" {
+            return Err(NpzError::NotAnNpz {
+                path,
+                message: if bytes.is_empty() {
+                    "the file is empty".into()
+                } else {
+                    "no zip signature at the start of the file".into()
+                },
+            });
+        }
+        Self::from_reader(path, Box::new(io::Cursor::new(bytes)))
+    }
+
+    fn from_reader(path: PathBuf, reader: Box<dyn ReadSeek>) -> Result<Self, NpzError> {
         let opened = guarded(|| {
             let mut zip = ZipArchive::new(reader).map_err(|e| e.to_string())?;
             let mut keys = Vec::with_capacity(zip.len());

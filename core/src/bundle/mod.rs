@@ -17,7 +17,9 @@ mod validate;
 mod write;
 
 pub use error::BundleError;
-pub use read::{read_bundle, read_bundle_with_warnings, read_clip_meta};
+pub use read::{
+    BundleFiles, read_bundle, read_bundle_from_files, read_bundle_with_warnings, read_clip_meta,
+};
 pub use trim::{TrimError, check_trim};
 pub use validate::validate_clip;
 pub use write::write_bundle;

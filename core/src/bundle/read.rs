@@ -1,7 +1,7 @@
 //! Reading a clip bundle: parse `clip.toml` and the npz files, check every key, dtype and
 //! shape against DESIGN.md, then run [`validate_clip`] on the result.
 
-use std::collections::HashSet;
+use std::collections::{BTreeMap, HashSet};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
@@ -12,9 +12,66 @@ use super::{
 };
 use crate::npz::{Dim, NpzReader};
 
+/// A clip bundle's files held in memory (the web studio fetches them over HTTP): the
+/// contents of the files read whole (`clip.toml`, the npz files, the first frame), keyed by
+/// their bundle-relative path with `/` separators, and the names of every other file known
+/// to exist (the frames, which are loaded one at a time later).
+#[derive(Clone, Debug, Default)]
+pub struct BundleFiles {
+    /// Bundle-relative path → contents.
+    pub contents: BTreeMap<String, Vec<u8>>,
+    /// Bundle-relative paths that exist but were not fetched.
+    pub listed: HashSet<String>,
+}
+
+impl BundleFiles {
+    fn has(&self, name: &str) -> bool {
+        self.contents.contains_key(name) || self.listed.contains(name)
+    }
+}
+
+/// Where the reader takes the bundle's files from: a folder, or [`BundleFiles`].
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    Dir,
+    Memory(&'a BundleFiles),
+}
+
+impl Source<'_> {
+    fn is_file(&self, dir: &Path, name: &str) -> bool {
+        match self {
+            Source::Dir => dir.join(name).is_file(),
+            Source::Memory(m) => m.has(name),
+        }
+    }
+
+    fn read(&self, dir: &Path, name: &str) -> std::io::Result<Vec<u8>> {
+        match self {
+            Source::Dir => std::fs::read(dir.join(name)),
+            Source::Memory(m) => m.contents.get(name).cloned().ok_or_else(|| {
+                let kind = if m.listed.contains(name) {
+                    std::io::ErrorKind::Other
+                } else {
+                    std::io::ErrorKind::NotFound
+                };
+                std::io::Error::new(kind, format!("{name} was not fetched"))
+            }),
+        }
+    }
+}
+
 /// Reads and validates the bundle in `dir`.
 pub fn read_bundle(dir: &Path) -> Result<Clip, BundleError> {
     read_bundle_with_warnings(dir).map(|(clip, _)| clip)
+}
+
+/// Reads and validates a bundle held in memory; `dir` names it in errors and prefixes the
+/// frame paths (`dir/frames/000000.png`). The same checks and messages as [`read_bundle`].
+pub fn read_bundle_from_files(
+    dir: &Path,
+    files: &BundleFiles,
+) -> Result<(Clip, Vec<String>), BundleError> {
+    read_from(dir, Source::Memory(files))
 }
 
 /// Reads and validates the bundle in `dir`; also returns warnings about optional parts that
@@ -26,16 +83,20 @@ pub fn read_bundle_with_warnings(dir: &Path) -> Result<(Clip, Vec<String>), Bund
             path: dir.to_path_buf().into(),
         });
     }
+    read_from(dir, Source::Dir)
+}
+
+fn read_from(dir: &Path, src: Source) -> Result<(Clip, Vec<String>), BundleError> {
     let mut warnings = Vec::new();
-    let meta = read_meta(dir, &mut warnings)?;
-    let scene = read_scene(dir, &meta, &mut warnings)?;
-    let masks = read_masks(dir, &meta, &mut warnings)?;
-    let human = read_human(dir, &meta, &mut warnings)?;
-    let ground_truth = read_ground_truth(dir, &meta, &mut warnings)?;
-    let frames = find_frames(dir, &meta)?;
+    let meta = read_meta_from(dir, src, &mut warnings)?;
+    let scene = read_scene(dir, src, &meta, &mut warnings)?;
+    let masks = read_masks(dir, src, &meta, &mut warnings)?;
+    let human = read_human(dir, src, &meta, &mut warnings)?;
+    let ground_truth = read_ground_truth(dir, src, &meta, &mut warnings)?;
+    let frames = find_frames_from(dir, src, &meta)?;
     if let Some(video) = &meta.video {
         let path = dir.join(video);
-        if !path.is_file() {
+        if !src.is_file(dir, video) {
             return Err(BundleError::MissingFile {
                 file: video.clone().into(),
                 path: path.into(),
@@ -217,8 +278,19 @@ fn line_col(text: &str, at: usize) -> (usize, usize) {
 }
 
 pub(crate) fn read_meta(dir: &Path, warnings: &mut Vec<String>) -> Result<ClipMeta, BundleError> {
+    read_meta_from(dir, Source::Dir, warnings)
+}
+
+fn read_meta_from(
+    dir: &Path,
+    src: Source,
+    warnings: &mut Vec<String>,
+) -> Result<ClipMeta, BundleError> {
     let path = dir.join(CLIP_TOML);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match src.read(dir, CLIP_TOML).and_then(|b| {
+        String::from_utf8(b)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string()))
+    }) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(BundleError::MissingFile {
@@ -277,15 +349,26 @@ pub(crate) fn read_meta(dir: &Path, warnings: &mut Vec<String>) -> Result<ClipMe
     Ok(meta)
 }
 
-fn open_npz(dir: &Path, file: &str) -> Result<NpzReader, BundleError> {
+fn open_npz(dir: &Path, src: Source, file: &str) -> Result<NpzReader, BundleError> {
     let path = dir.join(file);
-    if !path.is_file() {
+    if !src.is_file(dir, file) {
         return Err(BundleError::MissingFile {
             file: file.into(),
             path: path.into(),
         });
     }
-    NpzReader::open(&path).map_err(|e| BundleError::from_npz(e, file, ""))
+    match src {
+        Source::Dir => NpzReader::open(&path),
+        Source::Memory(_) => match src.read(dir, file) {
+            Ok(bytes) => NpzReader::from_bytes(&path, bytes),
+            Err(e) => Err(crate::npz::NpzError::Io {
+                op: "read",
+                path: path.clone(),
+                source: e,
+            }),
+        },
+    }
+    .map_err(|e| BundleError::from_npz(e, file, ""))
 }
 
 fn warn_unknown(npz: &NpzReader, file: &str, known: &[&str], warnings: &mut Vec<String>) {
@@ -314,10 +397,11 @@ fn to_vec3s(data: &[f32]) -> Vec<[f32; 3]> {
 
 fn read_scene(
     dir: &Path,
+    src: Source,
     meta: &ClipMeta,
     warnings: &mut Vec<String>,
 ) -> Result<SceneArrays, BundleError> {
-    let mut npz = open_npz(dir, SCENE)?;
+    let mut npz = open_npz(dir, src, SCENE)?;
     let notes = Notes::new(meta, None);
     let (t, h, w) = (meta.frames, meta.depth_h(), meta.depth_w());
     let err = |note: &str| {
@@ -358,10 +442,11 @@ fn read_scene(
 
 fn read_masks(
     dir: &Path,
+    src: Source,
     meta: &ClipMeta,
     warnings: &mut Vec<String>,
 ) -> Result<MaskArrays, BundleError> {
-    let mut npz = open_npz(dir, MASKS)?;
+    let mut npz = open_npz(dir, src, MASKS)?;
     let notes = Notes::new(meta, None);
     let dims = [
         Dim::Is(meta.frames),
@@ -378,10 +463,11 @@ fn read_masks(
 
 fn read_human(
     dir: &Path,
+    src: Source,
     meta: &ClipMeta,
     warnings: &mut Vec<String>,
 ) -> Result<HumanArrays, BundleError> {
-    let mut npz = open_npz(dir, HUMAN)?;
+    let mut npz = open_npz(dir, src, HUMAN)?;
     let t = meta.frames;
     let notes0 = Notes::new(meta, None);
     let err = |note: &str| {
@@ -473,14 +559,19 @@ fn read_human(
 
 fn read_ground_truth(
     dir: &Path,
+    src: Source,
     meta: &ClipMeta,
     warnings: &mut Vec<String>,
 ) -> Result<Option<GroundTruth>, BundleError> {
-    if !dir.join(GROUND_TRUTH).exists() {
+    let present = match src {
+        Source::Dir => dir.join(GROUND_TRUTH).exists(),
+        Source::Memory(m) => m.has(GROUND_TRUTH),
+    };
+    if !present {
         warnings.push("no ground_truth.npz: metrics against ground truth are off".into());
         return Ok(None);
     }
-    let mut npz = open_npz(dir, GROUND_TRUTH)?;
+    let mut npz = open_npz(dir, src, GROUND_TRUTH)?;
     let notes = Notes::new(meta, None);
     let err = |note: &str| {
         let note = note.to_string();
@@ -519,26 +610,54 @@ fn read_ground_truth(
 /// The frame files of `frames_dir` (`None` when it is not set); every frame must have one.
 /// The first frame, when a PNG, must have the size `image_size`.
 pub(crate) fn find_frames(dir: &Path, meta: &ClipMeta) -> Result<Option<FrameFiles>, BundleError> {
+    find_frames_from(dir, Source::Dir, meta)
+}
+
+fn find_frames_from(
+    dir: &Path,
+    src: Source,
+    meta: &ClipMeta,
+) -> Result<Option<FrameFiles>, BundleError> {
     let Some(fd) = &meta.frames_dir else {
         return Ok(None);
     };
     let folder = dir.join(fd);
     let label = format!("{fd}/");
-    if !folder.is_dir() {
-        return Err(BundleError::MissingFile {
-            file: label.into(),
-            path: folder.into(),
-        });
-    }
-    let io = |source| BundleError::Io {
-        file: label.clone().into(),
-        op: "list",
-        source,
-        path: folder.clone().into(),
-    };
     let mut names: HashSet<OsString> = HashSet::new();
-    for entry in std::fs::read_dir(&folder).map_err(io)? {
-        names.insert(entry.map_err(io)?.file_name());
+    match src {
+        Source::Dir => {
+            if !folder.is_dir() {
+                return Err(BundleError::MissingFile {
+                    file: label.into(),
+                    path: folder.into(),
+                });
+            }
+            let io = |source| BundleError::Io {
+                file: label.clone().into(),
+                op: "list",
+                source,
+                path: folder.clone().into(),
+            };
+            for entry in std::fs::read_dir(&folder).map_err(io)? {
+                names.insert(entry.map_err(io)?.file_name());
+            }
+        }
+        Source::Memory(m) => {
+            let prefix = format!("{}/", fd.trim_end_matches('/'));
+            for n in m.contents.keys().chain(m.listed.iter()) {
+                if let Some(rest) = n.strip_prefix(&prefix)
+                    && !rest.contains('/')
+                {
+                    names.insert(OsString::from(rest));
+                }
+            }
+            if names.is_empty() {
+                return Err(BundleError::MissingFile {
+                    file: label.into(),
+                    path: folder.into(),
+                });
+            }
+        }
     }
     let mut paths = Vec::with_capacity(meta.frames);
     for i in 0..meta.frames {
@@ -561,9 +680,22 @@ pub(crate) fn find_frames(dir: &Path, meta: &ClipMeta) -> Result<Option<FrameFil
     if let Some(first) = paths.first()
         && first.extension().is_some_and(|e| e == "png")
     {
-        let dims = image::ImageReader::open(first)
-            .map_err(|e| e.to_string())
-            .and_then(|r| r.into_dimensions().map_err(|e| e.to_string()));
+        let dims = match src {
+            Source::Dir => image::ImageReader::open(first)
+                .map_err(|e| e.to_string())
+                .and_then(|r| r.into_dimensions().map_err(|e| e.to_string())),
+            Source::Memory(_) => {
+                let rel = format!("{}/{}", fd.trim_end_matches('/'), frame_name(first));
+                src.read(dir, &rel)
+                    .map_err(|e| e.to_string())
+                    .and_then(|b| {
+                        image::ImageReader::new(std::io::Cursor::new(b))
+                            .with_guessed_format()
+                            .map_err(|e| e.to_string())
+                    })
+                    .and_then(|r| r.into_dimensions().map_err(|e| e.to_string()))
+            }
+        };
         let bad = |message: String| BundleError::BadFrame {
             file: format!("{fd}/000000.png").into(),
             frame: 0,
@@ -583,4 +715,10 @@ pub(crate) fn find_frames(dir: &Path, meta: &ClipMeta) -> Result<Option<FrameFil
         }
     }
     Ok(Some(FrameFiles { paths }))
+}
+
+fn frame_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }

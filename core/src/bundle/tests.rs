@@ -134,6 +134,30 @@ fn written() -> (tempfile::TempDir, PathBuf, Clip) {
     (tmp, dir, clip)
 }
 
+/// The bundle's files as the web studio holds them: everything read whole except the
+/// frames after the first, which are only listed.
+fn in_memory(dir: &Path) -> BundleFiles {
+    let mut files = BundleFiles::default();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if p.is_dir() {
+            for f in std::fs::read_dir(&p).unwrap() {
+                let f = f.unwrap().path();
+                let rel = format!("{name}/{}", f.file_name().unwrap().to_string_lossy());
+                if rel.ends_with("000000.png") {
+                    files.contents.insert(rel, std::fs::read(&f).unwrap());
+                } else {
+                    files.listed.insert(rel);
+                }
+            }
+        } else {
+            files.contents.insert(name, std::fs::read(&p).unwrap());
+        }
+    }
+    files
+}
+
 /// Rewrites one npz of a bundle: `edit` changes the arrays (in file order).
 fn rewrite_npz(path: &Path, edit: impl FnOnce(&mut Vec<(String, NpzArray)>)) {
     let mut arrays = NpzReader::open(path).unwrap().read_all().unwrap();
@@ -212,6 +236,41 @@ fn bundle_round_trip_is_exact() {
         .unwrap()
         .to_rgb8();
     assert_eq!(img.as_raw(), &sample_rgb()[2]);
+}
+
+#[test]
+fn bundle_from_memory_equals_bundle_from_disk() {
+    let (_tmp, dir, _clip) = written();
+    let from_disk = read_bundle_with_warnings(&dir).unwrap();
+    let files = in_memory(&dir);
+    let from_memory = read_bundle_from_files(&dir, &files).unwrap();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(
+        bits(&from_memory.0.scene.depth),
+        bits(&from_disk.0.scene.depth)
+    );
+    let (mut a, mut b) = (from_memory.0.clone(), from_disk.0.clone());
+    a.scene.depth.clear();
+    b.scene.depth.clear();
+    assert_eq!(a, b);
+    assert_eq!(from_memory.1, from_disk.1);
+
+    // The same errors, naming the same file and path.
+    let mut no_human = files.clone();
+    no_human.contents.remove("human.npz");
+    let e = read_bundle_from_files(&dir, &no_human).unwrap_err();
+    assert!(matches!(e, BundleError::MissingFile { .. }), "{e}");
+    assert!(e.to_string().contains("human.npz"), "{e}");
+    let mut bad = files.clone();
+    bad.contents.insert("masks.npz".into(), b"this is not a zip file".to_vec());
+    let mem = read_bundle_from_files(&dir, &bad).unwrap_err().to_string();
+    std::fs::write(dir.join("masks.npz"), "this is not a zip file").unwrap();
+    let disk = read_bundle(&dir).unwrap_err().to_string();
+    assert_eq!(mem, disk);
+    let mut no_frame = files.clone();
+    no_frame.listed.remove("frames/000002.png");
+    let e = read_bundle_from_files(&dir, &no_frame).unwrap_err();
+    assert!(matches!(e, BundleError::MissingFrame { frame: 2, .. }), "{e}");
 }
 
 fn strip_optional(clip: &mut Clip) {

@@ -5,6 +5,7 @@
 //! - [`mcap`]: `recording.mcap`, the run for Foxglove.
 //! - [`scene`]: `scene.xml`, the robot and the convex terrain for MuJoCo.
 
+#[cfg(not(target_arch = "wasm32"))]
 pub mod mcap;
 pub mod motion;
 mod pickle;

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 
 /// All settings of a run (the settings file's layout).
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]

@@ -33,7 +33,7 @@ use crate::robot::RobotModel;
 use crate::scene::export::ConvexPiece;
 use nalgebra::Vector3;
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 
 /// A finished retarget.
 pub struct Retarget {

@@ -9,7 +9,7 @@ use crate::skeleton::joint;
 use crate::tsdf::Tsdf;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
+use web_time::Instant;
 
 /// Settings of the scene stage.
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
