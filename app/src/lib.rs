@@ -8,9 +8,20 @@
 //! * [`synth`]: synthetic clip bundles as `meshmimic synth` writes them;
 //! * `studio` (feature `gui`): the studio GUI.
 
+//! * [`serve`]: `meshmimic serve`, the web studio's HTTP server;
+//!
+//! On wasm32 (the web studio, `web/build.sh`) only `studio` is built: the command line,
+//! the exporter and the synthetic clips write files and run threads.
+
+#[cfg(not(target_arch = "wasm32"))]
 pub mod cli;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod demo;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod pipeline;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod serve;
 #[cfg(feature = "gui")]
 pub mod studio;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod synth;

@@ -1,9 +1,18 @@
 //! `meshmimic`: MeshMimic Studio — the studio GUI (no arguments, or `studio`) and the headless command line.
 
+#[cfg(not(target_arch = "wasm32"))]
 use meshmimic_app::cli;
 
+#[cfg(not(target_arch = "wasm32"))]
 use std::process::ExitCode;
 
+/// The web studio: started by the page's JS glue (web/build.sh builds it).
+#[cfg(target_arch = "wasm32")]
+fn main() {
+    meshmimic_app::studio::web::start();
+}
+
+#[cfg(not(target_arch = "wasm32"))]
 fn main() -> ExitCode {
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,

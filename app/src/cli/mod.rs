@@ -41,6 +41,8 @@ enum Command {
         /// A project file, or one or more clip bundle folders.
         paths: Vec<PathBuf>,
     },
+    /// Serve the web studio (web/build.sh builds it) and a project's clips over HTTP.
+    Serve(ServeArgs),
     /// Check a clip bundle and print what it holds.
     Inspect {
         /// The clip bundle folder.
@@ -49,6 +51,63 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// The project file (default: the built-in demo project, as `meshmimic` opens).
+    project: Option<PathBuf>,
+    /// The port (0: any free one; the address is printed).
+    #[arg(long, default_value_t = 8080)]
+    port: u16,
+    /// The address to listen on; anything but loopback exposes the project's files.
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: std::net::IpAddr,
+    /// Accept the project file back (the studio's save); read-only without it.
+    #[arg(long)]
+    allow_edits: bool,
+    /// The built web studio (default: $MESHMIMIC_WEB_DIR, ./web/dist, or the source tree's
+    /// web/dist).
+    #[arg(long)]
+    web_dir: Option<PathBuf>,
+}
+
+fn serve(a: &ServeArgs) -> anyhow::Result<()> {
+    use std::io::Write;
+    let project = match &a.project {
+        Some(p) => p.clone(),
+        None => {
+            let dir = crate::demo::default_demo_dir()?;
+            eprintln!(
+                "serving the demo project in {} (written on first start)",
+                dir.display()
+            );
+            crate::demo::ensure_demo_project(&dir)?
+        }
+    };
+    let server = crate::serve::Server::bind(&crate::serve::ServeOptions {
+        project: project.clone(),
+        bind: a.bind,
+        port: a.port,
+        allow_edits: a.allow_edits,
+        web_dir: a.web_dir.clone(),
+    })?;
+    let addr = server
+        .addr()
+        .ok_or_else(|| anyhow::anyhow!("the server has no IP address"))?;
+    println!(
+        "serving {} at http://{addr}/ ({}; web studio from {})",
+        project.display(),
+        if a.allow_edits {
+            "edits are saved back"
+        } else {
+            "read-only"
+        },
+        server.web_dir().display()
+    );
+    std::io::stdout().flush()?;
+    server.run();
+    Ok(())
 }
 
 pub fn run() -> anyhow::Result<()> {
@@ -61,6 +120,7 @@ pub fn run() -> anyhow::Result<()> {
         Some(Command::Project(a)) => project::run(&a),
         Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
+        Some(Command::Serve(a)) => serve(&a),
         #[cfg(feature = "gui")]
         Some(Command::Studio { paths }) => studio_open(&paths),
         #[cfg(feature = "gui")]

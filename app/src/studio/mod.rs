@@ -13,6 +13,8 @@ pub mod scene3d;
 pub mod timeline;
 pub mod video;
 pub mod viewport;
+#[cfg(target_arch = "wasm32")]
+pub mod web;
 pub mod worker;
 
 use commands::Command;
@@ -20,7 +22,9 @@ use eframe::egui::{self, Color32, RichText};
 use eframe::egui_wgpu;
 use history::{History, Step};
 use live::{Live, Summary};
-use meshmimic_core::bundle::{Clip, read_bundle};
+use meshmimic_core::bundle::Clip;
+#[cfg(not(target_arch = "wasm32"))]
+use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::recon::contacts::BandStroke;
 use meshmimic_core::recon::pipeline::trim_clip;
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId, PrimitiveSet};
@@ -28,7 +32,7 @@ use pipeline::{StageId, first_affected};
 use project::{ClipStatus, Project, ProjectClip};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
+use web_time::Instant;
 use viewport::{Geometry, OrbitCamera, SceneCallback};
 
 /// Where the pointer acts on the video and in 3D.
@@ -318,9 +322,15 @@ impl StudioApp {
         }
         if self.full_clips[i].is_none() && self.load_errors[i].is_none() {
             let dir = self.clip_dir(i);
-            match read_bundle(&dir) {
-                Ok(c) => self.full_clips[i] = Some(Arc::new(c)),
-                Err(e) => self.load_errors[i] = Some(format!("{}: {e}", dir.display())),
+            #[cfg(not(target_arch = "wasm32"))]
+            let read = Some(read_bundle(&dir));
+            // In the browser the bundle is fetched first (None until it has come).
+            #[cfg(target_arch = "wasm32")]
+            let read = web::clip_bundle(&dir, self.ctx.clone());
+            match read {
+                Some(Ok(c)) => self.full_clips[i] = Some(Arc::new(c)),
+                Some(Err(e)) => self.load_errors[i] = Some(format!("{}: {e}", dir.display())),
+                None => {}
             }
         }
         self.retrim(i);
@@ -382,7 +392,10 @@ impl StudioApp {
                 self.status = format!("opened {}", pc.name);
             }
             None => {
-                self.status = self.load_errors[i].clone().unwrap_or_default();
+                // (In the browser: the bundle is still being fetched.)
+                self.status = self.load_errors[i]
+                    .clone()
+                    .unwrap_or_else(|| format!("loading {}…", self.project.clips[i].name));
             }
         }
     }
@@ -522,14 +535,27 @@ impl StudioApp {
         let Some(p) = self.project_path.clone() else {
             anyhow::bail!("this project has no file yet");
         };
-        self.project.save(&p)?;
-        self.save_view();
+        #[cfg(target_arch = "wasm32")]
+        {
+            // Back to the server (`meshmimic serve --allow-edits`), else a download.
+            let text = self.project.to_json(&p)?;
+            self.status = web::save_project(&p, text);
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            self.project.save(&p)?;
+            self.save_view();
+            self.status = format!("saved {}", p.display());
+        }
         self.dirty = false;
-        self.status = format!("saved {}", p.display());
         Ok(())
     }
 
     fn autosave(&mut self) {
+        // The browser has no disk: edits go back by "save" (or a download).
+        if cfg!(target_arch = "wasm32") {
+            return;
+        }
         if self.dirty && self.last_autosave.elapsed().as_secs_f64() > 5.0 {
             self.last_autosave = Instant::now();
             if let Some(p) = &self.project_path
@@ -553,6 +579,20 @@ impl StudioApp {
             .filter(|(_, c)| c.status == ClipStatus::Approved)
             .map(|(i, c)| (c.name.clone(), self.clip_dir(i), c.clone()))
             .collect();
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = jobs;
+            self.status = format!(
+                "export runs in the native studio or `meshmimic export` ({} approved clip(s))",
+                self.project.approved().count()
+            );
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        self.spawn_export(jobs);
+    }
+
+    #[cfg(not(target_arch = "wasm32"))]
+    fn spawn_export(&mut self, jobs: Vec<(String, PathBuf, ProjectClip)>) {
         let out = self.export_dir.clone();
         let progress = Arc::new(std::sync::Mutex::new((0, jobs.len(), String::new())));
         let (tx, rx) = std::sync::mpsc::channel();
@@ -601,6 +641,7 @@ impl StudioApp {
     }
 
     /// Blocks until the playhead's video frame is decoded (tests and screenshots).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn wait_for_frame(&mut self) {
         if let Some(clip) = self.clip().cloned()
             && let Some(ctx) = self.ctx.clone()
@@ -1576,6 +1617,14 @@ impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let t0 = Instant::now();
         let ctx = ui.ctx().clone();
+        // In the browser the open clip may still be on its way.
+        #[cfg(target_arch = "wasm32")]
+        if self.clip().is_none()
+            && self.load_errors.get(self.current).is_some_and(|e| e.is_none())
+            && web::clip_arrived(&self.clip_dir(self.current))
+        {
+            self.open_clip(self.current);
+        }
         self.pump(None);
         if let Some(job) = &self.export {
             if let Ok(r) = job.done.try_recv() {
@@ -1717,6 +1766,8 @@ impl eframe::App for StudioApp {
         if self.metrics.frame_ms.len() > 600 {
             self.metrics.frame_ms.remove(0);
         }
+        #[cfg(target_arch = "wasm32")]
+        web::report(self);
     }
 
     fn on_exit(&mut self) {
@@ -1730,6 +1781,7 @@ impl eframe::App for StudioApp {
 }
 
 /// Opens the studio window.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn run(project: Project, project_path: Option<PathBuf>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
@@ -1747,6 +1799,7 @@ pub fn run(project: Project, project_path: Option<PathBuf>) -> anyhow::Result<()
 
 /// The project to open for `meshmimic studio PATHS` (a project file, or clip folders as an
 /// unsaved project); no paths: the built-in demo project.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn open_paths(paths: &[PathBuf]) -> anyhow::Result<(Project, Option<PathBuf>)> {
     let file = match paths {
         [] => {

@@ -123,7 +123,7 @@ pub struct LivePipeline {
     candidates: Option<Arc<Vec<Vec<Candidate>>>>,
     contacts: Option<Arc<ContactPairs>>,
     retargeter: Option<Retargeter>,
-    started: std::time::Instant,
+    started: web_time::Instant,
 }
 
 impl LivePipeline {
@@ -143,7 +143,7 @@ impl LivePipeline {
             candidates: None,
             contacts: None,
             retargeter: None,
-            started: std::time::Instant::now(),
+            started: web_time::Instant::now(),
         }
     }
 
@@ -172,7 +172,7 @@ impl LivePipeline {
 
     /// Forgets the stages from `from` on.
     pub fn restart_from(&mut self, from: StageId) {
-        self.started = std::time::Instant::now();
+        self.started = web_time::Instant::now();
         if from <= StageId::Scene {
             // The frames may have changed: no warm start survives.
             self.raw_scene = None;

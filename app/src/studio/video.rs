@@ -12,6 +12,7 @@ use meshmimic_core::skeleton::BODY_JOINT_PARENTS;
 use nalgebra::{Matrix4, Vector3, Vector4};
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
+#[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 /// Which overlays are drawn.
@@ -38,15 +39,93 @@ impl Default for Overlays {
     }
 }
 
-/// Decodes frames ahead of the playhead on its own thread; keeps the nearest ones.
+/// Decodes frames ahead of the playhead on its own thread (in the browser: fetched from
+/// the server and decoded as they arrive); keeps the nearest ones.
 pub struct FrameCache {
     clip: String,
     textures: HashMap<usize, TextureHandle>,
     pending: HashSet<usize>,
-    tx: Sender<(String, usize, PathBuf)>,
-    rx: Receiver<(String, usize, Option<ColorImage>)>,
+    loader: Loader,
     /// Frames the loader could not read (shown as depth instead).
     failed: HashSet<usize>,
+}
+
+fn decode(bytes: Option<Vec<u8>>) -> Option<ColorImage> {
+    let i = image::load_from_memory(&bytes?).ok()?;
+    let rgba = i.to_rgba8();
+    Some(ColorImage::from_rgba_unmultiplied(
+        [rgba.width() as usize, rgba.height() as usize],
+        rgba.as_raw(),
+    ))
+}
+
+type Loaded = (String, usize, Option<ColorImage>);
+
+/// The loader thread: paths in, decoded images out.
+#[cfg(not(target_arch = "wasm32"))]
+struct Loader {
+    tx: Sender<(String, usize, PathBuf)>,
+    rx: Receiver<Loaded>,
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+impl Loader {
+    fn new(wake: impl Fn() + Send + 'static) -> Self {
+        let (tx, rx_req) = channel::<(String, usize, PathBuf)>();
+        let (tx_img, rx) = channel();
+        let _ = std::thread::Builder::new()
+            .name("meshmimic-frames".into())
+            .spawn(move || {
+                while let Ok((clip, t, path)) = rx_req.recv() {
+                    let img = decode(std::fs::read(&path).ok());
+                    if tx_img.send((clip, t, img)).is_err() {
+                        return;
+                    }
+                    wake();
+                }
+            });
+        Self { tx, rx }
+    }
+
+    fn request(&self, clip: String, t: usize, path: PathBuf) {
+        let _ = self.tx.send((clip, t, path));
+    }
+
+    fn received(&self) -> Vec<Loaded> {
+        self.rx.try_iter().collect()
+    }
+}
+
+/// In the browser: each frame fetched (`project/<bundle path>`) and decoded when it comes.
+#[cfg(target_arch = "wasm32")]
+struct Loader {
+    done: std::rc::Rc<std::cell::RefCell<Vec<Loaded>>>,
+    wake: std::rc::Rc<dyn Fn()>,
+}
+
+#[cfg(target_arch = "wasm32")]
+impl Loader {
+    fn new(wake: impl Fn() + Send + 'static) -> Self {
+        Self {
+            done: Default::default(),
+            wake: std::rc::Rc::new(wake),
+        }
+    }
+
+    fn request(&self, clip: String, t: usize, path: PathBuf) {
+        let done = self.done.clone();
+        let wake = self.wake.clone();
+        wasm_bindgen_futures::spawn_local(async move {
+            let url = super::web::project_url(&path);
+            let bytes = super::web::fetch_bytes(&url).await.ok().flatten();
+            done.borrow_mut().push((clip, t, decode(bytes)));
+            wake();
+        });
+    }
+
+    fn received(&self) -> Vec<Loaded> {
+        std::mem::take(&mut *self.done.borrow_mut())
+    }
 }
 
 const AHEAD: usize = 12;
@@ -54,31 +133,11 @@ const KEEP: usize = 48;
 
 impl FrameCache {
     pub fn new(wake: impl Fn() + Send + 'static) -> Self {
-        let (tx, rx_req) = channel::<(String, usize, PathBuf)>();
-        let (tx_img, rx) = channel();
-        let _ = std::thread::Builder::new()
-            .name("meshmimic-frames".into())
-            .spawn(move || {
-                while let Ok((clip, t, path)) = rx_req.recv() {
-                    let img = image::open(&path).ok().map(|i| {
-                        let rgba = i.to_rgba8();
-                        ColorImage::from_rgba_unmultiplied(
-                            [rgba.width() as usize, rgba.height() as usize],
-                            rgba.as_raw(),
-                        )
-                    });
-                    if tx_img.send((clip, t, img)).is_err() {
-                        return;
-                    }
-                    wake();
-                }
-            });
         Self {
             clip: String::new(),
             textures: HashMap::new(),
             pending: HashSet::new(),
-            tx,
-            rx,
+            loader: Loader::new(wake),
             failed: HashSet::new(),
         }
     }
@@ -91,7 +150,7 @@ impl FrameCache {
             self.pending.clear();
             self.failed.clear();
         }
-        for (name, f, img) in self.rx.try_iter() {
+        for (name, f, img) in self.loader.received() {
             if name != self.clip {
                 continue;
             }
@@ -114,7 +173,7 @@ impl FrameCache {
                 && let Some(p) = files.paths.get(f)
             {
                 self.pending.insert(f);
-                let _ = self.tx.send((self.clip.clone(), f, p.clone()));
+                self.loader.request(self.clip.clone(), f, p.clone());
             }
         }
         self.textures
@@ -123,6 +182,7 @@ impl FrameCache {
     }
 
     /// Blocks until frame `t` is decoded (tests and screenshots).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn wait_for(&mut self, ctx: &egui::Context, clip: &Clip, t: usize) {
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
         while self.get(ctx, clip, t).is_none()

@@ -2,12 +2,22 @@
 //! and streams its updates to the UI over a channel. Opening a clip or changing an edit or a
 //! weight is a message; the worker restarts only the stages downstream of the change. The
 //! UI never waits on it.
+//!
+//! In the browser (wasm32, no threads) the same API steps the pipeline on the UI thread
+//! instead: each [`Worker::poll`] runs steps for at most [`WEB_STEP_BUDGET_MS`] and asks
+//! for another frame while work is left.
 
 use super::pipeline::{LivePipeline, Update};
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings};
 use std::sync::Arc;
+#[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+
+#[cfg(target_arch = "wasm32")]
+pub use web::{WEB_STEP_BUDGET_MS, Worker};
+
+#[cfg_attr(target_arch = "wasm32", allow(dead_code))]
 
 enum Msg {
     Open {
@@ -25,6 +35,7 @@ enum Msg {
 }
 
 /// The UI's handle on the worker.
+#[cfg(not(target_arch = "wasm32"))]
 pub struct Worker {
     tx: Sender<Msg>,
     rx: Receiver<(u64, Update)>,
@@ -32,6 +43,7 @@ pub struct Worker {
     _thread: std::thread::JoinHandle<()>,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 impl Worker {
     /// Starts the thread; `wake` is called after each batch of updates (the UI's repaint).
     pub fn spawn(wake: impl Fn() + Send + 'static) -> Self {
@@ -93,6 +105,19 @@ impl Worker {
     }
 }
 
+/// One step of `p`, a panic turned into [`Update::Failed`] (native; on wasm a panic aborts).
+fn guarded_step(p: &mut LivePipeline) -> Vec<Update> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| p.step())).unwrap_or_else(|e| {
+        let why = e
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| e.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+            .unwrap_or_else(|| "unknown panic".into());
+        vec![Update::Failed(format!("the solver stopped: {why}"))]
+    })
+}
+
+#[cfg(not(target_arch = "wasm32"))]
 fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
     let mut pipeline: Option<LivePipeline> = None;
     let mut generation = 0;
@@ -147,15 +172,7 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
             running = false;
             continue;
         };
-        let updates = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| p.step()))
-            .unwrap_or_else(|e| {
-                let why = e
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| e.downcast_ref::<&str>().map(|s| (*s).to_owned()))
-                    .unwrap_or_else(|| "unknown panic".into());
-                vec![Update::Failed(format!("the solver stopped: {why}"))]
-            });
+        let updates = guarded_step(p);
         let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
         for u in updates {
             if tx.send((generation, u)).is_err() {
@@ -165,6 +182,106 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
         wake();
         if failed || p.is_done() {
             running = false;
+        }
+    }
+}
+
+#[cfg(target_arch = "wasm32")]
+mod web {
+    use super::*;
+    use std::collections::VecDeque;
+    use web_time::{Duration, Instant};
+
+    /// The solvers' share of each browser frame, ms (one step may overrun it: the scene
+    /// stage is one step).
+    pub const WEB_STEP_BUDGET_MS: f64 = 6.0;
+
+    /// The pipeline stepped on the UI thread within a per-frame budget.
+    pub struct Worker {
+        pipeline: Option<LivePipeline>,
+        generation: u64,
+        /// The generation the pipeline's updates belong to.
+        running_generation: u64,
+        running: bool,
+        pending: VecDeque<(u64, Update)>,
+        wake: Box<dyn Fn()>,
+    }
+
+    impl Worker {
+        pub fn spawn(wake: impl Fn() + Send + 'static) -> Self {
+            Self {
+                pipeline: None,
+                generation: 0,
+                running_generation: 0,
+                running: false,
+                pending: VecDeque::new(),
+                wake: Box::new(wake),
+            }
+        }
+
+        pub fn generation(&self) -> u64 {
+            self.generation
+        }
+
+        pub fn open(&mut self, clip: Arc<Clip>, settings: RunSettings, edits: ReconEdits) -> u64 {
+            self.generation += 1;
+            self.pipeline = Some(LivePipeline::new(clip, settings, edits));
+            self.running_generation = self.generation;
+            self.running = true;
+            (self.wake)();
+            self.generation
+        }
+
+        pub fn update(&mut self, settings: RunSettings, edits: ReconEdits) -> u64 {
+            self.generation += 1;
+            if let Some(p) = &mut self.pipeline {
+                p.update(settings, edits);
+                self.running_generation = self.generation;
+                self.running = true;
+                (self.wake)();
+            }
+            self.generation
+        }
+
+        pub fn cancel(&mut self) {
+            self.running = false;
+        }
+
+        /// Steps the pipeline for up to [`WEB_STEP_BUDGET_MS`] and returns its updates.
+        pub fn poll(&mut self) -> Vec<(u64, Update)> {
+            self.run_for(Duration::from_secs_f64(WEB_STEP_BUDGET_MS / 1e3));
+            self.pending.drain(..).collect()
+        }
+
+        /// One step's first update (tests: nothing waits in the browser).
+        pub fn wait(&mut self, _timeout: Duration) -> Option<(u64, Update)> {
+            if self.pending.is_empty() {
+                self.run_for(Duration::ZERO);
+            }
+            self.pending.pop_front()
+        }
+
+        fn run_for(&mut self, budget: Duration) {
+            let start = Instant::now();
+            while self.running {
+                let Some(p) = &mut self.pipeline else {
+                    self.running = false;
+                    break;
+                };
+                let updates = guarded_step(p);
+                let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
+                let g = self.running_generation;
+                self.pending.extend(updates.into_iter().map(|u| (g, u)));
+                if failed || p.is_done() {
+                    self.running = false;
+                }
+                if start.elapsed() >= budget {
+                    break;
+                }
+            }
+            if self.running {
+                (self.wake)();
+            }
         }
     }
 }

@@ -34,28 +34,32 @@ impl BundleFiles {
 #[derive(Clone, Copy)]
 enum Source<'a> {
     Dir,
-    Memory(&'a BundleFiles),
+    /// Each file's contents are taken out as they are read (a scene.npz can be 100s of MB).
+    Memory(&'a std::cell::RefCell<BundleFiles>),
 }
 
 impl Source<'_> {
     fn is_file(&self, dir: &Path, name: &str) -> bool {
         match self {
             Source::Dir => dir.join(name).is_file(),
-            Source::Memory(m) => m.has(name),
+            Source::Memory(m) => m.borrow().has(name),
         }
     }
 
     fn read(&self, dir: &Path, name: &str) -> std::io::Result<Vec<u8>> {
         match self {
             Source::Dir => std::fs::read(dir.join(name)),
-            Source::Memory(m) => m.contents.get(name).cloned().ok_or_else(|| {
-                let kind = if m.listed.contains(name) {
-                    std::io::ErrorKind::Other
-                } else {
-                    std::io::ErrorKind::NotFound
-                };
-                std::io::Error::new(kind, format!("{name} was not fetched"))
-            }),
+            Source::Memory(m) => {
+                let taken = m.borrow_mut().contents.remove(name);
+                taken.ok_or_else(|| {
+                    let kind = if m.borrow().listed.contains(name) {
+                        std::io::ErrorKind::Other
+                    } else {
+                        std::io::ErrorKind::NotFound
+                    };
+                    std::io::Error::new(kind, format!("{name} was not fetched"))
+                })
+            }
         }
     }
 }
@@ -69,9 +73,10 @@ pub fn read_bundle(dir: &Path) -> Result<Clip, BundleError> {
 /// frame paths (`dir/frames/000000.png`). The same checks and messages as [`read_bundle`].
 pub fn read_bundle_from_files(
     dir: &Path,
-    files: &BundleFiles,
+    files: BundleFiles,
 ) -> Result<(Clip, Vec<String>), BundleError> {
-    read_from(dir, Source::Memory(files))
+    let files = std::cell::RefCell::new(files);
+    read_from(dir, Source::Memory(&files))
 }
 
 /// Reads and validates the bundle in `dir`; also returns warnings about optional parts that
@@ -565,7 +570,7 @@ fn read_ground_truth(
 ) -> Result<Option<GroundTruth>, BundleError> {
     let present = match src {
         Source::Dir => dir.join(GROUND_TRUTH).exists(),
-        Source::Memory(m) => m.has(GROUND_TRUTH),
+        Source::Memory(m) => m.borrow().has(GROUND_TRUTH),
     };
     if !present {
         warnings.push("no ground_truth.npz: metrics against ground truth are off".into());
@@ -644,6 +649,7 @@ fn find_frames_from(
         }
         Source::Memory(m) => {
             let prefix = format!("{}/", fd.trim_end_matches('/'));
+            let m = m.borrow();
             for n in m.contents.keys().chain(m.listed.iter()) {
                 if let Some(rest) = n.strip_prefix(&prefix)
                     && !rest.contains('/')

@@ -243,7 +243,7 @@ fn bundle_from_memory_equals_bundle_from_disk() {
     let (_tmp, dir, _clip) = written();
     let from_disk = read_bundle_with_warnings(&dir).unwrap();
     let files = in_memory(&dir);
-    let from_memory = read_bundle_from_files(&dir, &files).unwrap();
+    let from_memory = read_bundle_from_files(&dir, files.clone()).unwrap();
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(
         bits(&from_memory.0.scene.depth),
@@ -258,19 +258,23 @@ fn bundle_from_memory_equals_bundle_from_disk() {
     // The same errors, naming the same file and path.
     let mut no_human = files.clone();
     no_human.contents.remove("human.npz");
-    let e = read_bundle_from_files(&dir, &no_human).unwrap_err();
+    let e = read_bundle_from_files(&dir, no_human).unwrap_err();
     assert!(matches!(e, BundleError::MissingFile { .. }), "{e}");
     assert!(e.to_string().contains("human.npz"), "{e}");
     let mut bad = files.clone();
-    bad.contents.insert("masks.npz".into(), b"this is not a zip file".to_vec());
-    let mem = read_bundle_from_files(&dir, &bad).unwrap_err().to_string();
+    bad.contents
+        .insert("masks.npz".into(), b"this is not a zip file".to_vec());
+    let mem = read_bundle_from_files(&dir, bad).unwrap_err().to_string();
     std::fs::write(dir.join("masks.npz"), "this is not a zip file").unwrap();
     let disk = read_bundle(&dir).unwrap_err().to_string();
     assert_eq!(mem, disk);
     let mut no_frame = files.clone();
     no_frame.listed.remove("frames/000002.png");
-    let e = read_bundle_from_files(&dir, &no_frame).unwrap_err();
-    assert!(matches!(e, BundleError::MissingFrame { frame: 2, .. }), "{e}");
+    let e = read_bundle_from_files(&dir, no_frame).unwrap_err();
+    assert!(
+        matches!(e, BundleError::MissingFrame { frame: 2, .. }),
+        "{e}"
+    );
 }
 
 fn strip_optional(clip: &mut Clip) {

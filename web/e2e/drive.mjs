@@ -1,0 +1,52 @@
+// Drives the web studio in headless Chromium (Debian's, through playwright-core) for
+// tests/web.rs: waits for the studio to show the first clip and finish solving, takes a
+// screenshot, scrubs with the keyboard and the timeline, takes another, and prints one
+// JSON line with what it saw. Usage: node drive.mjs URL OUT_DIR [SOLVE_TIMEOUT_S]
+import { chromium } from "playwright-core";
+
+const [url, outDir, solveTimeoutS = "300"] = process.argv.slice(2);
+const browser = await chromium.launch({
+  executablePath: process.env.MESHMIMIC_CHROMIUM || "/usr/bin/chromium",
+  headless: true,
+  args: [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--enable-unsafe-swiftshader",
+  ],
+});
+const result = { logs: [] };
+try {
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  page.on("console", (m) => result.logs.push(`${m.type()}: ${m.text()}`));
+  page.on("pageerror", (e) => result.logs.push(`pageerror: ${e}`));
+  const t0 = Date.now();
+  await page.goto(url);
+  // The studio reports its state in the title: "… — <clip> — frame t/n — <stage>".
+  await page.waitForFunction(() => /frame \d+\/\d+/.test(document.title), null, { timeout: 120000 });
+  result.first_frame_ms = Date.now() - t0;
+  result.first_title = await page.title();
+  await page.waitForFunction(() => /solved|error/.test(document.title), null,
+    { timeout: Number(solveTimeoutS) * 1000, polling: 500 });
+  result.solved_ms = Date.now() - t0;
+  result.solved_title = await page.title();
+  // Let the last frame's texture and repaint land.
+  await page.waitForTimeout(1500);
+  await page.screenshot({ path: `${outDir}/web.png` });
+  // Scrub: focus the canvas (a click on the status bar, which does nothing), five frames
+  // forward with the arrow key, then ten more with shift.
+  await page.mouse.click(1000, 792);
+  for (let i = 0; i < 5; i++) await page.keyboard.press("ArrowRight");
+  await page.keyboard.down("Shift");
+  await page.keyboard.press("ArrowRight");
+  await page.keyboard.up("Shift");
+  await page.waitForFunction((before) => document.title !== before, result.solved_title, { timeout: 10000 })
+    .catch(() => {});
+  await page.waitForTimeout(1500);
+  result.scrubbed_title = await page.title();
+  await page.screenshot({ path: `${outDir}/web_scrubbed.png` });
+} catch (e) {
+  result.error = String(e);
+} finally {
+  await browser.close();
+}
+console.log(JSON.stringify(result));
