@@ -113,7 +113,10 @@ pub fn resolve_in(root: &Path, rel: &str) -> Result<PathBuf, Refusal> {
             )));
         }
         let mut comps = Path::new(seg).components();
-        if !matches!((comps.next(), comps.next()), (Some(Component::Normal(_)), None)) {
+        if !matches!(
+            (comps.next(), comps.next()),
+            (Some(Component::Normal(_)), None)
+        ) {
             return Err(Refusal::Forbidden(format!("{seg:?} is not a plain name")));
         }
         path.push(seg);
@@ -312,7 +315,10 @@ fn handle(state: &State, mut req: tiny_http::Request) {
                 Some(rel) => (&state.root, rel),
                 None => {
                     let rel = p.strip_prefix('/').unwrap_or(p);
-                    (&state.web_dir, if rel.is_empty() { "index.html" } else { rel })
+                    (
+                        &state.web_dir,
+                        if rel.is_empty() { "index.html" } else { rel },
+                    )
                 }
             };
             match resolve_in(root, rel) {
@@ -323,7 +329,10 @@ fn handle(state: &State, mut req: tiny_http::Request) {
             }
         }
         _ => {
-            let _ = req.respond(text(405, format!("405 method not allowed: {method} {url}\n")));
+            let _ = req.respond(text(
+                405,
+                format!("405 method not allowed: {method} {url}\n"),
+            ));
         }
     }
 }
@@ -345,7 +354,10 @@ fn post_project(
         return text(400, format!("400: reading the request body: {e}\n"));
     }
     if body.len() > MAX_PROJECT_BYTES {
-        return text(413, format!("413: the project is over {MAX_PROJECT_BYTES} bytes\n"));
+        return text(
+            413,
+            format!("413: the project is over {MAX_PROJECT_BYTES} bytes\n"),
+        );
     }
     let Ok(body) = String::from_utf8(body) else {
         return text(400, "400: the project is not UTF-8\n".into());
@@ -492,8 +504,7 @@ mod tests {
             Err(Refusal::Forbidden(_))
         ));
         // A link that stays inside is fine.
-        std::os::unix::fs::symlink(root.join("clip/clip.toml"), root.join("inside.toml"))
-            .unwrap();
+        std::os::unix::fs::symlink(root.join("clip/clip.toml"), root.join("inside.toml")).unwrap();
         assert!(resolve_in(&root, "inside.toml").is_ok());
     }
 

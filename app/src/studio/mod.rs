@@ -32,8 +32,8 @@ use pipeline::{StageId, first_affected};
 use project::{ClipStatus, Project, ProjectClip};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use web_time::Instant;
 use viewport::{Geometry, OrbitCamera, SceneCallback};
+use web_time::Instant;
 
 /// Where the pointer acts on the video and in 3D.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -1620,7 +1620,10 @@ impl eframe::App for StudioApp {
         // In the browser the open clip may still be on its way.
         #[cfg(target_arch = "wasm32")]
         if self.clip().is_none()
-            && self.load_errors.get(self.current).is_some_and(|e| e.is_none())
+            && self
+                .load_errors
+                .get(self.current)
+                .is_some_and(|e| e.is_none())
             && web::clip_arrived(&self.clip_dir(self.current))
         {
             self.open_clip(self.current);

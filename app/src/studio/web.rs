@@ -64,11 +64,7 @@ pub fn project_url(path: &Path) -> String {
 
 fn js_err(e: JsValue) -> String {
     e.as_string()
-        .or_else(|| {
-            js_sys::JSON::stringify(&e)
-                .ok()
-                .and_then(|s| s.as_string())
-        })
+        .or_else(|| js_sys::JSON::stringify(&e).ok().and_then(|s| s.as_string()))
         .unwrap_or_else(|| format!("{e:?}"))
 }
 
@@ -146,9 +142,11 @@ pub fn clip_bundle(dir: &Path, ctx: Option<eframe::egui::Context>) -> Option<Res
             None
         }
         Some(None) => None,
-        Some(Some(Fetch::Ready(files))) => {
-            Some(read_bundle_from_files(dir, files).map(|(c, _)| c).map_err(|e| e.to_string()))
-        }
+        Some(Some(Fetch::Ready(files))) => Some(
+            read_bundle_from_files(dir, files)
+                .map(|(c, _)| c)
+                .map_err(|e| e.to_string()),
+        ),
         Some(Some(Fetch::Failed(e))) => Some(Err(e)),
         Some(Some(Fetch::Loading)) => None,
     }
@@ -193,9 +191,10 @@ async fn fetch_clip(dir: &Path) -> Result<BundleFiles, String> {
 /// download. Returns the status line.
 pub fn save_project(path: &Path, text: String) -> String {
     let allow = MANIFEST.with(|m| m.borrow().allow_edits);
-    let name = path
-        .file_name()
-        .map_or_else(|| "project.mmproj.json".into(), |n| n.to_string_lossy().into_owned());
+    let name = path.file_name().map_or_else(
+        || "project.mmproj.json".into(),
+        |n| n.to_string_lossy().into_owned(),
+    );
     if allow {
         wasm_bindgen_futures::spawn_local(async move {
             match post_project(&text).await {
@@ -243,8 +242,7 @@ fn download(name: &str, text: &str) -> Result<(), String> {
     let parts = js_sys::Array::of1(&JsValue::from_str(text));
     let opts = web_sys::BlobPropertyBag::new();
     opts.set_type("application/json");
-    let blob =
-        web_sys::Blob::new_with_str_sequence_and_options(&parts, &opts).map_err(js_err)?;
+    let blob = web_sys::Blob::new_with_str_sequence_and_options(&parts, &opts).map_err(js_err)?;
     let url = web_sys::Url::create_object_url_with_blob(&blob).map_err(js_err)?;
     let document = web_sys::window()
         .and_then(|w| w.document())

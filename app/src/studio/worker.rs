@@ -17,8 +17,7 @@ use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 #[cfg(target_arch = "wasm32")]
 pub use web::{WEB_STEP_BUDGET_MS, Worker};
 
-#[cfg_attr(target_arch = "wasm32", allow(dead_code))]
-
+#[cfg(not(target_arch = "wasm32"))]
 enum Msg {
     Open {
         generation: u64,
