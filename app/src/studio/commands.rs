@@ -64,7 +64,7 @@ const fn cmd_shift(k: Key) -> Option<KeyboardShortcut> {
 }
 
 /// The table, in the order the help sheet lists it.
-pub const COMMANDS: &[CommandInfo] = &[
+pub static COMMANDS: &[CommandInfo] = &[
     CommandInfo {
         command: Command::PlayPause,
         label: "Play / pause",
