@@ -202,6 +202,19 @@ pub fn reconstruct(
     edits: &ReconEdits,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<Reconstruction, ReconError> {
+    reconstruct_observed(clip, settings, edits, progress, &mut |_, _| {})
+}
+
+/// [`reconstruct`], also calling `on_step(stage, snapshot)` after every solver iteration
+/// (alignment, then consistency) as it happens: for live views of the losses. The result
+/// is the same as [`reconstruct`]'s.
+pub fn reconstruct_observed(
+    clip: &Clip,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    progress: &mut dyn FnMut(&str, f64),
+    on_step: &mut dyn FnMut(Stage, &Snapshot),
+) -> Result<Reconstruction, ReconError> {
     if let Some(trim) = edits.trim
         && clip.meta.frames != trim[1].saturating_sub(trim[0])
     {
@@ -215,8 +228,8 @@ pub fn reconstruct(
     let t0 = Instant::now();
     let scene = edited_scene_stage(clip, &settings.scene, edits)?;
     timings.scene_ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(reconstruct_from_scene(
-        clip, scene, settings, edits, timings, progress,
+    Ok(reconstruct_from_scene_observed(
+        clip, scene, settings, edits, timings, progress, on_step,
     ))
 }
 
@@ -229,8 +242,22 @@ pub fn reconstruct_from_scene(
     scene: SceneStage,
     settings: &RunSettings,
     edits: &ReconEdits,
+    timings: RunTimings,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Reconstruction {
+    reconstruct_from_scene_observed(clip, scene, settings, edits, timings, progress, &mut |_, _| {})
+}
+
+/// [`reconstruct_from_scene`] with `on_step` called after every solver iteration (see
+/// [`reconstruct_observed`]).
+pub fn reconstruct_from_scene_observed(
+    clip: &Clip,
+    scene: SceneStage,
+    settings: &RunSettings,
+    edits: &ReconEdits,
     mut timings: RunTimings,
     progress: &mut dyn FnMut(&str, f64),
+    on_step: &mut dyn FnMut(Stage, &Snapshot),
 ) -> Reconstruction {
     progress("alignment", 0.2);
     let t1 = Instant::now();
@@ -248,7 +275,7 @@ pub fn reconstruct_from_scene(
         Stage::Alignment,
         initial,
     );
-    let alignment = align.run();
+    let alignment = align.run_observed(&mut |s| on_step(Stage::Alignment, s));
     let aligned = align.state.clone();
     drop(align);
     timings.alignment_ms = t2.elapsed().as_secs_f64() * 1e3;
@@ -276,6 +303,7 @@ pub fn reconstruct_from_scene(
         let ts = Instant::now();
         let s = cons.step();
         step_ms.push(ts.elapsed().as_secs_f64() * 1e3);
+        on_step(Stage::Consistency, &s);
         let done = s.converged;
         consistency.push(s);
         progress("consistency", 0.6 + 0.4 * (i + 1) as f64 / max as f64);

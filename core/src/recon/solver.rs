@@ -852,10 +852,16 @@ impl Solver {
 
     /// Steps until converged or `max_iterations`; returns the snapshots.
     pub fn run(&mut self) -> Vec<Snapshot> {
+        self.run_observed(&mut |_| {})
+    }
+
+    /// [`Solver::run`], calling `on_step` with each snapshot as it is taken.
+    pub fn run_observed(&mut self, on_step: &mut dyn FnMut(&Snapshot)) -> Vec<Snapshot> {
         let mut out = Vec::new();
         let max = self.settings.max_iterations.max(1.0) as usize;
         for _ in 0..max {
             let s = self.step();
+            on_step(&s);
             let done = s.converged;
             out.push(s);
             if done {
