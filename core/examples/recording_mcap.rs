@@ -139,6 +139,7 @@ fn main() -> anyhow::Result<()> {
         human: Some(human),
         robot: Some(RobotTrack::from_model(&robot, poses)),
         contacts,
+        ..Default::default()
     };
     let t_read = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();

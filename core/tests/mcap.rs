@@ -131,6 +131,7 @@ fn recording(dir: &Path) -> Recording {
             [true, true, false, false],
             [true, true, false, false],
         ],
+        ..Default::default()
     }
 }
 

@@ -33,6 +33,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::mesh::TriangleMesh;
+use crate::recon::solver::Snapshot;
 use crate::robot::{Collider, RobotModel};
 
 /// The contact parts, in the order of [`Recording::contacts`].
@@ -205,6 +206,44 @@ pub struct Recording {
     pub robot: Option<RobotTrack>,
     /// Per frame: in contact? [left foot, right foot, left hand, right hand].
     pub contacts: Vec<[bool; 4]>,
+    /// The camera's intrinsics at the frames' resolution (`recording.rrd`'s pinhole).
+    pub intrinsics: Option<Intrinsics>,
+    /// Every alignment solver iteration (loss terms, α), in order.
+    pub alignment: Vec<Snapshot>,
+    /// Every consistency solver iteration, in order.
+    pub consistency: Vec<Snapshot>,
+    /// Per frame: the retarget's energy (T entries or none).
+    pub retarget: Vec<RetargetEnergy>,
+}
+
+/// A pinhole camera in pixels of `resolution` `[W, H]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intrinsics {
+    pub focal: [f64; 2],
+    pub principal: [f64; 2],
+    pub resolution: [u32; 2],
+}
+
+impl Intrinsics {
+    /// From `K` given at `from` `[W, H]` pixels, scaled to `to` `[W, H]`.
+    pub fn from_k(k: &[[f64; 3]; 3], from: [usize; 2], to: [usize; 2]) -> Self {
+        let sx = to[0] as f64 / from[0].max(1) as f64;
+        let sy = to[1] as f64 / from[1].max(1) as f64;
+        Intrinsics {
+            focal: [k[0][0] * sx, k[1][1] * sy],
+            principal: [k[0][2] * sx, k[1][2] * sy],
+            resolution: [to[0] as u32, to[1] as u32],
+        }
+    }
+}
+
+/// One frame of the retarget: its final Laplacian energy (m²), the slack it needed (m)
+/// and the solver iterations it took.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct RetargetEnergy {
+    pub laplacian: f64,
+    pub slack: f64,
+    pub iterations: usize,
 }
 
 /// What was written.
@@ -955,6 +994,18 @@ pub fn validate(rec: &Recording) -> Result<(), McapError> {
     };
     count("cameras", rec.cameras.len(), true)?;
     count("contacts", rec.contacts.len(), true)?;
+    count("retarget energies", rec.retarget.len(), true)?;
+    if let Some(k) = &rec.intrinsics
+        && !k
+            .focal
+            .iter()
+            .chain(&k.principal)
+            .all(|v| v.is_finite())
+    {
+        return Err(McapError::NotFinite {
+            what: "the camera intrinsics".into(),
+        });
+    }
     if rec
         .terrain
         .vertices
