@@ -3,9 +3,13 @@
 //! - [`motion`]: the robot reference files trainers consume: `motion.csv`, `motion.npz`,
 //!   `motion_gmr.pkl`.
 //! - [`mcap`]: `recording.mcap`, the run for Foxglove.
+//! - `rrd` (feature `rerun`, native only): `recording.rrd`, the run for the rerun viewer,
+//!   and live streaming to one.
 //! - [`scene`]: `scene.xml`, the robot and the convex terrain for MuJoCo.
 
 pub mod mcap;
 pub mod motion;
+#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+pub mod rrd;
 mod pickle;
 pub mod scene;
