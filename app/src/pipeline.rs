@@ -5,17 +5,19 @@ use anyhow::Context;
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::eval::{ExportHuman, evaluate, read_result};
 use meshmimic_core::export::mcap::{
-    CameraFrame, HumanTrack, McapSummary, Pose, Recording, RobotTrack, voxel_decimate,
-    write_recording_mcap,
+    CameraFrame, HumanTrack, Intrinsics, Pose, Recording, RetargetEnergy, RobotTrack,
+    voxel_decimate, write_recording_mcap,
 };
 use meshmimic_core::export::motion::{
     RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
 };
 use meshmimic_core::export::scene::scene_xml;
 use meshmimic_core::recon::pipeline::{
-    ExportSdf, ReconEdits, Reconstruction, RunSettings, export_human, human_quality, reconstruct,
-    trim_clip,
+    ExportSdf, ReconEdits, Reconstruction, RunSettings, export_human, human_quality,
+    reconstruct_observed, trim_clip,
 };
+use meshmimic_core::recon::solver::{Snapshot, Stage};
+use meshmimic_core::retarget::FrameResult;
 use meshmimic_core::retarget::terrain::pieces_mesh;
 use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality};
 use meshmimic_core::robot::RobotModel;
@@ -35,6 +37,27 @@ pub const EXPORT_FILES: [&str; 8] = [
     "scene.xml",
     "report.json",
 ];
+
+/// The recordings every export folder also holds: equal in content for the same inputs
+/// but not byte for byte (`recording.rrd` stamps rows with time-based ids), so not in
+/// [`EXPORT_FILES`]. `recording.rrd` only with the `rerun` feature (the default build).
+pub const RECORDING_FILES: &[&str] = &[
+    "recording.mcap",
+    #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+    "recording.rrd",
+];
+
+/// Watches a run as it goes (a live rerun viewer, `meshmimic run --rerun`): every solver
+/// iteration as it happens, then the finished recording. The defaults do nothing.
+pub trait RunObserver {
+    fn iteration(&mut self, _stage: Stage, _snapshot: &Snapshot) {}
+    fn finished(&mut self, _recording: &Recording) {}
+}
+
+/// Observes nothing.
+pub struct NoObserver;
+
+impl RunObserver for NoObserver {}
 
 /// Share of [`export_clip`]'s progress the reconstruction (scene → consistency) takes.
 const RECON_FRACTION: f64 = 0.5;
@@ -65,12 +88,13 @@ pub fn load_edits(path: &Path) -> anyhow::Result<ReconEdits> {
 /// errors and metrics) with `settings` and `edits` (trim, terrain edits, contact edits),
 /// and writes the export folder `out` (created if needed): `human.npz`, `terrain.obj`,
 /// `terrain.stl`, `motion.csv`, `motion.npz`, `motion_gmr.pkl`, `scene.xml`,
-/// `report.json`. Returns the report (also written). `progress(stage, fraction)` goes
-/// from 0 to 1 with the stage name (`scene`, `alignment`, `contacts`, `consistency`,
-/// `retarget`, `writing`).
+/// `report.json` and the [`RECORDING_FILES`]. Returns the report (also written).
+/// `progress(stage, fraction)` goes from 0 to 1 with the stage name (`scene`,
+/// `alignment`, `contacts`, `consistency`, `retarget`, `writing`).
 ///
 /// Deterministic: the same inputs give bit-identical files, except the timings in
-/// `report.json` (`timings_ms`).
+/// `report.json` (`timings_ms`, and `recordings.rrd.bytes`) and `recording.rrd` (rerun
+/// stamps its rows with time-based ids, so its size varies slightly too).
 pub fn export_clip(
     clip_dir: &Path,
     clip: &Clip,
@@ -79,13 +103,41 @@ pub fn export_clip(
     out: &Path,
     progress: &mut dyn FnMut(&str, f64),
 ) -> anyhow::Result<serde_json::Value> {
+    export_clip_observed(
+        clip_dir,
+        clip,
+        settings,
+        edits,
+        out,
+        progress,
+        &mut NoObserver,
+    )
+}
+
+/// [`export_clip`] with `observer` told of every solver iteration and of the finished
+/// recording. Same files.
+pub fn export_clip_observed(
+    clip_dir: &Path,
+    clip: &Clip,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    out: &Path,
+    progress: &mut dyn FnMut(&str, f64),
+    observer: &mut dyn RunObserver,
+) -> anyhow::Result<serde_json::Value> {
     let clip = trim_clip(clip, edits).with_context(|| format!("clip {}: edits", clip.meta.name))?;
     let clip: &Clip = &clip;
-    let rec = reconstruct(clip, settings, edits, &mut |stage, f| {
-        progress(stage, f * RECON_FRACTION);
-    })
+    let rec = reconstruct_observed(
+        clip,
+        settings,
+        edits,
+        &mut |stage, f| {
+            progress(stage, f * RECON_FRACTION);
+        },
+        &mut |stage, s| observer.iteration(stage, s),
+    )
     .with_context(|| format!("clip {}", clip.meta.name))?;
-    export_reconstruction(
+    export_reconstruction_observed(
         clip_dir,
         clip,
         &rec,
@@ -95,6 +147,7 @@ pub fn export_clip(
         &mut |stage, f| {
             progress(stage, RECON_FRACTION + (1.0 - RECON_FRACTION) * f);
         },
+        observer,
     )
 }
 
@@ -113,6 +166,33 @@ pub fn export_reconstruction(
     edits: &ReconEdits,
     out: &Path,
     progress: &mut dyn FnMut(&str, f64),
+) -> anyhow::Result<serde_json::Value> {
+    export_reconstruction_observed(
+        clip_dir,
+        clip,
+        rec,
+        settings,
+        edits,
+        out,
+        progress,
+        &mut NoObserver,
+    )
+}
+
+/// [`export_reconstruction`] with `observer` told of the finished recording.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "export_reconstruction's inputs and the observer"
+)]
+pub fn export_reconstruction_observed(
+    clip_dir: &Path,
+    clip: &Clip,
+    rec: &Reconstruction,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+    out: &Path,
+    progress: &mut dyn FnMut(&str, f64),
+    observer: &mut dyn RunObserver,
 ) -> anyhow::Result<serde_json::Value> {
     let t_export = Instant::now();
     let recon_ms = rec.timings.scene_ms
@@ -196,10 +276,37 @@ pub fn export_reconstruction(
         ),
     )
     .with_context(|| format!("writing {}", out.join("scene.xml").display()))?;
-    // The run for Foxglove (recording.mcap): everything above, per frame.
+    // The run for Foxglove (recording.mcap) and rerun (recording.rrd): everything above,
+    // per frame, and the solvers' iterations.
     let t_rec = Instant::now();
-    let mcap = write_recording(clip, rec, &mesh, &vertices, &robot, &configs, out)?;
+    let recording = run_recording(clip, rec, &mesh, &vertices, &robot, &configs, &ret.frames);
+    let path = out.join("recording.mcap");
+    let mcap = write_recording_mcap(&path, &recording)
+        .with_context(|| format!("writing {}", path.display()))?;
     let recording_ms = t_rec.elapsed().as_secs_f64() * 1e3;
+    #[cfg_attr(
+        not(all(feature = "rerun", not(target_arch = "wasm32"))),
+        allow(unused_mut, reason = "the rrd is added with the rerun feature")
+    )]
+    let mut recordings = serde_json::json!({
+        "mcap": { "bytes": mcap.bytes, "messages": mcap.messages, "channels": mcap.channels },
+    });
+    #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+    let recording_rrd_ms = {
+        let t_rrd = Instant::now();
+        let path = out.join("recording.rrd");
+        let rrd = meshmimic_core::export::rrd::write_recording_rrd(&path, &recording)
+            .with_context(|| format!("writing {}", path.display()))?;
+        recordings["rrd"] = serde_json::json!({
+            "bytes": rrd.bytes,
+            "entities": rrd.entities,
+            "timelines": rrd.timelines,
+        });
+        Some(t_rrd.elapsed().as_secs_f64() * 1e3)
+    };
+    #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
+    let recording_rrd_ms: Option<f64> = None;
+    observer.finished(&recording);
     let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
     // Left foot, right foot, left hand, right hand.
     let frames_in_contact: Vec<usize> = (0..4)
@@ -224,6 +331,7 @@ pub fn export_reconstruction(
             "retarget": ret.solve_ms,
             "retarget_frames_per_s": retarget_fps,
             "recording": recording_ms,
+            "recording_rrd": recording_rrd_ms,
             "total": recon_ms + t_export.elapsed().as_secs_f64() * 1e3,
         },
         "losses": {
@@ -237,7 +345,7 @@ pub fn export_reconstruction(
             "frames_in_contact": frames_in_contact,
         },
         "settings": settings,
-        "recordings": { "mcap": { "bytes": mcap.bytes, "messages": mcap.messages, "channels": mcap.channels } },
+        "recordings": recordings,
         "quality": { "human": quality, "robot": robot_q },
         "robot": {
             "name": robot.name,
@@ -265,21 +373,22 @@ pub fn export_reconstruction(
     Ok(report)
 }
 
-/// Writes `recording.mcap` (Foxglove's schemas): terrain, scene points, the cameras and
-/// frames, the human mesh and the robot per frame, contact bands; export frame.
+/// The run as `recording.mcap` and `recording.rrd` hold it: terrain, scene points, the
+/// cameras and frames, the human mesh and the robot per frame, contacts, the solvers'
+/// iterations and the retarget's per-frame energy; export frame.
 #[allow(
     clippy::too_many_arguments,
     reason = "the export's pieces, each distinct"
 )]
-fn write_recording(
+fn run_recording(
     clip: &Clip,
     rec: &Reconstruction,
     terrain: &meshmimic_core::mesh::TriangleMesh,
     vertices: &[nalgebra::Point3<f64>],
     robot: &RobotModel,
     configs: &[RobotConfig],
-    out: &Path,
-) -> anyhow::Result<McapSummary> {
+    retarget: &[FrameResult],
+) -> Recording {
     let f = &rec.frame;
     let nv = clip.human.num_vertices.max(1);
     let points: Vec<[f32; 3]> = rec
@@ -329,7 +438,7 @@ fn write_recording(
                 .collect()
         })
         .collect();
-    let recording = Recording {
+    Recording {
         clip: clip.meta.name.clone(),
         fps: clip.meta.fps,
         frames: clip.meta.frames,
@@ -339,9 +448,22 @@ fn write_recording(
         human: Some(human),
         robot: Some(RobotTrack::from_model(robot, poses)),
         contacts: rec.contacts.state.clone(),
-    };
-    let path = out.join("recording.mcap");
-    write_recording_mcap(&path, &recording).with_context(|| format!("writing {}", path.display()))
+        intrinsics: Some(Intrinsics::from_k(
+            &clip.scene.intrinsics,
+            clip.meta.depth_size,
+            clip.meta.image_size,
+        )),
+        alignment: rec.alignment.clone(),
+        consistency: rec.consistency.clone(),
+        retarget: retarget
+            .iter()
+            .map(|f| RetargetEnergy {
+                laplacian: f.laplacian,
+                slack: f.slack,
+                iterations: f.iterations,
+            })
+            .collect(),
+    }
 }
 
 /// The retargeted configurations as the export's motion (MJCF joint and body order).

@@ -1,6 +1,6 @@
 //! `meshmimic export`: every approved clip of a project → `OUT/<clip name>/`.
 
-use crate::pipeline::export_clip;
+use crate::pipeline::export_clip_observed;
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -19,6 +19,10 @@ pub struct ExportArgs {
     /// Print a JSON summary (exported clips with their reports' figures, skipped clips).
     #[arg(long)]
     json: bool,
+    /// Stream each clip's run live to a rerun viewer (one recording per clip; see
+    /// `meshmimic run --rerun`). No viewer there is a warning, not an error.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = super::run::DEFAULT_RERUN_URL)]
+    rerun: Option<String>,
 }
 
 /// A clip name that is a plain folder name (no separators, not `.`/`..`, not empty).
@@ -73,7 +77,9 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
         let out = a.out.join(&c.name);
         let result = (|| {
             let clip = read_bundle(&source)?;
-            export_clip(
+            let mut observer =
+                bar.suspend(|| super::run::rerun_observer(a.rerun.as_deref(), &c.name))?;
+            export_clip_observed(
                 &source,
                 &clip,
                 &c.settings,
@@ -83,6 +89,7 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
                     bar.set_message(format!("{}: {stage}", c.name));
                     bar.set_position(i as u64 * 100 + (f * 100.0) as u64);
                 },
+                observer.as_mut(),
             )
         })();
         let report = match result {

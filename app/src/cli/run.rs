@@ -1,7 +1,7 @@
 //! `meshmimic run`: the pipeline on one clip — scene → alignment → contacts → consistency →
 //! retarget — writing the export folder (see [`crate::pipeline::export_clip`]).
 
-use crate::pipeline::{export_clip, load_edits, load_settings};
+use crate::pipeline::{NoObserver, RunObserver, export_clip_observed, load_edits, load_settings};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -31,6 +31,29 @@ pub struct RunArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
+    /// Stream the run live to a rerun viewer: the losses as each solver iteration happens,
+    /// then the results. URL default: rerun+http://127.0.0.1:9876/proxy. No viewer there
+    /// is a warning, not an error.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_RERUN_URL)]
+    rerun: Option<String>,
+}
+
+/// The rerun viewer's default gRPC proxy URL (as `rerun` itself listens by default).
+pub const DEFAULT_RERUN_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// The observer `--rerun URL` asks for: a live stream to that viewer (a warning and
+/// nothing if it is not there), or nothing. An error only if this build has no rerun.
+pub fn rerun_observer(url: Option<&str>, name: &str) -> anyhow::Result<Box<dyn RunObserver>> {
+    match url {
+        None => Ok(Box::new(NoObserver)),
+        #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+        Some(url) => Ok(Box::new(crate::live::RerunLive::connect(url, name))),
+        #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
+        Some(_) => {
+            let _ = name;
+            anyhow::bail!("--rerun: this meshmimic was built without the `rerun` feature")
+        }
+    }
 }
 
 /// A bar for one clip's pipeline (percent, stage in the message).
@@ -71,9 +94,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 .unwrap_or_default(),
         ),
     };
-    let bar = clip_bar(100);
     let name = clip.meta.name.clone();
-    let report = export_clip(
+    let mut observer = rerun_observer(a.rerun.as_deref(), &name)?;
+    let bar = clip_bar(100);
+    let report = export_clip_observed(
         &a.clip,
         &clip,
         &settings,
@@ -83,6 +107,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             bar.set_message(format!("{name}: {stage}"));
             bar.set_position((f * 100.0) as u64);
         },
+        observer.as_mut(),
     );
     bar.finish_and_clear();
     let report = report.with_context(|| format!("exporting to {}", a.out.display()))?;
