@@ -246,7 +246,9 @@ fn every_entity_decodes_with_its_rows_and_timelines() {
         );
         assert_eq!(d.times[FRAME], frames, "{e}");
         // `time` is a duration in ns: t / fps.
-        let ns: Vec<i64> = (0..T).map(|t| (t as f64 / FPS * 1e9).round() as i64).collect();
+        let ns: Vec<i64> = (0..T)
+            .map(|t| (t as f64 / FPS * 1e9).round() as i64)
+            .collect();
         assert_eq!(d.times[TIME], ns, "{e}");
     }
     for e in [
@@ -276,9 +278,7 @@ fn every_entity_decodes_with_its_rows_and_timelines() {
             .map(|t| format!("loss/{stage}/{t}"))
             .chain([format!("solver/{stage}/alpha")])
         {
-            let d = got
-                .get(&term)
-                .unwrap_or_else(|| panic!("{term} missing"));
+            let d = got.get(&term).unwrap_or_else(|| panic!("{term} missing"));
             assert_eq!(d.rows, n as usize, "{term}");
             assert_eq!(
                 d.timelines,
@@ -317,7 +317,12 @@ fn the_file_is_written_atomically_as_rrd() {
     assert_eq!(&bytes[..4], b"RRF2", "not an RRD stream");
     // The embedded PNG is in there (image bytes are stored as logged, maybe compressed:
     // at least the file is larger than the image).
-    assert!(bytes.len() > std::fs::metadata(dir.path().join("000000.png")).unwrap().len() as usize);
+    assert!(
+        bytes.len()
+            > std::fs::metadata(dir.path().join("000000.png"))
+                .unwrap()
+                .len() as usize
+    );
     assert_eq!(summary.entities["world/human"], T as u64 + 1);
     assert_eq!(summary.entities["loss/consistency/total"], 9);
 }

@@ -996,11 +996,7 @@ pub fn validate(rec: &Recording) -> Result<(), McapError> {
     count("contacts", rec.contacts.len(), true)?;
     count("retarget energies", rec.retarget.len(), true)?;
     if let Some(k) = &rec.intrinsics
-        && !k
-            .focal
-            .iter()
-            .chain(&k.principal)
-            .all(|v| v.is_finite())
+        && !k.focal.iter().chain(&k.principal).all(|v| v.is_finite())
     {
         return Err(McapError::NotFinite {
             what: "the camera intrinsics".into(),

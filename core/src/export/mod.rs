@@ -9,7 +9,7 @@
 
 pub mod mcap;
 pub mod motion;
+mod pickle;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod rrd;
-mod pickle;
 pub mod scene;

@@ -42,9 +42,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use serde::Serialize;
 
-use super::mcap::{
-    CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate,
-};
+use super::mcap::{CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate};
 use crate::mesh::TriangleMesh;
 use crate::recon::solver::{Snapshot, Stage};
 
@@ -220,10 +218,7 @@ fn log_iteration_rows(log: &mut Logger, stage: Stage, s: &Snapshot) -> Result<()
     let name = stage_name(stage);
     log.at_iteration(s.iteration);
     for (term, v) in LOSS_TERMS.iter().zip(loss_values(s)) {
-        log.log(
-            &format!("loss/{name}/{term}"),
-            &rerun::Scalars::single(v),
-        )?;
+        log.log(&format!("loss/{name}/{term}"), &rerun::Scalars::single(v))?;
     }
     log.log(
         &format!("solver/{name}/alpha"),
@@ -432,7 +427,8 @@ fn log_frames(log: &mut Logger, rec: &Recording) -> Result<(), RrdError> {
         if let Some(h) = &rec.human {
             log.log(
                 "world/human",
-                &rerun::Mesh3D::update_fields().with_vertex_positions(h.vertices[t].iter().copied()),
+                &rerun::Mesh3D::update_fields()
+                    .with_vertex_positions(h.vertices[t].iter().copied()),
             )?;
         }
         if let Some(r) = &rec.robot {
@@ -678,7 +674,10 @@ impl LiveRecording {
     /// waits up to `timeout`. Returns what was sent over the whole stream.
     pub fn results(mut self, rec: &Recording, timeout: Duration) -> Result<RrdSummary, RrdError> {
         let s = log_recording(&self.stream, rec, false)?;
-        self.absorb(s.entities, s.timelines.iter().filter_map(|t| timeline(t)).collect());
+        self.absorb(
+            s.entities,
+            s.timelines.iter().filter_map(|t| timeline(t)).collect(),
+        );
         self.stream
             .flush_with_timeout(timeout)
             .map_err(|e| RrdError::Flush {

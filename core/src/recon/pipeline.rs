@@ -245,7 +245,15 @@ pub fn reconstruct_from_scene(
     timings: RunTimings,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Reconstruction {
-    reconstruct_from_scene_observed(clip, scene, settings, edits, timings, progress, &mut |_, _| {})
+    reconstruct_from_scene_observed(
+        clip,
+        scene,
+        settings,
+        edits,
+        timings,
+        progress,
+        &mut |_, _| {},
+    )
 }
 
 /// [`reconstruct_from_scene`] with `on_step` called after every solver iteration (see
