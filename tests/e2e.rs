@@ -305,6 +305,8 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
             Some(frames)
         );
     }
+    #[cfg(feature = "rerun")]
+    check_rrd(&out, &r);
     // MuJoCo replays motion.csv on scene.xml: same body positions as motion.npz, no
     // contact deeper than 1 cm; numpy and pickle read motion.npz and motion_gmr.pkl.
     if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
@@ -325,6 +327,73 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
         assert!(summary["max_penetration_m"].as_f64().unwrap() <= 0.01);
         assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5);
     }
+}
+
+/// `recording.rrd` as report.json lists it: one row per frame on the per-frame entities,
+/// one per iteration on the loss entities, the file's size; with `MESHMIMIC_RERUN_PY=1`
+/// also read back by `tools/check_rrd.py` (rerun-sdk) against the report.
+#[cfg(feature = "rerun")]
+fn check_rrd(out: &Path, r: &serde_json::Value) {
+    let frames = r["frames"].as_u64().unwrap();
+    let rrd = &r["recordings"]["rrd"];
+    let e = &rrd["entities"];
+    assert_eq!(e["world/human"].as_u64(), Some(frames + 1), "{rrd}");
+    for entity in [
+        "world/camera",
+        "world/robot/skeleton",
+        "world/robot/capsules",
+        "contacts/left_foot",
+        "retarget/laplacian",
+    ] {
+        assert_eq!(e[entity].as_u64(), Some(frames), "{entity}: {rrd}");
+    }
+    for stage in ["alignment", "consistency"] {
+        let n = r["losses"][format!("{stage}_history")]
+            .as_array()
+            .unwrap()
+            .len() as u64;
+        assert!(n > 0);
+        for term in ["j2d", "depth", "penetration", "total"] {
+            let k = format!("loss/{stage}/{term}");
+            assert_eq!(e[&k].as_u64(), Some(n), "{k}: {rrd}");
+        }
+    }
+    assert_eq!(
+        rrd["timelines"],
+        serde_json::json!(["frame", "iteration", "time"])
+    );
+    let path = out.join("recording.rrd");
+    assert_eq!(
+        rrd["bytes"].as_u64(),
+        Some(std::fs::metadata(&path).unwrap().len())
+    );
+    assert!(r["timings_ms"]["recording_rrd"].as_f64().unwrap() > 0.0);
+    if std::env::var_os("MESHMIMIC_RERUN_PY").is_some() {
+        let summary = check_rrd_py(&path, &[]);
+        assert_eq!(summary["frames"].as_u64(), Some(frames), "{summary}");
+    }
+}
+
+/// Runs tools/check_rrd.py on `path` (its report.json beside it) and returns its
+/// summary, which must say ok.
+#[cfg(feature = "rerun")]
+fn check_rrd_py(path: &Path, extra: &[&str]) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_rrd.py");
+    let o = Command::new("python3")
+        .arg(&script)
+        .arg(path)
+        .args(extra)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "check_rrd.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary = json(stdout.lines().last().unwrap());
+    assert_eq!(summary["ok"], true, "{summary}");
+    summary
 }
 
 fn synth_no_frames(scene: &str, dir: &Path, size: &str) {
@@ -399,15 +468,25 @@ fn project_export_writes_the_approved_clip_exactly_as_run_does() {
     );
 
     let b = tmp.path().join("run");
-    let (ok, _, err) = meshmimic(&[
+    #[allow(unused_mut, reason = "without the rerun feature")]
+    let mut args = vec![
         "run",
         jb1.to_str().unwrap(),
         "--project",
         ps,
         "--out",
         b.to_str().unwrap(),
-    ]);
+    ];
+    // No viewer listens there: a warning, and the same files.
+    #[cfg(feature = "rerun")]
+    args.extend(["--rerun", "rerun+http://127.0.0.1:9/proxy"]);
+    let (ok, _, err) = meshmimic(&args);
     assert!(ok, "{err}");
+    #[cfg(feature = "rerun")]
+    assert!(err.contains("warning: --rerun"), "{err}");
+    for f in meshmimic_app::pipeline::RECORDING_FILES {
+        assert!(a.join(f).is_file() && b.join(f).is_file(), "{f} missing");
+    }
     for f in meshmimic_app::pipeline::EXPORT_FILES
         .iter()
         .filter(|f| **f != "report.json")
@@ -417,11 +496,18 @@ fn project_export_writes_the_approved_clip_exactly_as_run_does() {
             "{f} differs between export and run --project"
         );
     }
-    // report.json differs only in its timings.
+    // report.json differs only in its timings (and recording.rrd's size: rerun's
+    // time-based row ids compress differently from run to run).
     let mut ra = report;
     let mut rb = json(&std::fs::read_to_string(b.join("report.json")).unwrap());
-    ra["timings_ms"] = serde_json::Value::Null;
-    rb["timings_ms"] = serde_json::Value::Null;
+    for r in [&mut ra, &mut rb] {
+        r["timings_ms"] = serde_json::Value::Null;
+        #[cfg(feature = "rerun")]
+        {
+            assert!(r["recordings"]["rrd"]["bytes"].as_u64().unwrap() > 0);
+            r["recordings"]["rrd"]["bytes"] = serde_json::Value::Null;
+        }
+    }
     assert_eq!(ra, rb);
 
     // --project with --settings is refused; a clip not in the project is named.
@@ -514,6 +600,90 @@ fn demo_project_lists_the_eight_scenes_and_is_written_once() {
             .modified()
             .unwrap(),
         scene_before
+    );
+}
+
+/// `run --rerun URL` streams the run to a viewer on loopback: a headless receiver
+/// (`rerun --bind 127.0.0.1 --port P --save FILE`, the CLI in rerun-sdk; no viewer window,
+/// loopback only) gets every solver iteration and every frame, and `check_rrd.py --live`
+/// checks what it saved against the export's report.json. Runs when
+/// `MESHMIMIC_RERUN_PY=1` (`.ci/run` installs rerun-sdk).
+#[cfg(feature = "rerun")]
+#[test]
+fn run_streams_the_live_run_to_a_rerun_viewer_on_loopback() {
+    if std::env::var_os("MESHMIMIC_RERUN_PY").is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("jb1");
+    synth_no_frames("jb1", &clip, "48x36");
+    // A free loopback port (released again for the receiver to take).
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let saved = tmp.path().join("live.rrd");
+    let xdg = tmp.path().join("xdg");
+    let rerun = |args: &[&str]| {
+        let mut c = Command::new("rerun");
+        c.args(args)
+            .env("XDG_CONFIG_HOME", &xdg)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        c
+    };
+    assert!(rerun(&["analytics", "disable"]).status().unwrap().success());
+    let port_s = port.to_string();
+    let mut server = rerun(&[
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        &port_s,
+        "--save",
+        saved.to_str().unwrap(),
+    ])
+    .spawn()
+    .unwrap();
+    let t0 = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the rerun receiver did not listen on 127.0.0.1:{port}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let out = tmp.path().join("export");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let (ok, _, err) = meshmimic(&[
+        "run",
+        clip.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--rerun",
+        &url,
+    ]);
+    // Stop the receiver with SIGINT (it closes its file), SIGKILL if it lingers.
+    let _ = Command::new("kill")
+        .args(["-INT", &server.id().to_string()])
+        .status();
+    let t1 = std::time::Instant::now();
+    while server.try_wait().unwrap().is_none() && t1.elapsed().as_secs() < 10 {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let _ = server.kill();
+    let _ = server.wait();
+    assert!(ok, "{err}");
+    assert!(
+        err.contains(&format!("rerun: streaming jb1 to {url}")),
+        "{err}"
+    );
+    assert!(!err.contains("warning"), "{err}");
+    let report = out.join("report.json");
+    let summary = check_rrd_py(&saved, &["--report", report.to_str().unwrap(), "--live"]);
+    assert!(
+        summary["iterations"]["consistency"].as_u64().unwrap() > 0,
+        "{summary}"
     );
 }
 
