@@ -4,7 +4,7 @@
 
 use crate::pipeline::RunObserver;
 use meshmimic_core::export::mcap::Recording;
-use meshmimic_core::export::rrd::LiveRecording;
+use meshmimic_core::export::rrd::{LiveRecording, RrdError};
 use meshmimic_core::recon::solver::{Snapshot, Stage};
 use std::time::Duration;
 
@@ -23,13 +23,15 @@ pub struct RerunLive {
 
 impl RerunLive {
     /// Connects to the viewer at `url` (a `rerun+http://HOST:PORT/proxy` URL) for the
-    /// recording `name`; on failure warns on stderr and streams nothing.
-    pub fn connect(url: &str, name: &str) -> Self {
+    /// recording `name`; when no viewer answers, warns on stderr and streams nothing. A URL
+    /// that is not a rerun proxy URL is an error (before the run starts).
+    pub fn connect(url: &str, name: &str) -> anyhow::Result<Self> {
         let live = match LiveRecording::connect(Some(url), name, CONNECT_TIMEOUT) {
             Ok(l) => {
                 eprintln!("rerun: streaming {name} to {url}");
                 Some(l)
             }
+            Err(e @ RrdError::BadUrl { .. }) => return Err(anyhow::anyhow!("--rerun: {e}")),
             Err(e) => {
                 eprintln!(
                     "warning: --rerun: {e}; the run goes on without live view (start a viewer with `rerun`, or check the URL)"
@@ -37,11 +39,11 @@ impl RerunLive {
                 None
             }
         };
-        RerunLive {
+        Ok(RerunLive {
             live,
             url: url.to_string(),
             sent_rows: None,
-        }
+        })
     }
 
     /// Connected (and not given up on)?

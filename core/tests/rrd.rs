@@ -190,12 +190,13 @@ fn decode(msgs: &[LogMsg]) -> BTreeMap<String, Decoded> {
         }
         for (name, col) in chunk.timelines() {
             // The SDK stamps every row with its wall-clock log time: not ours.
-            if name.to_string() == "log_time" || name.to_string() == "log_tick" {
+            let name = name.to_string();
+            if name == "log_time" || name == "log_tick" {
                 continue;
             }
-            d.timelines.insert(name.to_string());
+            d.timelines.insert(name.clone());
             d.times
-                .entry(name.to_string())
+                .entry(name)
                 .or_default()
                 .extend_from_slice(col.times_raw());
         }
@@ -372,4 +373,29 @@ fn inconsistent_recordings_are_refused_before_writing() {
     assert!(e.to_string().contains("gone.png"), "{e}");
     assert!(!path.exists());
     assert!(!dir.path().join("recording.rrd.partial").exists());
+}
+
+#[test]
+fn live_streaming_names_a_bad_url_and_a_missing_viewer() {
+    use meshmimic_core::export::rrd::LiveRecording;
+    use std::time::Duration;
+    let e = LiveRecording::connect(Some("http://127.0.0.1:9876"), "t", Duration::from_secs(1))
+        .err()
+        .unwrap();
+    assert!(matches!(e, RrdError::BadUrl { .. }), "{e}");
+    assert!(e.to_string().ends_with("http://127.0.0.1:9876"), "{e}");
+    // A loopback port where nothing listens (bound, then released).
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let e = LiveRecording::connect(Some(&url), "t", Duration::from_millis(300))
+        .err()
+        .unwrap();
+    match &e {
+        RrdError::NoViewer { url: u, .. } => assert_eq!(u, &url),
+        other => panic!("{other}"),
+    }
 }

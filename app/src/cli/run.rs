@@ -33,7 +33,7 @@ pub struct RunArgs {
     json: bool,
     /// Stream the run live to a rerun viewer: the losses as each solver iteration happens,
     /// then the results. URL default: rerun+http://127.0.0.1:9876/proxy. No viewer there
-    /// is a warning, not an error.
+    /// is a warning, not an error; a URL that is not a rerun proxy URL is an error.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_RERUN_URL)]
     rerun: Option<String>,
 }
@@ -42,12 +42,13 @@ pub struct RunArgs {
 pub const DEFAULT_RERUN_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
 
 /// The observer `--rerun URL` asks for: a live stream to that viewer (a warning and
-/// nothing if it is not there), or nothing. An error only if this build has no rerun.
+/// nothing if it is not there), or nothing. An error for a malformed URL, or if this
+/// build has no rerun.
 pub fn rerun_observer(url: Option<&str>, name: &str) -> anyhow::Result<Box<dyn RunObserver>> {
     match url {
         None => Ok(Box::new(NoObserver)),
         #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
-        Some(url) => Ok(Box::new(crate::live::RerunLive::connect(url, name))),
+        Some(url) => Ok(Box::new(crate::live::RerunLive::connect(url, name)?)),
         #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
         Some(_) => {
             let _ = name;

@@ -112,6 +112,12 @@ pub enum RrdError {
         #[source]
         source: std::io::Error,
     },
+    #[error("not a rerun gRPC proxy URL (rerun+http://HOST:PORT/proxy): {source}: {url}")]
+    BadUrl {
+        url: String,
+        #[source]
+        source: rerun::RecordingStreamError,
+    },
     #[error("no rerun viewer answered at {url} within {timeout_s} s ({message})")]
     NoViewer {
         url: String,
@@ -605,7 +611,8 @@ pub struct LiveRecording {
 impl LiveRecording {
     /// Connects to the viewer at `url` (a `rerun+http://HOST:PORT/proxy` URL; `None`:
     /// [`DEFAULT_URL`]) and waits up to `timeout` for it to take a first message: an error
-    /// if the URL is not a proxy URL or nothing answered.
+    /// if the URL is not a proxy URL ([`RrdError::BadUrl`]) or nothing answered
+    /// ([`RrdError::NoViewer`]).
     pub fn connect(
         url: Option<&str>,
         recording_name: &str,
@@ -616,8 +623,8 @@ impl LiveRecording {
             .recording_name(recording_name.to_string())
             .enabled(true)
             .connect_grpc_opts(url.clone())
-            .map_err(|source| RrdError::Stream {
-                op: "connect to a viewer",
+            .map_err(|source| RrdError::BadUrl {
+                url: url.clone(),
                 source,
             })?;
         stream
