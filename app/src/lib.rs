@@ -6,9 +6,9 @@
 //!   export folder (`meshmimic run`, `meshmimic export`, the studio's export);
 //! * [`demo`]: [`demo::ensure_demo_project`], the built-in demo project;
 //! * [`synth`]: synthetic clip bundles as `meshmimic synth` writes them;
-//! * `studio` (feature `gui`): the studio GUI.
-
 //! * [`serve`]: `meshmimic serve`, the web studio's HTTP server;
+//! * `studio` (feature `gui`): the studio GUI;
+//! * `live` (feature `rerun`): `--rerun`, a run streamed live to a rerun viewer.
 //!
 //! On wasm32 (the web studio, `web/build.sh`) only `studio` is built: the command line,
 //! the exporter and the synthetic clips write files and run threads.
@@ -17,6 +17,8 @@
 pub mod cli;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod demo;
+#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+pub mod live;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod pipeline;
 #[cfg(not(target_arch = "wasm32"))]
