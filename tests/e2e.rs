@@ -252,6 +252,7 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
             "quality.human.{key} missing: {r}"
         );
     }
+    assert_physical_goals(&r);
     for key in ["scene", "alignment", "contacts", "consistency"] {
         assert!(
             r["timings_ms"][key].as_f64().unwrap() > 0.0,
@@ -394,6 +395,62 @@ fn check_rrd_py(path: &Path, extra: &[&str]) -> serde_json::Value {
     let summary = json(stdout.lines().last().unwrap());
     assert_eq!(summary["ok"], true, "{summary}");
     summary
+}
+
+/// The reconstruction's physical goals (issue 4): human–terrain penetration ≤ 2 cm,
+/// mean |distance| at contact vertices ≤ 1.5 cm, stance-foot skate ≤ 5 mm/frame.
+fn assert_physical_goals(report: &serde_json::Value) {
+    let h = &report["quality"]["human"];
+    assert!(h["penetration_max_m"].as_f64().unwrap() <= 0.02, "{h}");
+    assert!(h["contact_distance_m"].as_f64().unwrap() <= 0.015, "{h}");
+    assert!(h["foot_skate_m"].as_f64().unwrap() <= 0.005, "{h}");
+}
+
+/// cb2, the side climb onto the 60 cm box with both hands (the scene whose penetration was
+/// short of the goal while its synthetic truth sank a thigh into the box edge): better than
+/// half the naive input's errors, α within 3 %, and the physical goals.
+#[test]
+fn side_climb_meets_the_accuracy_and_physical_goals() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("cb2");
+    let d = clip.to_str().unwrap();
+    let (ok, synth, err) = meshmimic(&[
+        "synth",
+        "--scene",
+        "cb2",
+        "--out",
+        d,
+        "--seed",
+        "6",
+        "--depth-size",
+        "160x120",
+        "--image-size",
+        "160x120",
+        "--no-frames",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let truth_scale = json(&synth)[0]["scale"].as_f64().unwrap();
+    let out = tmp.path().join("export");
+    let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let r = json(&stdout);
+    let (ok, naive, err) = meshmimic(&["eval", d, "--naive", "--json"]);
+    assert!(ok, "{err}");
+    let n = &json(&naive)["metrics"];
+    let m = &r["metrics"];
+    for key in ["w_mpjpe_mm", "wa_mpjpe_mm"] {
+        assert!(
+            m[key].as_f64().unwrap() <= 0.5 * n[key].as_f64().unwrap(),
+            "{key}: {m} vs naive {n}"
+        );
+    }
+    let alpha = r["scale"].as_f64().unwrap();
+    assert!(
+        (alpha / truth_scale - 1.0).abs() <= 0.03,
+        "α {alpha} vs truth {truth_scale}"
+    );
+    assert_physical_goals(&r);
 }
 
 fn synth_no_frames(scene: &str, dir: &Path, size: &str) {

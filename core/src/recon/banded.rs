@@ -111,6 +111,28 @@ impl BandedSystem {
         self.rhs_alpha += other.rhs_alpha;
     }
 
+    /// Adds the rows `rows` of another system over the same frames, and its corner and
+    /// `α` right-hand side: [`Self::add_system`] for a partial system that is zero outside
+    /// those rows (a worker's chunk of per-frame terms), without summing the zeros.
+    pub fn add_rows(&mut self, other: &BandedSystem, rows: std::ops::Range<usize>) {
+        debug_assert_eq!(self.frames, other.frames);
+        let end = rows.end.min(self.frames);
+        let start = rows.start.min(end);
+        for t in start..end {
+            self.diag[t] += other.diag[t];
+            self.border[t] += other.border[t];
+            self.rhs[t] += other.rhs[t];
+        }
+        for t in start..end.min(self.off1.len()) {
+            self.off1[t] += other.off1[t];
+        }
+        for t in start..end.min(self.off2.len()) {
+            self.off2[t] += other.off2[t];
+        }
+        self.corner += other.corner;
+        self.rhs_alpha += other.rhs_alpha;
+    }
+
     /// Number of frames `T`.
     pub fn frames(&self) -> usize {
         self.frames

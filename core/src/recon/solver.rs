@@ -699,12 +699,14 @@ impl Solver {
                 (acc, part)
             })
             .collect();
+        // A chunk's per-frame terms touch only its own frames' rows (and α), so only those
+        // rows are summed: the same sums as adding whole systems, without the zeros.
         let mut l = Losses::default();
         let mut partial: Option<BandedSystem> = None;
-        for (a, pa) in parts {
+        for (c, (a, pa)) in parts.into_iter().enumerate() {
             l = l.add(&a);
             match (partial.as_mut(), pa) {
-                (Some(x), Some(y)) => x.add_system(&y),
+                (Some(x), Some(y)) => x.add_rows(&y, c * chunk..(c + 1) * chunk),
                 (None, y) => partial = y,
                 (Some(_), None) => {}
             }
