@@ -294,11 +294,28 @@ fn web_studio_renders_solves_and_scrubs_the_demo_in_chromium() {
         solved.contains("walk1") && solved.contains("frame 0/") && solved.ends_with("solved"),
         "{solved}"
     );
+    // The screenshots show the clip's RGB frames, not the depth fallback.
+    let shot_title = r["shot_title"].as_str().unwrap();
+    assert!(
+        shot_title.contains("frame 0/") && shot_title.contains("(video)"),
+        "the video panel at the first screenshot: {shot_title}\n{}",
+        logs.join("\n")
+    );
     let scrubbed = r["scrubbed_title"].as_str().unwrap();
-    assert!(scrubbed.contains("frame 15/"), "scrubbing: {scrubbed}");
+    assert!(
+        scrubbed.contains("frame 15/") && scrubbed.contains("(video)"),
+        "scrubbing: {scrubbed}\n{}",
+        logs.join("\n")
+    );
     eprintln!(
-        "first frame in {} ms, solved in {} ms",
-        r["first_frame_ms"], r["solved_ms"]
+        "first frame in {} ms, solved in {} ms; {} long tasks (over 50 ms), {} ms in all, \
+         the longest {} ms; {}",
+        r["first_frame_ms"],
+        r["solved_ms"],
+        r["long_tasks"],
+        r["long_task_total_ms"],
+        r["longest_task_ms"],
+        r["longest_step"]
     );
 
     let shot = image::open(shots.join("web.png")).unwrap().to_rgba8();
@@ -323,11 +340,11 @@ fn web_studio_renders_solves_and_scrubs_the_demo_in_chromium() {
             )
         })
         .to_rgba8();
-    // 5 %: the video panel is 3.5 % of the page, and in one clean CI run its frame had not
-    // come yet (the depth fallback showed; a fetch race in the web video cache, open). A
-    // canvas that did not render, or a missing panel, differs by far more.
+    // 1 %: software rendering differs a little between runs; a canvas that did not render,
+    // a missing panel or the depth fallback in the video panel (3.5 % of the page) differs
+    // by more.
     let off = differing(&shot, &want, 24);
-    if off > 0.05 {
+    if off > 0.01 {
         let kept = repo().join("screenshots/web.new.png");
         std::fs::copy(shots.join("web.png"), &kept).unwrap();
         panic!(

@@ -281,9 +281,14 @@ fn refused(r: Refusal, url: &str) -> tiny_http::Response<std::io::Cursor<Vec<u8>
 fn send_file(req: tiny_http::Request, path: &Path, url: &str) {
     match std::fs::File::open(path) {
         Ok(f) => {
+            // `no-store`: the studio fetches frame 0 twice (with the clip, for its size;
+            // then for the video panel), and with a cacheable (`no-cache`) response
+            // headless Chromium at times never finished the second fetch, so the video
+            // panel stayed on the depth fallback (3 runs in 3 of web/e2e/drive.mjs; 0 in
+            // 3 with `no-store`). Files are read from disk on every request anyway.
             let resp = tiny_http::Response::from_file(f)
                 .with_header(header("Content-Type", content_type(path)))
-                .with_header(header("Cache-Control", "no-cache"));
+                .with_header(header("Cache-Control", "no-store"));
             let _ = req.respond(resp);
         }
         Err(_) => {

@@ -43,23 +43,67 @@ impl Default for Overlays {
 /// the server and decoded as they arrive); keeps the nearest ones.
 pub struct FrameCache {
     clip: String,
+    /// Whether the current clip has frame files at all.
+    has_frames: bool,
     textures: HashMap<usize, TextureHandle>,
     pending: HashSet<usize>,
     loader: Loader,
-    /// Frames the loader could not read (shown as depth instead).
+    /// Frames that cannot be shown (missing or undecodable; shown as depth instead).
     failed: HashSet<usize>,
+    /// How often each frame's load failed for a reason that may pass (a dropped fetch).
+    tries: HashMap<usize, u32>,
 }
 
-fn decode(bytes: Option<Vec<u8>>) -> Option<ColorImage> {
-    let i = image::load_from_memory(&bytes?).ok()?;
+/// What the video panel shows for one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameStatus {
+    /// The clip's RGB frame.
+    Video,
+    /// Requested, not yet decoded (the depth map is shown meanwhile).
+    Loading,
+    /// No frame file, or one that cannot be read: the depth map is shown.
+    Depth,
+}
+
+impl FrameStatus {
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Video => "video",
+            Self::Loading => "loading video",
+            Self::Depth => "depth",
+        }
+    }
+}
+
+/// How one frame's load ended.
+enum Outcome {
+    Image(ColorImage),
+    /// For good: the file is missing or not an image.
+    Unreadable(String),
+    /// Worth another try (a fetch that failed on the way).
+    #[cfg_attr(
+        not(target_arch = "wasm32"),
+        expect(dead_code, reason = "a file read natively fails for good")
+    )]
+    Retry(String),
+}
+
+/// A transient failure is retried this many times in all before the frame is given up.
+const MAX_TRIES: u32 = 4;
+/// A frame's fetch that has not finished after this long is aborted and tried again.
+#[cfg(target_arch = "wasm32")]
+const FETCH_TIMEOUT_MS: i32 = 10_000;
+
+fn decode(bytes: &[u8]) -> Result<ColorImage, String> {
+    let i = image::load_from_memory(bytes).map_err(|e| format!("not a readable image: {e}"))?;
     let rgba = i.to_rgba8();
-    Some(ColorImage::from_rgba_unmultiplied(
+    Ok(ColorImage::from_rgba_unmultiplied(
         [rgba.width() as usize, rgba.height() as usize],
         rgba.as_raw(),
     ))
 }
 
-type Loaded = (String, usize, Option<ColorImage>);
+type Loaded = (String, usize, Outcome);
 
 /// The loader thread: paths in, decoded images out.
 #[cfg(not(target_arch = "wasm32"))]
@@ -77,8 +121,13 @@ impl Loader {
             .name("meshmimic-frames".into())
             .spawn(move || {
                 while let Ok((clip, t, path)) = rx_req.recv() {
-                    let img = decode(std::fs::read(&path).ok());
-                    if tx_img.send((clip, t, img)).is_err() {
+                    let out = match std::fs::read(&path) {
+                        Ok(bytes) => {
+                            decode(&bytes).map_or_else(Outcome::Unreadable, Outcome::Image)
+                        }
+                        Err(e) => Outcome::Unreadable(format!("{}: {e}", path.display())),
+                    };
+                    if tx_img.send((clip, t, out)).is_err() {
                         return;
                     }
                     wake();
@@ -117,8 +166,15 @@ impl Loader {
         let wake = self.wake.clone();
         wasm_bindgen_futures::spawn_local(async move {
             let url = super::web::project_url(&path);
-            let bytes = super::web::fetch_bytes(&url).await.ok().flatten();
-            done.borrow_mut().push((clip, t, decode(bytes)));
+            let out = match super::web::fetch_bytes_within(&url, Some(FETCH_TIMEOUT_MS)).await {
+                Ok(Some(bytes)) => decode(&bytes).map_or_else(
+                    |e| Outcome::Unreadable(format!("{url}: {e}")),
+                    Outcome::Image,
+                ),
+                Ok(None) => Outcome::Unreadable(format!("{url}: not found (404)")),
+                Err(e) => Outcome::Retry(e),
+            };
+            done.borrow_mut().push((clip, t, out));
             wake();
         });
     }
@@ -128,6 +184,14 @@ impl Loader {
     }
 }
 
+/// Says why a frame is not shown: the browser's console, or stderr natively.
+fn warn(msg: &str) {
+    #[cfg(target_arch = "wasm32")]
+    super::web::warn(msg);
+    #[cfg(not(target_arch = "wasm32"))]
+    eprintln!("meshmimic: {msg}");
+}
+
 const AHEAD: usize = 12;
 const KEEP: usize = 48;
 
@@ -135,10 +199,12 @@ impl FrameCache {
     pub fn new(wake: impl Fn() + Send + 'static) -> Self {
         Self {
             clip: String::new(),
+            has_frames: false,
             textures: HashMap::new(),
             pending: HashSet::new(),
             loader: Loader::new(wake),
             failed: HashSet::new(),
+            tries: HashMap::new(),
         }
     }
 
@@ -149,19 +215,35 @@ impl FrameCache {
             self.textures.clear();
             self.pending.clear();
             self.failed.clear();
+            self.tries.clear();
         }
-        for (name, f, img) in self.loader.received() {
+        self.has_frames = clip.frames.is_some();
+        for (name, f, out) in self.loader.received() {
             if name != self.clip {
                 continue;
             }
             self.pending.remove(&f);
-            match img {
-                Some(img) => {
+            match out {
+                Outcome::Image(img) => {
                     let h = ctx.load_texture(format!("frame-{f}"), img, TextureOptions::LINEAR);
                     self.textures.insert(f, h);
+                    self.tries.remove(&f);
                 }
-                None => {
+                Outcome::Unreadable(why) => {
+                    warn(&format!("frame {f} of {name} is shown as depth: {why}"));
                     self.failed.insert(f);
+                }
+                Outcome::Retry(why) => {
+                    let n = self.tries.entry(f).or_insert(0);
+                    *n += 1;
+                    if *n >= MAX_TRIES {
+                        warn(&format!(
+                            "frame {f} of {name} is shown as depth after {n} tries: {why}"
+                        ));
+                        self.failed.insert(f);
+                    } else {
+                        warn(&format!("frame {f} of {name}: {why} (trying again)"));
+                    }
                 }
             }
         }
@@ -179,6 +261,17 @@ impl FrameCache {
         self.textures
             .retain(|&f, _| f + KEEP / 2 >= t && f <= t + KEEP);
         self.textures.get(&t).cloned()
+    }
+
+    /// What the panel shows for frame `t` of the clip last passed to [`Self::get`].
+    pub fn status(&self, t: usize) -> FrameStatus {
+        if self.textures.contains_key(&t) {
+            FrameStatus::Video
+        } else if !self.has_frames || self.failed.contains(&t) {
+            FrameStatus::Depth
+        } else {
+            FrameStatus::Loading
+        }
     }
 
     /// Blocks until frame `t` is decoded (tests and screenshots).

@@ -8,8 +8,9 @@
 //! * `POST api/project`: the project file, saved by the server (`--allow-edits` only).
 //!
 //! The solvers run on the UI thread within a per-frame budget (see [`super::worker`]). The
-//! page title reports the state (`MeshMimic Studio — <clip> — frame <t>/<n> — <stage>`),
-//! which the end-to-end test reads.
+//! page title reports the state, which the end-to-end test reads:
+//! `MeshMimic Studio — <clip> — frame <t>/<n> (<what the video panel shows>) — <stage>`,
+//! the panel showing `video`, `loading video` or `depth`.
 
 use super::StudioApp;
 use meshmimic_core::bundle::{BundleFiles, Clip, read_bundle_from_files};
@@ -70,8 +71,45 @@ fn js_err(e: JsValue) -> String {
 
 /// GETs `url`: `Ok(None)` for a 404.
 pub async fn fetch_bytes(url: &str) -> Result<Option<Vec<u8>>, String> {
+    fetch_bytes_within(url, None).await
+}
+
+/// [`fetch_bytes`], aborted with an error when it has not finished after `timeout_ms`
+/// (a request can hang without failing; the caller may try again).
+pub async fn fetch_bytes_within(
+    url: &str,
+    timeout_ms: Option<i32>,
+) -> Result<Option<Vec<u8>>, String> {
     let window = web_sys::window().ok_or("no window")?;
-    let resp = JsFuture::from(window.fetch_with_str(url))
+    let Some(ms) = timeout_ms else {
+        return fetch_response(&window, url, None).await;
+    };
+    let ctrl = web_sys::AbortController::new().map_err(js_err)?;
+    let signal = ctrl.signal();
+    let abort = Closure::once(move || ctrl.abort());
+    let timer = window
+        .set_timeout_with_callback_and_timeout_and_arguments_0(abort.as_ref().unchecked_ref(), ms)
+        .map_err(js_err)?;
+    let got = fetch_response(&window, url, Some(&signal)).await;
+    window.clear_timeout_with_handle(timer);
+    drop(abort);
+    got.map_err(|e| {
+        if signal.aborted() {
+            format!("GET {url}: no answer within {ms} ms")
+        } else {
+            e
+        }
+    })
+}
+
+async fn fetch_response(
+    window: &web_sys::Window,
+    url: &str,
+    signal: Option<&web_sys::AbortSignal>,
+) -> Result<Option<Vec<u8>>, String> {
+    let init = web_sys::RequestInit::new();
+    init.set_signal(signal);
+    let resp = JsFuture::from(window.fetch_with_str_and_init(url, &init))
         .await
         .map_err(js_err)?;
     let resp: web_sys::Response = resp.dyn_into().map_err(js_err)?;
@@ -263,6 +301,11 @@ fn log(s: &str) {
     web_sys::console::log_1(&JsValue::from_str(s));
 }
 
+/// A warning on the browser's console.
+pub fn warn(s: &str) {
+    web_sys::console::warn_1(&JsValue::from_str(&format!("meshmimic: {s}")));
+}
+
 /// Sets the page title to the studio's state (when it changed).
 pub fn report(app: &StudioApp) {
     let clip = app.project.clips.get(app.current).map_or("", |c| &c.name);
@@ -281,8 +324,11 @@ pub fn report(app: &StudioApp) {
     };
     let title = match frames {
         Some(n) => format!(
-            "MeshMimic Studio — {clip} — frame {}/{n} — {state}",
-            app.playhead
+            "MeshMimic Studio — {clip} — frame {}/{n} ({}) — {state}",
+            app.playhead,
+            app.frames
+                .status(app.playhead.min(n.saturating_sub(1)))
+                .label()
         ),
         None => format!("MeshMimic Studio — {clip} — {state}"),
     };
