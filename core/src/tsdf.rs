@@ -366,7 +366,7 @@ impl Tsdf {
     pub fn from_mesh(mesh: &TriangleMesh, voxel_size: f64, band: f64, margin: f64) -> Self {
         let triangles = MeshTriangles::new(mesh);
         let (min, max) = bounds(triangles.tris.iter().flat_map(|t| [&t.a, &t.b, &t.c]));
-        Self::from_triangles(triangles, min, max, voxel_size, band, margin)
+        MeshTsdfSteps::from_triangles(triangles, min, max, voxel_size, band, margin).whole()
     }
 
     /// As [`Tsdf::from_mesh`], over the given box only (a terrain's ground polygon may
@@ -378,101 +378,7 @@ impl Tsdf {
         min: Vector3<f64>,
         max: Vector3<f64>,
     ) -> Self {
-        Self::from_triangles(MeshTriangles::new(mesh), min, max, voxel_size, band, 0.0)
-    }
-
-    fn from_triangles(
-        triangles: MeshTriangles,
-        min: Vector3<f64>,
-        max: Vector3<f64>,
-        voxel_size: f64,
-        band: f64,
-        margin: f64,
-    ) -> Self {
-        let mut tsdf = Self::covering(min, max, voxel_size, margin, band);
-        if triangles.tris.is_empty() {
-            return tsdf;
-        }
-        let bvh = Bvh::new(&triangles.tris);
-        let layout = tsdf.layout();
-        let half_diagonal = 0.5 * (BRICK - 1) as f64 * voxel_size * 3f64.sqrt();
-        let band2 = band * band;
-        // Flood fill of the sign beyond the band is exact when the band is wider than a
-        // voxel step (no surface between two neighbours both beyond the band).
-        let flood = band > voxel_size;
-        let tris = &triangles.tris;
-
-        tsdf.values
-            .par_chunks_mut(BRICK_VOXELS)
-            .zip(tsdf.weights.par_chunks_mut(BRICK_VOXELS))
-            .enumerate()
-            .for_each(|(b, (values, weights))| {
-                let [bi, bj, bk] = layout.brick_coords(b);
-                let base = [bi << BRICK_SHIFT, bj << BRICK_SHIFT, bk << BRICK_SHIFT];
-                let centre = layout.origin
-                    + Vector3::new(base[0] as f64, base[1] as f64, base[2] as f64) * voxel_size
-                    + Vector3::repeat(0.5 * (BRICK - 1) as f64 * voxel_size);
-                let Some(hit) = bvh.nearest(tris, &centre, f64::INFINITY) else {
-                    return;
-                };
-                if hit.d2.sqrt() > band + half_diagonal {
-                    let v = (hit.sign * band) as f32;
-                    for (local, _) in layout.brick_voxels(b) {
-                        values[local] = v;
-                        weights[local] = 1.0;
-                    }
-                    return;
-                }
-                let mut candidates = Vec::new();
-                bvh.within(&centre, band + half_diagonal, &mut candidates);
-                // 0: unknown (beyond the band), ±1: sign.
-                let mut sign = [0i8; BRICK_VOXELS];
-                let mut inside_grid = [false; BRICK_VOXELS];
-                let mut in_band = [false; BRICK_VOXELS];
-                for (local, [i, j, k]) in layout.brick_voxels(b) {
-                    inside_grid[local] = true;
-                    weights[local] = 1.0;
-                    let x = layout.centre(i, j, k);
-                    let mut best: Option<Hit> = None;
-                    let mut best_d2 = band2;
-                    for &t in &candidates {
-                        let tri = &tris[t as usize];
-                        if tri.aabb_distance2(&x) > best_d2 {
-                            continue;
-                        }
-                        let (q, feature) = tri.closest(&x);
-                        let d2 = (x - q).norm_squared();
-                        if d2 <= best_d2 {
-                            best_d2 = d2;
-                            best = Some(Hit {
-                                d2,
-                                sign: tri.sign(&x, &q, feature),
-                            });
-                        }
-                    }
-                    if let Some(hit) = best {
-                        values[local] = (hit.sign * hit.d2.sqrt()) as f32;
-                        sign[local] = if hit.sign < 0.0 { -1 } else { 1 };
-                        in_band[local] = true;
-                    }
-                }
-                if flood {
-                    flood_fill_signs(&mut sign, &inside_grid);
-                }
-                for (local, [i, j, k]) in layout.brick_voxels(b) {
-                    if in_band[local] {
-                        continue;
-                    }
-                    let s = match sign[local] {
-                        0 => bvh
-                            .nearest(tris, &layout.centre(i, j, k), f64::INFINITY)
-                            .map_or(1.0, |h| h.sign),
-                        s => f64::from(s),
-                    };
-                    values[local] = (s * band) as f32;
-                }
-            });
-        tsdf
+        MeshTsdfSteps::in_box(mesh, voxel_size, band, min, max).whole()
     }
 
     // ------------------------------------------------------------------ accessors
@@ -763,6 +669,172 @@ impl SignedDistance for ScaledTsdf<'_> {
 }
 
 // ---------------------------------------------------------------------- grid layout
+
+/// [`Tsdf::from_mesh_in_box`] a few bricks (8³ voxels) at a time, for a caller that must
+/// return often (the studio in the browser): the same grid, bit for bit, whatever the
+/// steps, since every brick is computed on its own.
+pub struct MeshTsdfSteps {
+    tsdf: Tsdf,
+    triangles: MeshTriangles,
+    /// `None` for a mesh without triangles (every voxel stays `+band`, weight 0).
+    bvh: Option<Bvh>,
+    band: f64,
+    /// Bricks filled so far, in storage order.
+    done: usize,
+}
+
+impl MeshTsdfSteps {
+    /// The grid over `[min, max]`, nothing filled yet (see [`Tsdf::from_mesh_in_box`]).
+    ///
+    /// # Panics
+    /// As [`Tsdf::from_fn`].
+    pub fn in_box(
+        mesh: &TriangleMesh,
+        voxel_size: f64,
+        band: f64,
+        min: Vector3<f64>,
+        max: Vector3<f64>,
+    ) -> Self {
+        Self::from_triangles(MeshTriangles::new(mesh), min, max, voxel_size, band, 0.0)
+    }
+
+    fn from_triangles(
+        triangles: MeshTriangles,
+        min: Vector3<f64>,
+        max: Vector3<f64>,
+        voxel_size: f64,
+        band: f64,
+        margin: f64,
+    ) -> Self {
+        let tsdf = Tsdf::covering(min, max, voxel_size, margin, band);
+        let bvh = (!triangles.tris.is_empty()).then(|| Bvh::new(&triangles.tris));
+        Self {
+            tsdf,
+            triangles,
+            bvh,
+            band,
+            done: 0,
+        }
+    }
+
+    /// Bricks in the grid.
+    pub fn bricks(&self) -> usize {
+        self.tsdf.values.len() / BRICK_VOXELS
+    }
+
+    /// Bricks filled so far.
+    pub fn bricks_done(&self) -> usize {
+        if self.bvh.is_none() {
+            self.bricks()
+        } else {
+            self.done
+        }
+    }
+
+    /// Fills up to `bricks` more bricks (in parallel); `true` when the grid is complete.
+    pub fn step(&mut self, bricks: usize) -> bool {
+        let total = self.bricks();
+        let Some(bvh) = &self.bvh else {
+            return true;
+        };
+        let start = self.done;
+        let end = start.saturating_add(bricks.max(1)).min(total);
+        let layout = self.tsdf.layout();
+        let voxel_size = layout.voxel_size;
+        let band = self.band;
+        let half_diagonal = 0.5 * (BRICK - 1) as f64 * voxel_size * 3f64.sqrt();
+        let band2 = band * band;
+        // Flood fill of the sign beyond the band is exact when the band is wider than a
+        // voxel step (no surface between two neighbours both beyond the band).
+        let flood = band > voxel_size;
+        let tris = &self.triangles.tris;
+        let range = start * BRICK_VOXELS..end * BRICK_VOXELS;
+        self.tsdf.values[range.clone()]
+            .par_chunks_mut(BRICK_VOXELS)
+            .zip(self.tsdf.weights[range].par_chunks_mut(BRICK_VOXELS))
+            .enumerate()
+            .for_each(|(i, (values, weights))| {
+                let b = start + i;
+                let [bi, bj, bk] = layout.brick_coords(b);
+                let base = [bi << BRICK_SHIFT, bj << BRICK_SHIFT, bk << BRICK_SHIFT];
+                let centre = layout.origin
+                    + Vector3::new(base[0] as f64, base[1] as f64, base[2] as f64) * voxel_size
+                    + Vector3::repeat(0.5 * (BRICK - 1) as f64 * voxel_size);
+                let Some(hit) = bvh.nearest(tris, &centre, f64::INFINITY) else {
+                    return;
+                };
+                if hit.d2.sqrt() > band + half_diagonal {
+                    let v = (hit.sign * band) as f32;
+                    for (local, _) in layout.brick_voxels(b) {
+                        values[local] = v;
+                        weights[local] = 1.0;
+                    }
+                    return;
+                }
+                let mut candidates = Vec::new();
+                bvh.within(&centre, band + half_diagonal, &mut candidates);
+                // 0: unknown (beyond the band), ±1: sign.
+                let mut sign = [0i8; BRICK_VOXELS];
+                let mut inside_grid = [false; BRICK_VOXELS];
+                let mut in_band = [false; BRICK_VOXELS];
+                for (local, [i, j, k]) in layout.brick_voxels(b) {
+                    inside_grid[local] = true;
+                    weights[local] = 1.0;
+                    let x = layout.centre(i, j, k);
+                    let mut best: Option<Hit> = None;
+                    let mut best_d2 = band2;
+                    for &t in &candidates {
+                        let tri = &tris[t as usize];
+                        if tri.aabb_distance2(&x) > best_d2 {
+                            continue;
+                        }
+                        let (q, feature) = tri.closest(&x);
+                        let d2 = (x - q).norm_squared();
+                        if d2 <= best_d2 {
+                            best_d2 = d2;
+                            best = Some(Hit {
+                                d2,
+                                sign: tri.sign(&x, &q, feature),
+                            });
+                        }
+                    }
+                    if let Some(hit) = best {
+                        values[local] = (hit.sign * hit.d2.sqrt()) as f32;
+                        sign[local] = if hit.sign < 0.0 { -1 } else { 1 };
+                        in_band[local] = true;
+                    }
+                }
+                if flood {
+                    flood_fill_signs(&mut sign, &inside_grid);
+                }
+                for (local, [i, j, k]) in layout.brick_voxels(b) {
+                    if in_band[local] {
+                        continue;
+                    }
+                    let s = match sign[local] {
+                        0 => bvh
+                            .nearest(tris, &layout.centre(i, j, k), f64::INFINITY)
+                            .map_or(1.0, |h| h.sign),
+                        s => f64::from(s),
+                    };
+                    values[local] = (s * band) as f32;
+                }
+            });
+        self.done = end;
+        end >= total
+    }
+
+    /// The grid (complete once [`Self::step`] said so).
+    pub fn finish(self) -> Tsdf {
+        self.tsdf
+    }
+
+    /// Every brick at once.
+    fn whole(mut self) -> Tsdf {
+        self.step(usize::MAX);
+        self.tsdf
+    }
+}
 
 /// The geometry of a grid, copied out so builders can borrow it while writing values.
 #[derive(Clone, Copy)]

@@ -83,3 +83,79 @@ fn synthetic_scenes_recover_ground_and_boxes() {
         }
     }
 }
+
+/// The scene stage in small pieces (the browser's studio: three frames of back-projection
+/// or five TSDF bricks a step) is the whole stage, bit for bit: points, normals, the fit, the export frame and
+/// both TSDFs.
+#[test]
+fn the_scene_stage_in_pieces_is_the_whole_stage() {
+    use meshmimic_core::scene::stage::{
+        SceneSettings, SceneStageSteps, StepSize, StepWork, run_scene_stage,
+    };
+    let s = synth::generate(
+        SceneKind::Cb1,
+        &SynthOptions {
+            frames: false,
+            ..SynthOptions::small(2)
+        },
+    );
+    let clip = &s.clip;
+    let settings = SceneSettings::default();
+    let whole = run_scene_stage(clip, &settings);
+    let cloud = background_points(&clip.meta, &clip.scene, &clip.masks, &settings.points);
+    assert_eq!(whole.cloud.points, cloud.points);
+    assert_eq!(whole.cloud.normals, cloud.normals);
+    let mut steps = SceneStageSteps::new();
+    let size = StepSize {
+        frames: 3,
+        bricks: 5,
+    };
+    let mut fractions = vec![steps.fraction(clip)];
+    let mut work = vec![steps.next_work(clip)];
+    let pieces = loop {
+        if let Some(stage) = steps.step(clip, &settings, size) {
+            break stage;
+        }
+        fractions.push(steps.fraction(clip));
+        work.push(steps.next_work(clip));
+    };
+    // One step per three frames, the downsampling, the fit, the points' TSDF, then one
+    // per five bricks of the primitives' TSDF.
+    let frame_steps = clip.meta.frames.div_ceil(3);
+    let count = |w: StepWork| work.iter().filter(|&&x| x == w).count();
+    assert_eq!(count(StepWork::Frames), frame_steps, "{work:?}");
+    assert_eq!(count(StepWork::Whole), 3, "{work:?}");
+    let brick_steps = count(StepWork::Bricks);
+    assert!(brick_steps > 1, "{work:?}");
+    assert_eq!(
+        fractions.len(),
+        frame_steps + 3 + brick_steps,
+        "{fractions:?}"
+    );
+    assert!(fractions.windows(2).all(|w| w[0] <= w[1]), "{fractions:?}");
+    assert!(*fractions.last().unwrap() < 1.0);
+    assert!(!whole.cloud.points.is_empty());
+    assert_eq!(pieces.cloud.points, whole.cloud.points);
+    assert_eq!(pieces.cloud.normals, whole.cloud.normals);
+    assert_eq!(pieces.cloud.source, whole.cloud.source);
+    assert_eq!(format!("{:?}", pieces.fit), format!("{:?}", whole.fit));
+    assert_eq!(pieces.frame, whole.frame);
+    for (a, b) in [
+        (&pieces.tsdf_points, &whole.tsdf_points),
+        (&pieces.tsdf_mesh, &whole.tsdf_mesh),
+    ] {
+        assert_eq!((a.dims(), a.origin()), (b.dims(), b.origin()));
+        let [ni, nj, nk] = a.dims();
+        for (i, j, k) in
+            (0..ni).flat_map(|i| (0..nj).flat_map(move |j| (0..nk).map(move |k| (i, j, k))))
+        {
+            assert_eq!(a.value(i, j, k), b.value(i, j, k));
+            assert_eq!(a.weight(i, j, k), b.weight(i, j, k));
+        }
+        let mut da = vec![0.0; whole.cloud.points.len()];
+        let mut db = da.clone();
+        a.distances(&whole.cloud.points, &mut da);
+        b.distances(&whole.cloud.points, &mut db);
+        assert_eq!(da, db);
+    }
+}

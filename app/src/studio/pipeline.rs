@@ -4,7 +4,7 @@
 //! with the inputs it came from, so an edit restarts only the stages downstream of it.
 
 use meshmimic_core::bundle::Clip;
-use meshmimic_core::recon::contacts::{Candidate, ContactPairs, contact_candidates};
+use meshmimic_core::recon::contacts::{Candidate, ContactPairs, frame_candidates};
 use meshmimic_core::recon::pipeline::{
     ReconEdits, RunSettings, contacts_for_state, export_human, optimised_frame, problem_tsdf,
 };
@@ -16,8 +16,11 @@ use meshmimic_core::robot::RobotModel;
 use meshmimic_core::scene::export::{ConvexPiece, convex_pieces};
 use meshmimic_core::scene::fit::ExportFrame;
 use meshmimic_core::scene::primitives::PrimitiveSet;
-use meshmimic_core::scene::stage::{SceneStage, apply_terrain_edits, run_scene_stage};
+use meshmimic_core::scene::stage::{
+    SceneStage, SceneStageSteps, StepSize, StepWork, apply_terrain_edits,
+};
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use std::sync::Arc;
 
 /// The stages in pipeline order; an edit restarts from the first one it affects.
@@ -112,6 +115,8 @@ pub struct LivePipeline {
     edits: ReconEdits,
     robot: RobotModel,
     next: StageId,
+    /// The scene stage under way.
+    scene_steps: Option<SceneStageSteps>,
     /// The fitted scene before the terrain edits.
     raw_scene: Option<SceneStage>,
     scene: Option<Arc<SceneView>>,
@@ -120,7 +125,13 @@ pub struct LivePipeline {
     aligned: Option<State>,
     /// The last consistency result: the warm start after a contact edit.
     consistent: Option<State>,
+    /// The contact candidates of the first frames, while they are being found.
+    partial_candidates: Vec<Vec<Candidate>>,
     candidates: Option<Arc<Vec<Vec<Candidate>>>>,
+    /// Frames per step of the per-frame work (back-projection, contact candidates).
+    chunk: Chunk,
+    /// Bricks per step of the primitives' TSDF.
+    bricks: Chunk,
     contacts: Option<Arc<ContactPairs>>,
     retargeter: Option<Retargeter>,
     started: web_time::Instant,
@@ -134,13 +145,17 @@ impl LivePipeline {
             edits,
             robot: RobotModel::g1(),
             next: StageId::Scene,
+            scene_steps: None,
             raw_scene: None,
             scene: None,
             problem: None,
             solver: None,
             aligned: None,
             consistent: None,
+            partial_candidates: Vec::new(),
             candidates: None,
+            chunk: Chunk::default(),
+            bricks: Chunk::default(),
             contacts: None,
             retargeter: None,
             started: web_time::Instant::now(),
@@ -175,6 +190,7 @@ impl LivePipeline {
         self.started = web_time::Instant::now();
         if from <= StageId::Scene {
             // The frames may have changed: no warm start survives.
+            self.scene_steps = None;
             self.raw_scene = None;
             self.aligned = None;
             self.consistent = None;
@@ -190,6 +206,7 @@ impl LivePipeline {
             self.solver = None;
         }
         if from <= StageId::Contacts {
+            self.partial_candidates.clear();
             self.candidates = None;
             self.contacts = None;
             if let Some(s) = self.solver.take() {
@@ -205,12 +222,30 @@ impl LivePipeline {
         let mut out = Vec::new();
         match self.next {
             StageId::Scene => {
-                out.push(Update::Stage {
-                    stage: StageId::Scene,
-                    fraction: 0.0,
-                });
-                self.raw_scene = Some(run_scene_stage(&self.clip, &self.settings.scene));
-                self.next = StageId::Terrain;
+                let steps = self.scene_steps.get_or_insert_with(SceneStageSteps::new);
+                let work = steps.next_work(&self.clip);
+                let size = StepSize {
+                    frames: self.chunk.size(),
+                    bricks: self.bricks.size(),
+                };
+                let t0 = web_time::Instant::now();
+                let done = steps.step(&self.clip, &self.settings.scene, size);
+                match work {
+                    StepWork::Frames => self.chunk.took(size.frames, t0.elapsed()),
+                    StepWork::Bricks => self.bricks.took(size.bricks, t0.elapsed()),
+                    StepWork::Whole => {}
+                }
+                match done {
+                    Some(stage) => {
+                        self.scene_steps = None;
+                        self.raw_scene = Some(stage);
+                        self.next = StageId::Terrain;
+                    }
+                    None => out.push(Update::Stage {
+                        stage: StageId::Scene,
+                        fraction: steps.fraction(&self.clip),
+                    }),
+                }
             }
             StageId::Terrain => {
                 let Some(raw) = &self.raw_scene else {
@@ -270,16 +305,38 @@ impl LivePipeline {
                     self.next = StageId::Alignment;
                     return out;
                 };
-                let candidates = self
-                    .candidates
-                    .get_or_insert_with(|| {
-                        Arc::new(contact_candidates(
-                            &self.clip,
-                            &self.settings.contacts,
-                            &self.edits.band,
-                        ))
-                    })
-                    .clone();
+                // The candidates a chunk of frames a step, then the pairs in one step.
+                let n = self.clip.meta.frames;
+                if self.candidates.is_none() {
+                    let start = self.partial_candidates.len();
+                    if start < n {
+                        let frames = self.chunk.size();
+                        let end = start.saturating_add(frames).min(n);
+                        let t0 = web_time::Instant::now();
+                        let more: Vec<Vec<Candidate>> = (start..end)
+                            .into_par_iter()
+                            .map(|t| {
+                                frame_candidates(
+                                    &self.clip,
+                                    t,
+                                    &self.settings.contacts,
+                                    &self.edits.band,
+                                )
+                            })
+                            .collect();
+                        self.partial_candidates.extend(more);
+                        self.chunk.took(end - start, t0.elapsed());
+                        out.push(Update::Stage {
+                            stage: StageId::Contacts,
+                            fraction: self.partial_candidates.len() as f64 / n.max(1) as f64,
+                        });
+                        return out;
+                    }
+                    self.candidates = Some(Arc::new(std::mem::take(&mut self.partial_candidates)));
+                }
+                let Some(candidates) = self.candidates.clone() else {
+                    return out;
+                };
                 let (pairs, solver_pairs) = contacts_for_state(
                     &self.clip,
                     &candidates,
@@ -462,5 +519,50 @@ impl LivePipeline {
             &pieces_mesh(&pieces),
             &human,
         )))
+    }
+}
+
+/// How many parts (frames, TSDF bricks) one step of work in parts takes: natively all of
+/// them (a worker thread runs the steps, in parallel over the parts); in the browser as
+/// many as fit the frame budget, learnt from the last step's time.
+#[derive(Clone, Copy, Debug)]
+struct Chunk {
+    parts: usize,
+}
+
+impl Default for Chunk {
+    fn default() -> Self {
+        Self {
+            parts: if cfg!(target_arch = "wasm32") {
+                1
+            } else {
+                usize::MAX
+            },
+        }
+    }
+}
+
+impl Chunk {
+    /// What a step should aim at in the browser: the worker's frame budget
+    /// (`WEB_STEP_BUDGET_MS`).
+    const TARGET_MS: f64 = 6.0;
+
+    fn size(self) -> usize {
+        self.parts
+    }
+
+    /// `parts` parts took `took`: the next step takes as many as fit [`Self::TARGET_MS`]
+    /// at that rate (between half and twice this one's).
+    fn took(&mut self, parts: usize, took: std::time::Duration) {
+        if self.parts == usize::MAX {
+            return;
+        }
+        let ms = took.as_secs_f64() * 1e3;
+        let fit = if ms > 0.0 {
+            (parts as f64 * Self::TARGET_MS / ms).floor() as usize
+        } else {
+            parts * 2
+        };
+        self.parts = fit.clamp((parts / 2).max(1), (parts * 2).max(1));
     }
 }

@@ -187,13 +187,18 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
 
 #[cfg(target_arch = "wasm32")]
 mod web {
+    use super::super::pipeline::StageId;
     use super::*;
     use std::collections::VecDeque;
     use web_time::{Duration, Instant};
 
-    /// The solvers' share of each browser frame, ms (one step may overrun it: the scene
-    /// stage is one step).
+    /// The solvers' least share of each browser frame, ms (one step may overrun it: a
+    /// solver iteration, the primitive fit or a TSDF is one step).
     pub const WEB_STEP_BUDGET_MS: f64 = 6.0;
+    /// The solvers' largest share of a frame, ms: when painting a frame takes longer than
+    /// [`WEB_STEP_BUDGET_MS`] (software rendering), the solvers get as long as the rest
+    /// of the frame took, up to this, so that they keep about half the page's time.
+    pub const WEB_STEP_BUDGET_MAX_MS: f64 = 250.0;
 
     /// The pipeline stepped on the UI thread within a per-frame budget.
     pub struct Worker {
@@ -204,6 +209,11 @@ mod web {
         running: bool,
         pending: VecDeque<(u64, Update)>,
         wake: Box<dyn Fn()>,
+        /// The longest single step of this run, ms, and its stage: logged to the console
+        /// when the run ends (what the page stalls for at most, besides painting).
+        longest: (f64, StageId),
+        /// When the last poll that left work to do returned.
+        last_poll: Option<Instant>,
     }
 
     impl Worker {
@@ -215,6 +225,8 @@ mod web {
                 running: false,
                 pending: VecDeque::new(),
                 wake: Box::new(wake),
+                longest: (0.0, StageId::Scene),
+                last_poll: None,
             }
         }
 
@@ -225,6 +237,7 @@ mod web {
         pub fn open(&mut self, clip: Arc<Clip>, settings: RunSettings, edits: ReconEdits) -> u64 {
             self.generation += 1;
             self.pipeline = Some(LivePipeline::new(clip, settings, edits));
+            self.longest = (0.0, StageId::Scene);
             self.running_generation = self.generation;
             self.running = true;
             (self.wake)();
@@ -235,6 +248,7 @@ mod web {
             self.generation += 1;
             if let Some(p) = &mut self.pipeline {
                 p.update(settings, edits);
+                self.longest = (0.0, StageId::Scene);
                 self.running_generation = self.generation;
                 self.running = true;
                 (self.wake)();
@@ -246,9 +260,16 @@ mod web {
             self.running = false;
         }
 
-        /// Steps the pipeline for up to [`WEB_STEP_BUDGET_MS`] and returns its updates.
+        /// Steps the pipeline for [`WEB_STEP_BUDGET_MS`], or as long as the page's own
+        /// work took since the last poll (up to [`WEB_STEP_BUDGET_MAX_MS`]), and returns
+        /// its updates.
         pub fn poll(&mut self) -> Vec<(u64, Update)> {
-            self.run_for(Duration::from_secs_f64(WEB_STEP_BUDGET_MS / 1e3));
+            let outside_ms = self
+                .last_poll
+                .map_or(0.0, |t| t.elapsed().as_secs_f64() * 1e3);
+            let budget_ms = outside_ms.clamp(WEB_STEP_BUDGET_MS, WEB_STEP_BUDGET_MAX_MS);
+            self.run_for(Duration::from_secs_f64(budget_ms / 1e3));
+            self.last_poll = self.running.then(Instant::now);
             self.pending.drain(..).collect()
         }
 
@@ -267,12 +288,26 @@ mod web {
                     self.running = false;
                     break;
                 };
+                let stage = p.stage();
+                let t0 = Instant::now();
                 let updates = guarded_step(p);
+                let ms = t0.elapsed().as_secs_f64() * 1e3;
+                if ms > self.longest.0 {
+                    self.longest = (ms, stage);
+                }
                 let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
                 let g = self.running_generation;
                 self.pending.extend(updates.into_iter().map(|u| (g, u)));
                 if failed || p.is_done() {
                     self.running = false;
+                    web_sys::console::log_1(
+                        &format!(
+                            "meshmimic: the longest solver step took {:.0} ms ({})",
+                            self.longest.0,
+                            self.longest.1.label()
+                        )
+                        .into(),
+                    );
                 }
                 if start.elapsed() >= budget {
                     break;

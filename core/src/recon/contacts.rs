@@ -460,8 +460,8 @@ fn subsample<T: Copy>(items: &[T], max: usize) -> Vec<T> {
     (0..max).map(|i| items[i * n / max]).collect()
 }
 
-/// The candidates of one frame.
-fn frame_candidates(
+/// The candidates of frame `frame` (one frame of [`contact_candidates`]).
+pub fn frame_candidates(
     clip: &Clip,
     frame: usize,
     settings: &ContactSettings,

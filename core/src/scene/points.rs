@@ -102,10 +102,79 @@ pub fn background_points(
     masks: &MaskArrays,
     opt: &PointOptions,
 ) -> ScenePoints {
-    let (w, h) = (meta.depth_w(), meta.depth_h());
-    let k = scene.intrinsics;
-    let (fx, fy, cx, cy) = (k[0][0], k[1][1], k[0][2], k[1][2]);
-    let stride = opt.stride.max(1);
+    let b = BackProjection::new(meta, scene, masks, opt);
+    let per_frame: Vec<Vec<Sample>> = (0..meta.frames)
+        .into_par_iter()
+        .map(|t| b.frame_samples(t))
+        .collect();
+    b.finish(&per_frame)
+}
+
+/// [`background_points`] a few frames at a time (the browser's studio runs the scene stage
+/// between repaints): [`Self::step`] back-projects the next frames, [`Self::finish`]
+/// downsamples and orients them. The same points, bit for bit.
+pub struct BackgroundPointsSteps {
+    per_frame: Vec<Vec<Sample>>,
+    /// The clip's median depth, found by the first step.
+    median_depth: Option<f64>,
+}
+
+impl BackgroundPointsSteps {
+    pub fn new() -> Self {
+        Self {
+            per_frame: Vec::new(),
+            median_depth: None,
+        }
+    }
+
+    /// Frames back-projected so far.
+    pub fn frames_done(&self) -> usize {
+        self.per_frame.len()
+    }
+
+    /// Back-projects up to `frames` more frames; `true` when every frame is done.
+    pub fn step(
+        &mut self,
+        meta: &ClipMeta,
+        scene: &SceneArrays,
+        masks: &MaskArrays,
+        opt: &PointOptions,
+        frames: usize,
+    ) -> bool {
+        let median = *self.median_depth.get_or_insert_with(|| median_depth(scene));
+        let b = BackProjection::with_median(meta, scene, masks, opt, median);
+        let start = self.per_frame.len();
+        let end = start.saturating_add(frames.max(1)).min(meta.frames);
+        let more: Vec<Vec<Sample>> = (start..end)
+            .into_par_iter()
+            .map(|t| b.frame_samples(t))
+            .collect();
+        self.per_frame.extend(more);
+        self.per_frame.len() >= meta.frames
+    }
+
+    /// The downsampled, oriented points of the frames done (all of them, once
+    /// [`Self::step`] said so).
+    pub fn finish(
+        &self,
+        meta: &ClipMeta,
+        scene: &SceneArrays,
+        masks: &MaskArrays,
+        opt: &PointOptions,
+    ) -> ScenePoints {
+        let median = self.median_depth.unwrap_or_else(|| median_depth(scene));
+        BackProjection::with_median(meta, scene, masks, opt, median).finish(&self.per_frame)
+    }
+}
+
+impl Default for BackgroundPointsSteps {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The median valid depth of a sample of the clip's pixels (every 97th), π³ units.
+fn median_depth(scene: &SceneArrays) -> f64 {
     let mut depths: Vec<f32> = scene
         .depth
         .iter()
@@ -114,127 +183,174 @@ pub fn background_points(
         .filter(|d| d.is_finite() && *d > 0.0)
         .collect();
     depths.sort_by(f32::total_cmp);
-    let median_depth = depths.get(depths.len() / 2).map_or(1.0, |d| f64::from(*d));
-    let voxel = median_depth * opt.voxel_relative;
-    let cos_edge = opt.edge_normal_deg.to_radians().cos();
+    depths.get(depths.len() / 2).map_or(1.0, |d| f64::from(*d))
+}
 
-    // Per frame: kept samples (world point, camera centre, pixel).
-    let per_frame: Vec<Vec<Sample>> = (0..meta.frames)
-        .into_par_iter()
-        .map(|t| {
-            let depth = &scene.depth[t * w * h..(t + 1) * w * h];
-            let person = dilate(
-                &masks.person[t * w * h..(t + 1) * w * h],
-                w,
-                h,
-                opt.mask_dilate_px,
-            );
-            let conf = scene.conf.as_ref().map(|c| &c[t * w * h..(t + 1) * w * h]);
-            let m = mat4(&scene.world_from_camera[t]);
-            let centre = m.fixed_view::<3, 1>(0, 3).into_owned();
-            let valid = |x: usize, y: usize| {
-                let d = depth[y * w + x];
-                d.is_finite() && d > 0.0
-            };
-            let cam_point = |x: usize, y: usize| {
-                let d = f64::from(depth[y * w + x]);
-                Vector3::new((x as f64 - cx) / fx * d, (y as f64 - cy) / fy * d, d)
-            };
-            let mut out = Vec::new();
-            for y in (1..h.saturating_sub(1)).step_by(stride) {
-                for x in (1..w.saturating_sub(1)).step_by(stride) {
-                    let i = y * w + x;
-                    if !valid(x, y) || person[i] || conf.is_some_and(|c| c[i] < opt.min_conf) {
-                        continue;
-                    }
-                    let d = f64::from(depth[i]);
-                    // Depth edge: inverse depth is affine in the pixel coordinates on a
-                    // plane, so its second difference across the pixel (in u and in v),
-                    // relative to the pixel's own inverse depth, is ~0 on any surface —
-                    // including ground seen at a grazing angle — and large across a jump.
-                    let mut edge = false;
-                    for (a, b) in [((x - 1, y), (x + 1, y)), ((x, y - 1), (x, y + 1))] {
-                        if !valid(a.0, a.1) || !valid(b.0, b.1) {
-                            edge = true;
-                            break;
-                        }
-                        let ia = 1.0 / f64::from(depth[a.1 * w + a.0]);
-                        let ib = 1.0 / f64::from(depth[b.1 * w + b.0]);
-                        if (ia - 2.0 / d + ib).abs() * d > opt.edge_relative_jump {
-                            edge = true;
-                            break;
-                        }
-                    }
-                    if edge {
-                        continue;
-                    }
-                    // Normal discontinuity: one-sided normals on opposite sides disagree.
-                    let p = cam_point(x, y);
-                    let (l, r, u, dn) = (
-                        cam_point(x - 1, y),
-                        cam_point(x + 1, y),
-                        cam_point(x, y - 1),
-                        cam_point(x, y + 1),
-                    );
-                    let n1 = (r - p).cross(&(dn - p));
-                    let n2 = (l - p).cross(&(u - p));
-                    if n1.norm() > 0.0
-                        && n2.norm() > 0.0
-                        && n1.normalize().dot(&n2.normalize()) < cos_edge
-                    {
-                        continue;
-                    }
-                    let pw = (m * p.push(1.0)).xyz();
-                    out.push((
-                        pw,
-                        centre,
-                        PixelRef {
-                            frame: t as u32,
-                            u: x as u16,
-                            v: y as u16,
-                        },
-                    ));
+/// What every frame's back-projection shares: the clip, the settings, the scale.
+struct BackProjection<'a> {
+    scene: &'a SceneArrays,
+    masks: &'a MaskArrays,
+    opt: &'a PointOptions,
+    w: usize,
+    h: usize,
+    /// Median valid depth (a sample of the pixels), π³ units.
+    median_depth: f64,
+    voxel: f64,
+    cos_edge: f64,
+}
+
+impl<'a> BackProjection<'a> {
+    fn new(
+        meta: &'a ClipMeta,
+        scene: &'a SceneArrays,
+        masks: &'a MaskArrays,
+        opt: &'a PointOptions,
+    ) -> Self {
+        Self::with_median(meta, scene, masks, opt, median_depth(scene))
+    }
+
+    fn with_median(
+        meta: &'a ClipMeta,
+        scene: &'a SceneArrays,
+        masks: &'a MaskArrays,
+        opt: &'a PointOptions,
+        median_depth: f64,
+    ) -> Self {
+        Self {
+            scene,
+            masks,
+            opt,
+            w: meta.depth_w(),
+            h: meta.depth_h(),
+            median_depth,
+            voxel: median_depth * opt.voxel_relative,
+            cos_edge: opt.edge_normal_deg.to_radians().cos(),
+        }
+    }
+
+    /// Frame `t`'s kept samples (world point, camera centre, pixel).
+    fn frame_samples(&self, t: usize) -> Vec<Sample> {
+        let (w, h, scene, masks, cos_edge) =
+            (self.w, self.h, self.scene, self.masks, self.cos_edge);
+        let k = scene.intrinsics;
+        let (fx, fy, cx, cy) = (k[0][0], k[1][1], k[0][2], k[1][2]);
+        let stride = self.opt.stride.max(1);
+        let depth = &scene.depth[t * w * h..(t + 1) * w * h];
+        let person = dilate(
+            &masks.person[t * w * h..(t + 1) * w * h],
+            w,
+            h,
+            self.opt.mask_dilate_px,
+        );
+        let conf = scene.conf.as_ref().map(|c| &c[t * w * h..(t + 1) * w * h]);
+        let m = mat4(&scene.world_from_camera[t]);
+        let centre = m.fixed_view::<3, 1>(0, 3).into_owned();
+        let valid = |x: usize, y: usize| {
+            let d = depth[y * w + x];
+            d.is_finite() && d > 0.0
+        };
+        let cam_point = |x: usize, y: usize| {
+            let d = f64::from(depth[y * w + x]);
+            Vector3::new((x as f64 - cx) / fx * d, (y as f64 - cy) / fy * d, d)
+        };
+        let mut out = Vec::new();
+        for y in (1..h.saturating_sub(1)).step_by(stride) {
+            for x in (1..w.saturating_sub(1)).step_by(stride) {
+                let i = y * w + x;
+                if !valid(x, y) || person[i] || conf.is_some_and(|c| c[i] < self.opt.min_conf) {
+                    continue;
                 }
+                let d = f64::from(depth[i]);
+                // Depth edge: inverse depth is affine in the pixel coordinates on a
+                // plane, so its second difference across the pixel (in u and in v),
+                // relative to the pixel's own inverse depth, is ~0 on any surface —
+                // including ground seen at a grazing angle — and large across a jump.
+                let mut edge = false;
+                for (a, b) in [((x - 1, y), (x + 1, y)), ((x, y - 1), (x, y + 1))] {
+                    if !valid(a.0, a.1) || !valid(b.0, b.1) {
+                        edge = true;
+                        break;
+                    }
+                    let ia = 1.0 / f64::from(depth[a.1 * w + a.0]);
+                    let ib = 1.0 / f64::from(depth[b.1 * w + b.0]);
+                    if (ia - 2.0 / d + ib).abs() * d > self.opt.edge_relative_jump {
+                        edge = true;
+                        break;
+                    }
+                }
+                if edge {
+                    continue;
+                }
+                // Normal discontinuity: one-sided normals on opposite sides disagree.
+                let p = cam_point(x, y);
+                let (l, r, u, dn) = (
+                    cam_point(x - 1, y),
+                    cam_point(x + 1, y),
+                    cam_point(x, y - 1),
+                    cam_point(x, y + 1),
+                );
+                let n1 = (r - p).cross(&(dn - p));
+                let n2 = (l - p).cross(&(u - p));
+                if n1.norm() > 0.0
+                    && n2.norm() > 0.0
+                    && n1.normalize().dot(&n2.normalize()) < cos_edge
+                {
+                    continue;
+                }
+                let pw = (m * p.push(1.0)).xyz();
+                out.push((
+                    pw,
+                    centre,
+                    PixelRef {
+                        frame: t as u32,
+                        u: x as u16,
+                        v: y as u16,
+                    },
+                ));
             }
-            out
-        })
-        .collect();
+        }
+        out
+    }
 
-    // Voxel downsample: centroid per voxel; its first sample is the source pixel.
-    let mut cells: HashMap<(i64, i64, i64), Cell> = HashMap::new();
-    for frame in &per_frame {
-        for (p, c, src) in frame {
-            let key = (
-                (p.x / voxel).floor() as i64,
-                (p.y / voxel).floor() as i64,
-                (p.z / voxel).floor() as i64,
-            );
-            let e = cells.entry(key).or_insert((Vector3::zeros(), 0, *c, *src));
-            e.0 += p;
-            e.1 += 1;
+    /// Voxel-downsampled, oriented points of the samples.
+    fn finish(&self, per_frame: &[Vec<Sample>]) -> ScenePoints {
+        let (voxel, median_depth, opt) = (self.voxel, self.median_depth, self.opt);
+        // Voxel downsample: centroid per voxel; its first sample is the source pixel.
+        let mut cells: HashMap<(i64, i64, i64), Cell> = HashMap::new();
+        for frame in per_frame {
+            for (p, c, src) in frame {
+                let key = (
+                    (p.x / voxel).floor() as i64,
+                    (p.y / voxel).floor() as i64,
+                    (p.z / voxel).floor() as i64,
+                );
+                let e = cells.entry(key).or_insert((Vector3::zeros(), 0, *c, *src));
+                e.0 += p;
+                e.1 += 1;
+            }
         }
-    }
-    let mut keyed: Vec<_> = cells.into_iter().collect();
-    keyed.sort_by_key(|(k, _)| *k);
-    let mut points = Vec::with_capacity(keyed.len());
-    let mut cams = Vec::with_capacity(keyed.len());
-    let mut source = Vec::with_capacity(keyed.len());
-    for (_, (sum, n, c, src)) in keyed {
-        // A voxel seen by a single sample is most likely a floater.
-        if n < 2 {
-            continue;
+        let mut keyed: Vec<_> = cells.into_iter().collect();
+        keyed.sort_by_key(|(k, _)| *k);
+        let mut points = Vec::with_capacity(keyed.len());
+        let mut cams = Vec::with_capacity(keyed.len());
+        let mut source = Vec::with_capacity(keyed.len());
+        for (_, (sum, n, c, src)) in keyed {
+            // A voxel seen by a single sample is most likely a floater.
+            if n < 2 {
+                continue;
+            }
+            points.push(sum / n as f64);
+            cams.push(c);
+            source.push(src);
         }
-        points.push(sum / n as f64);
-        cams.push(c);
-        source.push(src);
-    }
-    let normals = estimate_normals(&points, &cams, opt.normal_neighbours);
-    ScenePoints {
-        points,
-        normals,
-        source,
-        median_depth,
-        voxel,
+        let normals = estimate_normals(&points, &cams, opt.normal_neighbours);
+        ScenePoints {
+            points,
+            normals,
+            source,
+            median_depth,
+            voxel,
+        }
     }
 }
 

@@ -2,11 +2,11 @@
 //! timings. Pure function of (clip, settings); no file IO.
 
 use super::fit::{ExportFrame, FitOptions, SceneFit, camera_up, fit_primitives};
-use super::points::{PointOptions, ScenePoints, background_points, mat4};
+use super::points::{BackgroundPointsSteps, PointOptions, ScenePoints, mat4};
 use super::primitives::{EditError, PrimitiveEdit, PrimitiveSet, SurfaceKind};
 use crate::bundle::Clip;
 use crate::skeleton::joint;
-use crate::tsdf::Tsdf;
+use crate::tsdf::{MeshTsdfSteps, Tsdf};
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use web_time::Instant;
@@ -98,41 +98,164 @@ pub fn human_heading_and_origin(
 
 /// Runs the scene stage.
 pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
-    let t0 = Instant::now();
-    let cloud = background_points(&clip.meta, &clip.scene, &clip.masks, &settings.points);
-    let points_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let t1 = Instant::now();
-    let fit = fit_primitives(&cloud, camera_up(&clip.scene), &settings.fit);
-    let fit_ms = t1.elapsed().as_secs_f64() * 1e3;
-    let frame = stage_frame(clip, &fit);
-    let (lo, hi) = tsdf_region(clip, &cloud, &settings.tsdf);
-    let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
-    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
-        .points
-        .iter()
-        .zip(&cloud.normals)
-        .filter(|(p, _)| inside(p))
-        .map(|(p, n)| (*p, *n))
-        .unzip();
-    let (voxel, trunc) = tsdf_voxel(&cloud, &settings.tsdf);
-    let t2 = Instant::now();
-    let tsdf_points = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
-    let tsdf_points_ms = t2.elapsed().as_secs_f64() * 1e3;
-    let t3 = Instant::now();
-    let tsdf_mesh = primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi);
-    let tsdf_mesh_ms = t3.elapsed().as_secs_f64() * 1e3;
-    SceneStage {
-        cloud,
-        fit,
-        frame,
-        tsdf_points,
-        tsdf_mesh,
-        timings: SceneTimings {
-            points_ms,
-            fit_ms,
-            tsdf_points_ms,
-            tsdf_mesh_ms,
-        },
+    let mut steps = SceneStageSteps::new();
+    loop {
+        if let Some(stage) = steps.step(clip, settings, StepSize::WHOLE) {
+            return stage;
+        }
+    }
+}
+
+/// [`run_scene_stage`] in bounded pieces, for a caller that must return often (the
+/// studio in the browser, which has one thread for the page and the solvers): the
+/// back-projection a few frames at a time, then the downsampling with normals, the
+/// primitive fit and the points' TSDF one piece each, then the primitives' TSDF a few
+/// bricks at a time. The same stage, bit for bit, whatever the pieces.
+#[derive(Default)]
+pub struct SceneStageSteps {
+    next: Piece,
+    timings: SceneTimings,
+}
+
+/// How much one [`SceneStageSteps::step`] does of the pieces that come in parts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepSize {
+    /// Frames of back-projection.
+    pub frames: usize,
+    /// Bricks (8³ voxels) of the primitives' TSDF.
+    pub bricks: usize,
+}
+
+impl StepSize {
+    /// Every part at once.
+    pub const WHOLE: Self = Self {
+        frames: usize::MAX,
+        bricks: usize::MAX,
+    };
+}
+
+/// What the next [`SceneStageSteps::step`] works on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepWork {
+    /// [`StepSize::frames`] frames of back-projection.
+    Frames,
+    /// [`StepSize::bricks`] bricks of the primitives' TSDF.
+    Bricks,
+    /// A piece that comes whole (downsampling, fit, the points' TSDF).
+    Whole,
+}
+
+/// What [`SceneStageSteps`] does next, with what it made so far.
+enum Piece {
+    Points(BackgroundPointsSteps),
+    Fit(ScenePoints),
+    TsdfPoints(ScenePoints, SceneFit),
+    TsdfMesh(ScenePoints, SceneFit, Tsdf, Box<MeshTsdfSteps>),
+}
+
+impl Default for Piece {
+    fn default() -> Self {
+        Self::Points(BackgroundPointsSteps::new())
+    }
+}
+
+impl SceneStageSteps {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// How far the stage is, 0 to 1 (the back-projection counts for half).
+    pub fn fraction(&self, clip: &Clip) -> f64 {
+        match &self.next {
+            Piece::Points(p) => 0.5 * p.frames_done() as f64 / clip.meta.frames.max(1) as f64,
+            Piece::Fit(..) => 0.6,
+            Piece::TsdfPoints(..) => 0.7,
+            Piece::TsdfMesh(_, _, _, m) => {
+                0.8 + 0.2 * m.bricks_done() as f64 / m.bricks().max(1) as f64
+            }
+        }
+    }
+
+    /// What the next step works on (for a caller that sizes its steps by time).
+    pub fn next_work(&self, clip: &Clip) -> StepWork {
+        match &self.next {
+            Piece::Points(p) if p.frames_done() < clip.meta.frames => StepWork::Frames,
+            Piece::TsdfMesh(..) => StepWork::Bricks,
+            _ => StepWork::Whole,
+        }
+    }
+
+    /// One piece of the stage ([`Self::next_work`]): `size.frames` frames of the
+    /// back-projection, a whole piece, or `size.bricks` bricks of the primitives' TSDF.
+    /// Returns the stage with the last piece.
+    pub fn step(
+        &mut self,
+        clip: &Clip,
+        settings: &SceneSettings,
+        size: StepSize,
+    ) -> Option<SceneStage> {
+        let t0 = Instant::now();
+        let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
+        let (meta, scene, masks) = (&clip.meta, &clip.scene, &clip.masks);
+        self.next = match std::mem::take(&mut self.next) {
+            Piece::Points(mut p) => {
+                let next = if p.frames_done() < meta.frames {
+                    p.step(meta, scene, masks, &settings.points, size.frames);
+                    Piece::Points(p)
+                } else {
+                    Piece::Fit(p.finish(meta, scene, masks, &settings.points))
+                };
+                self.timings.points_ms += ms(t0);
+                next
+            }
+            Piece::Fit(cloud) => {
+                let fit = fit_primitives(&cloud, camera_up(scene), &settings.fit);
+                self.timings.fit_ms = ms(t0);
+                Piece::TsdfPoints(cloud, fit)
+            }
+            Piece::TsdfPoints(cloud, fit) => {
+                let (lo, hi) = tsdf_region(clip, &cloud, &settings.tsdf);
+                let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+                let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
+                    .points
+                    .iter()
+                    .zip(&cloud.normals)
+                    .filter(|(p, _)| inside(p))
+                    .map(|(p, n)| (*p, *n))
+                    .unzip();
+                let (voxel, trunc) = tsdf_voxel(&cloud, &settings.tsdf);
+                let tsdf = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
+                self.timings.tsdf_points_ms = ms(t0);
+                let t1 = Instant::now();
+                let mesh = Box::new(MeshTsdfSteps::in_box(
+                    &primitive_mesh(&fit.primitives, lo, hi),
+                    voxel,
+                    trunc,
+                    lo,
+                    hi,
+                ));
+                self.timings.tsdf_mesh_ms = ms(t1);
+                Piece::TsdfMesh(cloud, fit, tsdf, mesh)
+            }
+            Piece::TsdfMesh(cloud, fit, tsdf_points, mut mesh) => {
+                let done = mesh.step(size.bricks);
+                self.timings.tsdf_mesh_ms += ms(t0);
+                if !done {
+                    Piece::TsdfMesh(cloud, fit, tsdf_points, mesh)
+                } else {
+                    let frame = stage_frame(clip, &fit);
+                    return Some(SceneStage {
+                        cloud,
+                        fit,
+                        frame,
+                        tsdf_points,
+                        tsdf_mesh: (*mesh).finish(),
+                        timings: std::mem::take(&mut self.timings),
+                    });
+                }
+            }
+        };
+        None
     }
 }
 
@@ -191,8 +314,17 @@ fn primitive_tsdf(
     lo: Vector3<f64>,
     hi: Vector3<f64>,
 ) -> Tsdf {
+    Tsdf::from_mesh_in_box(&primitive_mesh(primitives, lo, hi), voxel, trunc, lo, hi)
+}
+
+/// The closed terrain mesh of the primitives, less the triangles outside `[lo, hi]`.
+fn primitive_mesh(
+    primitives: &PrimitiveSet,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+) -> crate::mesh::TriangleMesh {
     let mesh = super::export::terrain_mesh(primitives);
-    let local = crate::mesh::TriangleMesh {
+    crate::mesh::TriangleMesh {
         vertices: mesh.vertices.clone(),
         faces: mesh
             .faces
@@ -204,8 +336,7 @@ fn primitive_tsdf(
                 (0..3).all(|k| th[k] >= lo[k] && tl[k] <= hi[k])
             })
             .collect(),
-    };
-    Tsdf::from_mesh_in_box(&local, voxel, trunc, lo, hi)
+    }
 }
 
 /// Why the terrain edits could not be applied (the stage is left unchanged).
