@@ -25,22 +25,40 @@ fn json(s: &str) -> serde_json::Value {
     serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}): {s}"))
 }
 
-fn synth_small(scene: &str, dir: &Path) {
-    let d = dir.to_str().unwrap();
-    let (ok, _, err) = meshmimic(&[
+/// `meshmimic synth --scene SCENE --out DIR --seed SEED` at `size` (depth and image, "WxH"),
+/// with frame images or without: its `--json` summary (one entry, with the true `scale`).
+fn synth(scene: &str, dir: &Path, seed: u64, size: &str, frames: bool) -> serde_json::Value {
+    let seed = seed.to_string();
+    let mut args = vec![
         "synth",
         "--scene",
         scene,
         "--out",
-        d,
+        dir.to_str().unwrap(),
         "--seed",
-        "3",
+        &seed,
         "--depth-size",
-        "96x72",
+        size,
         "--image-size",
-        "96x72",
-    ]);
+        size,
+        "--json",
+    ];
+    if !frames {
+        args.push("--no-frames");
+    }
+    let (ok, out, err) = meshmimic(&args);
     assert!(ok, "synth {scene} failed: {err}");
+    json(&out)
+}
+
+/// A small clip with frame images (seed 3, 96×72).
+fn synth_small(scene: &str, dir: &Path) {
+    synth(scene, dir, 3, "96x72", true);
+}
+
+/// A clip without frame images (seed 4).
+fn synth_no_frames(scene: &str, dir: &Path, size: &str) {
+    synth(scene, dir, 4, size, false);
 }
 
 #[test]
@@ -128,21 +146,7 @@ fn scene_stage_recovers_the_box_and_writes_the_terrain_files() {
     let tmp = tempfile::tempdir().unwrap();
     let clip = tmp.path().join("jb1");
     let d = clip.to_str().unwrap();
-    let (ok, _, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        "jb1",
-        "--out",
-        d,
-        "--seed",
-        "2",
-        "--depth-size",
-        "160x120",
-        "--image-size",
-        "160x120",
-        "--no-frames",
-    ]);
-    assert!(ok, "{err}");
+    synth("jb1", &clip, 2, "160x120", false);
     let out = tmp.path().join("scene");
     let (ok, stdout, err) = meshmimic(&[
         "scene",
@@ -182,21 +186,9 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
     let tmp = tempfile::tempdir().unwrap();
     let clip = tmp.path().join("cb1");
     let d = clip.to_str().unwrap();
-    let (ok, _, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        "cb1",
-        "--out",
-        d,
-        "--seed",
-        "6",
-        "--depth-size",
-        "160x120",
-        "--image-size",
-        "160x120",
-        "--no-frames",
-    ]);
-    assert!(ok, "{err}");
+    let truth_scale = synth("cb1", &clip, 6, "160x120", false)[0]["scale"]
+        .as_f64()
+        .unwrap();
     let out = tmp.path().join("export");
     let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
     assert!(ok, "{err}");
@@ -216,25 +208,6 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
         m["wa_mpjpe_mm"].as_f64().unwrap() < 0.5 * n["wa_mpjpe_mm"].as_f64().unwrap(),
         "{m} vs naive {n}"
     );
-    let truth_scale = {
-        let (ok, out, _) = meshmimic(&[
-            "synth",
-            "--scene",
-            "cb1",
-            "--out",
-            tmp.path().join("again").to_str().unwrap(),
-            "--seed",
-            "6",
-            "--depth-size",
-            "160x120",
-            "--image-size",
-            "160x120",
-            "--no-frames",
-            "--json",
-        ]);
-        assert!(ok);
-        json(&out)[0]["scale"].as_f64().unwrap()
-    };
     let alpha = r["scale"].as_f64().unwrap();
     assert!(
         (alpha / truth_scale - 1.0).abs() < 0.03,
@@ -414,23 +387,9 @@ fn side_climb_meets_the_accuracy_and_physical_goals() {
     let tmp = tempfile::tempdir().unwrap();
     let clip = tmp.path().join("cb2");
     let d = clip.to_str().unwrap();
-    let (ok, synth, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        "cb2",
-        "--out",
-        d,
-        "--seed",
-        "6",
-        "--depth-size",
-        "160x120",
-        "--image-size",
-        "160x120",
-        "--no-frames",
-        "--json",
-    ]);
-    assert!(ok, "{err}");
-    let truth_scale = json(&synth)[0]["scale"].as_f64().unwrap();
+    let truth_scale = synth("cb2", &clip, 6, "160x120", false)[0]["scale"]
+        .as_f64()
+        .unwrap();
     let out = tmp.path().join("export");
     let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
     assert!(ok, "{err}");
@@ -451,24 +410,6 @@ fn side_climb_meets_the_accuracy_and_physical_goals() {
         "α {alpha} vs truth {truth_scale}"
     );
     assert_physical_goals(&r);
-}
-
-fn synth_no_frames(scene: &str, dir: &Path, size: &str) {
-    let (ok, _, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        scene,
-        "--out",
-        dir.to_str().unwrap(),
-        "--seed",
-        "4",
-        "--depth-size",
-        size,
-        "--image-size",
-        size,
-        "--no-frames",
-    ]);
-    assert!(ok, "synth {scene} failed: {err}");
 }
 
 /// A project with one approved (trimmed) and one new clip: `export` writes exactly the

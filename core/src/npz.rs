@@ -991,12 +991,14 @@ impl NpzWriter {
         let Some(mut zip) = self.zip.take() else {
             return Ok(());
         };
-        let file = zip.finish().map_err(|e| self.io("write", zip_io(e)))?;
-        let file = file
-            .into_inner()
-            .map_err(|e| self.io("write", e.into_error()))?;
-        file.sync_all().map_err(|e| self.io("write", e))?;
-        drop(file);
+        // The file is closed (end of this block) before it is renamed.
+        {
+            let file = zip.finish().map_err(|e| self.io("write", zip_io(e)))?;
+            let file = file
+                .into_inner()
+                .map_err(|e| self.io("write", e.into_error()))?;
+            file.sync_all().map_err(|e| self.io("write", e))?;
+        }
         std::fs::rename(&self.partial, &self.path).map_err(|e| self.io("rename", e))?;
         Ok(())
     }

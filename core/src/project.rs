@@ -422,10 +422,12 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ProjectError> {
     };
     let tmp = sibling_path(path, &format!(".tmp{}", std::process::id()));
     let result = (|| {
-        let mut f = File::create(&tmp).map_err(io("create a temporary file", &tmp))?;
-        f.write_all(bytes).map_err(io("write", &tmp))?;
-        f.sync_all().map_err(io("sync", &tmp))?;
-        drop(f);
+        // The file is closed (end of this block) before it is renamed.
+        {
+            let mut f = File::create(&tmp).map_err(io("create a temporary file", &tmp))?;
+            f.write_all(bytes).map_err(io("write", &tmp))?;
+            f.sync_all().map_err(io("sync", &tmp))?;
+        }
         std::fs::rename(&tmp, path).map_err(io("rename the temporary file over", path))
     })();
     if result.is_err() {

@@ -4,160 +4,16 @@
 //! rerun-sdk) reads a real export's file in tests/e2e.rs.
 #![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests")]
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
+mod common;
 
-use meshmimic_core::export::mcap::{
-    CameraFrame, HumanTrack, Intrinsics, LinkGeom, LinkShape, McapError, Pose, Recording,
-    RetargetEnergy, RobotTrack,
-};
+use std::collections::{BTreeMap, BTreeSet};
+
+use common::{FPS, T, recording};
+use meshmimic_core::export::mcap::McapError;
 use meshmimic_core::export::rrd::{
     FRAME, ITERATION, LOSS_TERMS, RrdError, TIME, log_recording, write_recording_rrd,
 };
-use meshmimic_core::mesh::TriangleMesh;
-use meshmimic_core::recon::solver::{Losses, Snapshot};
-use nalgebra::Point3;
 use rerun::log::{Chunk, LogMsg};
-
-const T: usize = 6;
-const FPS: f64 = 25.0;
-
-fn snapshots(n: usize, scale: f64) -> Vec<Snapshot> {
-    (1..=n)
-        .map(|i| {
-            let v = scale / i as f64;
-            Snapshot {
-                iteration: i,
-                losses: Losses {
-                    j2d: v,
-                    depth: 2.0 * v,
-                    contact: 0.1 * v,
-                    penetration: 0.0,
-                    smooth: 0.5 * v,
-                    foot_snap: 0.2 * v,
-                    total: 3.8 * v,
-                },
-                alpha: 1.0 + 0.01 * i as f64,
-                accepted: true,
-                converged: i == n,
-                damping: 1e-3,
-            }
-        })
-        .collect()
-}
-
-fn recording(dir: &Path) -> Recording {
-    let png = dir.join("000000.png");
-    image::RgbImage::from_fn(8, 6, |x, y| image::Rgb([x as u8 * 30, y as u8 * 40, 7]))
-        .save(&png)
-        .unwrap();
-    let jpg = dir.join("000003.jpeg");
-    std::fs::write(&jpg, [0xff, 0xd8, 0xff, 0xe0, 1, 2, 3, 0xff, 0xd9]).unwrap();
-    let cameras = (0..T)
-        .map(|t| CameraFrame {
-            pose: Pose {
-                position: [0.1 * t as f64, -3.0, 1.5],
-                quat_wxyz: [1.0, 0.0, 0.0, 0.0],
-            },
-            image: match t {
-                0 => Some(png.clone()),
-                3 => Some(jpg.clone()),
-                _ => None,
-            },
-        })
-        .collect();
-    let human = HumanTrack {
-        faces: vec![[0, 1, 2], [1, 3, 2]],
-        vertices: (0..T)
-            .map(|t| {
-                let dx = 0.05 * t as f32;
-                vec![
-                    [dx, 0.0, 0.0],
-                    [dx + 0.1, 0.0, 0.0],
-                    [dx, 0.0, 1.7],
-                    [dx + 0.1, 0.0, 1.7],
-                ]
-            })
-            .collect(),
-    };
-    let body = |x: f64, z: f64| Pose {
-        position: [x, 0.0, z],
-        quat_wxyz: [1.0, 0.0, 0.0, 0.0],
-    };
-    let robot = RobotTrack {
-        body_names: vec!["pelvis".into(), "thigh".into(), "shin".into()],
-        parents: vec![None, Some(0), Some(1)],
-        poses: (0..T)
-            .map(|t| {
-                let x = 0.02 * t as f64;
-                vec![body(x, 0.8), body(x, 0.6), body(x, 0.3)]
-            })
-            .collect(),
-        geoms: vec![
-            LinkGeom {
-                body: 0,
-                pose: Pose::IDENTITY,
-                shape: LinkShape::Sphere { radius: 0.1 },
-            },
-            LinkGeom {
-                body: 1,
-                pose: Pose::IDENTITY,
-                shape: LinkShape::Capsule {
-                    radius: 0.05,
-                    length: 0.2,
-                },
-            },
-            LinkGeom {
-                body: 2,
-                pose: Pose::IDENTITY,
-                shape: LinkShape::Box {
-                    size: [0.1, 0.2, 0.05],
-                },
-            },
-        ],
-    };
-    Recording {
-        clip: "synthetic".into(),
-        fps: FPS,
-        frames: T,
-        terrain: TriangleMesh {
-            vertices: vec![
-                Point3::new(-1.0, -1.0, 0.0),
-                Point3::new(1.0, -1.0, 0.0),
-                Point3::new(1.0, 1.0, 0.0),
-                Point3::new(-1.0, 1.0, 0.0),
-            ],
-            faces: vec![[0, 1, 2], [0, 2, 3]],
-        },
-        scene_points: (0..7).map(|i| [i as f32 * 0.25, 0.0, 0.125]).collect(),
-        cameras,
-        human: Some(human),
-        robot: Some(robot),
-        // Left foot: frames 0-1 and 3-5; right foot 2-5.
-        contacts: vec![
-            [true, false, false, false],
-            [true, false, false, false],
-            [false, true, false, false],
-            [true, true, false, false],
-            [true, true, false, false],
-            [true, true, false, false],
-        ],
-        intrinsics: Some(Intrinsics {
-            focal: [10.0, 10.0],
-            principal: [4.0, 3.0],
-            resolution: [8, 6],
-        }),
-        alignment: snapshots(4, 10.0),
-        consistency: snapshots(9, 5.0),
-        retarget: (0..T)
-            .map(|t| RetargetEnergy {
-                laplacian: 0.01 * t as f64,
-                slack: 0.0,
-                iterations: 3 + t,
-            })
-            .collect(),
-    }
-}
 
 /// Per entity (no leading `/`, SDK-internal `__` entities left out): static rows,
 /// temporal rows, timelines (the SDK's own `log_time` left out), and each timeline's
@@ -262,15 +118,18 @@ fn every_entity_decodes_with_its_rows_and_timelines() {
         let d = got.get(e).unwrap_or_else(|| panic!("{e} missing"));
         assert_eq!((d.static_rows, d.rows), (1, 0), "{e}");
     }
-    // The pinhole is static, the images are per frame that has one (frames 0 and 3).
+    // The pinhole is static, the images are per frame that has one (frames 0 and 1).
     let img = &got["world/camera/image"];
     assert_eq!((img.static_rows, img.rows), (1, 2));
-    assert_eq!(img.times[FRAME], vec![0, 3]);
+    assert_eq!(img.times[FRAME], vec![0, 1]);
     // The human's triangles are static, its vertices per frame.
     assert_eq!(got["world/human"].static_rows, 1);
-    // Contact band events: left foot starts 0, ends 1, starts 3, ends 5; right foot
-    // starts 2, ends 5.
-    assert_eq!(got["contacts/events"].times[FRAME], vec![0, 1, 2, 3, 5, 5]);
+    // Contact band events: left foot starts 0, ends 1, starts 3, ends 4; right foot
+    // starts 2, ends 4; left hand starts and ends 2.
+    assert_eq!(
+        got["contacts/events"].times[FRAME],
+        vec![0, 1, 2, 2, 2, 3, 4, 4]
+    );
     // Every loss term per iteration, on the iteration timeline only.
     for (stage, n) in [("alignment", 4), ("consistency", 9)] {
         let iters: Vec<i64> = (1..=n).collect();
@@ -339,10 +198,10 @@ fn inconsistent_recordings_are_refused_before_writing() {
     assert!(
         matches!(
             e,
-            RrdError::Invalid(McapError::FrameCount {
+            RrdError::Recording(McapError::FrameCount {
                 what: "human vertices",
                 expected: T,
-                found: 5
+                found: 4
             })
         ),
         "{e}"
@@ -365,7 +224,7 @@ fn inconsistent_recordings_are_refused_before_writing() {
     r.cameras[2].image = Some(gone.clone());
     let e = write_recording_rrd(&path, &r).unwrap_err();
     match &e {
-        RrdError::Image { frame, path: p, .. } => {
+        RrdError::Recording(McapError::Image { frame, path: p, .. }) => {
             assert_eq!((*frame, p), (2, &gone));
         }
         other => panic!("{other}"),

@@ -1109,6 +1109,7 @@ pub fn validate(rec: &Recording) -> Result<(), McapError> {
     Ok(())
 }
 
+/// The image format of a frame file by its extension: `"png"` or `"jpeg"`.
 fn image_format(path: &Path) -> Option<&'static str> {
     let ext = path.extension()?.to_str()?.to_ascii_lowercase();
     match ext.as_str() {
@@ -1116,6 +1117,24 @@ fn image_format(path: &Path) -> Option<&'static str> {
         "jpg" | "jpeg" => Some("jpeg"),
         _ => None,
     }
+}
+
+/// Frame `frame`'s image file, read whole, and its format ([`image_format`]): what both
+/// recordings embed.
+pub(crate) fn read_frame_image(
+    frame: usize,
+    path: &Path,
+) -> Result<(Vec<u8>, &'static str), McapError> {
+    let format = image_format(path).ok_or_else(|| McapError::ImageFormat {
+        frame,
+        path: path.to_path_buf(),
+    })?;
+    let bytes = std::fs::read(path).map_err(|source| McapError::Image {
+        frame,
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok((bytes, format))
 }
 
 struct Out {
@@ -1350,15 +1369,7 @@ fn write_all(
         if let Some(cam) = rec.cameras.get(t) {
             out.write("/camera/tf", ns, &transform(ts, WORLD, CAMERA, &cam.pose))?;
             if let Some(img) = &cam.image {
-                let format = image_format(img).ok_or_else(|| McapError::ImageFormat {
-                    frame: t,
-                    path: img.clone(),
-                })?;
-                let bytes = std::fs::read(img).map_err(|source| McapError::Image {
-                    frame: t,
-                    path: img.clone(),
-                    source,
-                })?;
+                let (bytes, format) = read_frame_image(t, img)?;
                 out.write(
                     "/camera/image",
                     ns,

@@ -42,7 +42,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use serde::Serialize;
 
-use super::mcap::{CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate};
+use super::mcap::{
+    CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, read_frame_image, validate,
+};
 use crate::mesh::TriangleMesh;
 use crate::recon::solver::{Snapshot, Stage};
 
@@ -81,9 +83,11 @@ pub struct RrdSummary {
 /// Errors writing `recording.rrd` or streaming to a viewer.
 #[derive(Debug, thiserror::Error)]
 pub enum RrdError {
-    /// The recording is inconsistent (the same checks as `recording.mcap`'s).
+    /// The recording is inconsistent (the same checks as `recording.mcap`'s), or one of
+    /// its files (a frame image, the output) cannot be read or written: the same errors
+    /// as `recording.mcap`'s.
     #[error("recording: {0}")]
-    Invalid(#[from] McapError),
+    Recording(#[from] McapError),
     #[error("rerun SDK ({op}): {source}")]
     Stream {
         op: &'static str,
@@ -98,20 +102,6 @@ pub enum RrdError {
     },
     #[error("rerun SDK: flushing: {message}: {what}")]
     Flush { what: String, message: String },
-    #[error("frame {frame}: cannot read image: {source}: {}", .path.display())]
-    Image {
-        frame: usize,
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("cannot {op}: {source}: {}", .path.display())]
-    Io {
-        op: &'static str,
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
     #[error("not a rerun gRPC proxy URL (rerun+http://HOST:PORT/proxy): {source}: {url}")]
     BadUrl {
         url: String,
@@ -346,15 +336,6 @@ fn log_statics(log: &mut Logger, rec: &Recording) -> Result<(), RrdError> {
     Ok(())
 }
 
-fn media_type(path: &Path) -> Option<rerun::MediaType> {
-    let ext = path.extension()?.to_str()?.to_ascii_lowercase();
-    match ext.as_str() {
-        "png" => Some(rerun::MediaType::png()),
-        "jpg" | "jpeg" => Some(rerun::MediaType::jpeg()),
-        _ => None,
-    }
-}
-
 /// The world poses of a robot's link geometry in frame `t`, by shape.
 struct RobotFrame {
     capsules: (Vec<f32>, Vec<f32>, Vec<[f32; 3]>, Vec<rerun::Quaternion>),
@@ -418,15 +399,12 @@ fn log_frames(log: &mut Logger, rec: &Recording) -> Result<(), RrdError> {
                 ),
             )?;
             if let Some(path) = &c.image {
-                let bytes = std::fs::read(path).map_err(|source| RrdError::Image {
-                    frame: t,
-                    path: path.clone(),
-                    source,
-                })?;
-                let mut img = rerun::EncodedImage::new(bytes);
-                if let Some(m) = media_type(path) {
-                    img = img.with_media_type(m);
-                }
+                let (bytes, format) = read_frame_image(t, path)?;
+                let media = match format {
+                    "png" => rerun::MediaType::png(),
+                    _ => rerun::MediaType::jpeg(),
+                };
+                let img = rerun::EncodedImage::new(bytes).with_media_type(media);
                 log.log("world/camera/image", &img)?;
             }
         }
@@ -579,14 +557,14 @@ pub fn write_recording_rrd(path: &Path, rec: &Recording) -> Result<RrdSummary, R
     };
     std::fs::rename(&partial, path).map_err(|source| {
         let _ = std::fs::remove_file(&partial);
-        RrdError::Io {
+        McapError::Io {
             op: "rename the finished recording to",
             path: path.to_path_buf(),
             source,
         }
     })?;
     let bytes = std::fs::metadata(path)
-        .map_err(|source| RrdError::Io {
+        .map_err(|source| McapError::Io {
             op: "stat",
             path: path.to_path_buf(),
             source,
