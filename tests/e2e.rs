@@ -190,29 +190,12 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
         .as_f64()
         .unwrap();
     let out = tmp.path().join("export");
-    let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
-    assert!(ok, "{err}");
-    let r = json(&stdout);
+    let (r, n) = run_and_naive(&clip, &out);
     for f in ["human.npz", "terrain.obj", "terrain.stl", "report.json"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
-    let (ok, naive, err) = meshmimic(&["eval", d, "--naive", "--json"]);
-    assert!(ok, "{err}");
-    let n = &json(&naive)["metrics"];
+    assert_accuracy_goals(&r, &n, truth_scale);
     let m = &r["metrics"];
-    assert!(
-        m["w_mpjpe_mm"].as_f64().unwrap() < 0.5 * n["w_mpjpe_mm"].as_f64().unwrap(),
-        "{m} vs naive {n}"
-    );
-    assert!(
-        m["wa_mpjpe_mm"].as_f64().unwrap() < 0.5 * n["wa_mpjpe_mm"].as_f64().unwrap(),
-        "{m} vs naive {n}"
-    );
-    let alpha = r["scale"].as_f64().unwrap();
-    assert!(
-        (alpha / truth_scale - 1.0).abs() < 0.03,
-        "α {alpha} vs truth {truth_scale}"
-    );
     for key in [
         "penetration_max_m",
         "penetration_frames",
@@ -372,6 +355,34 @@ fn check_rrd_py(path: &Path, extra: &[&str]) -> serde_json::Value {
 
 /// The reconstruction's physical goals (issue 4): human–terrain penetration ≤ 2 cm,
 /// mean |distance| at contact vertices ≤ 1.5 cm, stance-foot skate ≤ 5 mm/frame.
+/// `run CLIP --out OUT --json` and `eval CLIP --naive --json`: the run's report and the
+/// naive input's metrics.
+fn run_and_naive(clip: &Path, out: &Path) -> (serde_json::Value, serde_json::Value) {
+    let d = clip.to_str().unwrap();
+    let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let (ok, naive, err) = meshmimic(&["eval", d, "--naive", "--json"]);
+    assert!(ok, "{err}");
+    (json(&stdout), json(&naive)["metrics"].clone())
+}
+
+/// The accuracy goals: W-MPJPE and WA-MPJPE under half the naive input's, α within 3 % of
+/// the truth's scale.
+fn assert_accuracy_goals(report: &serde_json::Value, naive: &serde_json::Value, truth_scale: f64) {
+    let m = &report["metrics"];
+    for key in ["w_mpjpe_mm", "wa_mpjpe_mm"] {
+        assert!(
+            m[key].as_f64().unwrap() < 0.5 * naive[key].as_f64().unwrap(),
+            "{key}: {m} vs naive {naive}"
+        );
+    }
+    let alpha = report["scale"].as_f64().unwrap();
+    assert!(
+        (alpha / truth_scale - 1.0).abs() < 0.03,
+        "α {alpha} vs truth {truth_scale}"
+    );
+}
+
 fn assert_physical_goals(report: &serde_json::Value) {
     let h = &report["quality"]["human"];
     assert!(h["penetration_max_m"].as_f64().unwrap() <= 0.02, "{h}");
@@ -386,29 +397,11 @@ fn assert_physical_goals(report: &serde_json::Value) {
 fn side_climb_meets_the_accuracy_and_physical_goals() {
     let tmp = tempfile::tempdir().unwrap();
     let clip = tmp.path().join("cb2");
-    let d = clip.to_str().unwrap();
     let truth_scale = synth("cb2", &clip, 6, "160x120", false)[0]["scale"]
         .as_f64()
         .unwrap();
-    let out = tmp.path().join("export");
-    let (ok, stdout, err) = meshmimic(&["run", d, "--out", out.to_str().unwrap(), "--json"]);
-    assert!(ok, "{err}");
-    let r = json(&stdout);
-    let (ok, naive, err) = meshmimic(&["eval", d, "--naive", "--json"]);
-    assert!(ok, "{err}");
-    let n = &json(&naive)["metrics"];
-    let m = &r["metrics"];
-    for key in ["w_mpjpe_mm", "wa_mpjpe_mm"] {
-        assert!(
-            m[key].as_f64().unwrap() <= 0.5 * n[key].as_f64().unwrap(),
-            "{key}: {m} vs naive {n}"
-        );
-    }
-    let alpha = r["scale"].as_f64().unwrap();
-    assert!(
-        (alpha / truth_scale - 1.0).abs() <= 0.03,
-        "α {alpha} vs truth {truth_scale}"
-    );
+    let (r, n) = run_and_naive(&clip, &tmp.path().join("export"));
+    assert_accuracy_goals(&r, &n, truth_scale);
     assert_physical_goals(&r);
 }
 

@@ -20,6 +20,7 @@
 //! for a loopback tool. One thread per request, so frames load in parallel.
 
 use anyhow::Context;
+use meshmimic_core::bundle::slash_path;
 use meshmimic_core::project::Project;
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -173,16 +174,6 @@ pub fn find_web_dir(explicit: Option<&Path>) -> anyhow::Result<PathBuf> {
     )
 }
 
-fn slash_rel(p: &Path) -> String {
-    p.components()
-        .filter_map(|c| match c {
-            Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
-            _ => None,
-        })
-        .collect::<Vec<_>>()
-        .join("/")
-}
-
 /// Files under `dir` (two levels: the bundle and its frames/ and truth/ folders), as
 /// `/`-separated paths relative to it.
 fn list_files(dir: &Path) -> Vec<String> {
@@ -235,7 +226,7 @@ impl State {
             if !canonical.starts_with(&self.root) {
                 continue;
             }
-            clips.insert(slash_rel(&c.source), list_files(&canonical));
+            clips.insert(slash_path(&c.source), list_files(&canonical));
         }
         Ok(serde_json::to_string(&serde_json::json!({
             "project_file": self.project_name,

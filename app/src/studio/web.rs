@@ -13,7 +13,7 @@
 //! the panel showing `video`, `loading video` or `depth`.
 
 use super::StudioApp;
-use meshmimic_core::bundle::{BundleFiles, Clip, read_bundle_from_files};
+use meshmimic_core::bundle::{BundleFiles, Clip, read_bundle_from_files, slash_path};
 use meshmimic_core::project::Project;
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
@@ -41,17 +41,6 @@ thread_local! {
     static MANIFEST: RefCell<Manifest> = RefCell::new(Manifest::default());
     static CLIPS: RefCell<HashMap<String, Fetch>> = RefCell::new(HashMap::new());
     static TITLE: RefCell<String> = const { RefCell::new(String::new()) };
-}
-
-/// `a/b/c` for a relative path (the URL form).
-fn slash_path(p: &Path) -> String {
-    p.components()
-        .filter_map(|c| match c {
-            std::path::Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
-            _ => None,
-        })
-        .collect::<Vec<_>>()
-        .join("/")
 }
 
 /// The URL of a file in the project folder.

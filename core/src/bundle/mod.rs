@@ -19,6 +19,7 @@ mod write;
 pub use error::BundleError;
 pub use read::{
     BundleFiles, read_bundle, read_bundle_from_files, read_bundle_with_warnings, read_clip_meta,
+    slash_path,
 };
 pub use trim::{TrimError, check_trim};
 pub use validate::validate_clip;

@@ -30,6 +30,18 @@ impl BundleFiles {
     }
 }
 
+/// A relative path in the `/`-separated form that keys [`BundleFiles`] and names files in
+/// `meshmimic serve`'s URLs and manifest (`.`, `..` and roots dropped).
+pub fn slash_path(p: &Path) -> String {
+    p.components()
+        .filter_map(|c| match c {
+            std::path::Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
+            _ => None,
+        })
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
 /// Where the reader takes the bundle's files from: a folder, or [`BundleFiles`].
 #[derive(Clone, Copy)]
 enum Source<'a> {

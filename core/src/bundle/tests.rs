@@ -1126,3 +1126,16 @@ assert g['world_from_pi3'].dtype == np.float64 and g['scene_points'].shape == (7
         .unwrap();
     assert!(st.success());
 }
+
+#[test]
+fn slash_paths_are_the_normal_components_joined_by_slashes() {
+    use super::slash_path;
+    use std::path::Path;
+    assert_eq!(slash_path(Path::new("clips/walk1")), "clips/walk1");
+    assert_eq!(slash_path(Path::new("./clips/walk1/")), "clips/walk1");
+    assert_eq!(
+        slash_path(&Path::new("walk1").join("frames").join("000000.png")),
+        "walk1/frames/000000.png"
+    );
+    assert_eq!(slash_path(Path::new("")), "");
+}
