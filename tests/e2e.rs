@@ -500,6 +500,12 @@ fn project_export_writes_the_approved_clip_exactly_as_run_does() {
         }
     }
     assert_eq!(ra, rb);
+    // The Foxglove recording is bit-identical too (only recording.rrd carries row ids).
+    assert!(
+        std::fs::read(a.join("recording.mcap")).unwrap()
+            == std::fs::read(b.join("recording.mcap")).unwrap(),
+        "recording.mcap differs between export and run --project"
+    );
 
     // --project with --settings is refused; a clip not in the project is named.
     let (ok, _, err) = meshmimic(&[
@@ -698,5 +704,108 @@ fn viser_preview_builds_its_scene_from_an_export_folder() {
         "test_viser_preview.py failed:\n{}\n{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// `kill -9` at random moments of `meshmimic run`: the export folder is then absent, the
+/// previous complete export or the new complete one (every file there, the same bytes as
+/// an undisturbed run), and an interrupted export is left only as `OUT.incomplete`; the
+/// next run removes the leftovers and completes. 12 trials here;
+/// MESHMIMIC_EXPORT_KILL_TRIALS=100 for the long run.
+#[cfg(unix)]
+#[test]
+fn killed_exports_leave_complete_folders_or_marked_incomplete_ones() {
+    use rand::{Rng, SeedableRng};
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("walk1");
+    synth_no_frames("walk1", &clip, "48x36");
+    let out = tmp.path().join("out");
+    let incomplete = tmp.path().join("out.incomplete");
+    let old = tmp.path().join("out.old");
+    let run_args = [
+        "run",
+        clip.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let t0 = std::time::Instant::now();
+    let (ok, _, err) = meshmimic(&run_args);
+    assert!(ok, "{err}");
+    let full = t0.elapsed();
+    let files: Vec<&str> = meshmimic_app::pipeline::EXPORT_FILES
+        .iter()
+        .chain(meshmimic_app::pipeline::RECORDING_FILES)
+        .copied()
+        .collect();
+    let reference: Vec<(&str, Vec<u8>)> = files
+        .iter()
+        .filter(|f| !["report.json", "recording.rrd"].contains(f))
+        .map(|f| (*f, std::fs::read(out.join(f)).unwrap()))
+        .collect();
+    let complete = |dir: &Path| {
+        for f in &files {
+            assert!(dir.join(f).is_file(), "{} lacks {f}", dir.display());
+        }
+        json(&std::fs::read_to_string(dir.join("report.json")).unwrap());
+        for (f, bytes) in &reference {
+            assert!(
+                std::fs::read(dir.join(f)).unwrap() == *bytes,
+                "{f} in {} differs from an undisturbed run",
+                dir.display()
+            );
+        }
+    };
+    complete(&out);
+    let trials: usize = std::env::var("MESHMIMIC_EXPORT_KILL_TRIALS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(12);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut absent, mut whole, mut marked) = (0, 0, 0);
+    for trial in 0..trials {
+        if trial % 3 == 1 && out.exists() {
+            std::fs::remove_dir_all(&out).unwrap();
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
+            .args(run_args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let wait = full.mul_f64(rng.random_range(0.05..1.1));
+        std::thread::sleep(wait);
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        if out.exists() {
+            complete(&out);
+            whole += 1;
+        } else {
+            absent += 1;
+        }
+        if incomplete.exists() || old.exists() {
+            marked += 1;
+        }
+    }
+    eprintln!(
+        "{trials} kills during run ({full:?} undisturbed): export folder complete {whole}, absent {absent}; an interrupted export marked .incomplete {marked}"
+    );
+    let (ok, _, err) = meshmimic(&run_args);
+    assert!(ok, "{err}");
+    complete(&out);
+    assert!(!incomplete.exists() && !old.exists());
+    // A folder of the user's is never replaced.
+    let mine = tmp.path().join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("notes.txt"), "mine").unwrap();
+    let (ok, _, err) = meshmimic(&[
+        "run",
+        clip.to_str().unwrap(),
+        "--out",
+        mine.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("notes.txt"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(mine.join("notes.txt")).unwrap(),
+        "mine"
     );
 }

@@ -67,14 +67,34 @@ fn serve(args: &[&str], envs: &[(&str, &Path)]) -> Serve {
 
 /// One raw HTTP/1.1 request (the path is sent as is: no client normalises `..` away).
 fn http(addr: SocketAddr, method: &str, path: &str, body: &str) -> (u16, String) {
+    http_with(addr, method, path, &[("Host", &addr.to_string())], body)
+}
+
+/// [`http`] with the given headers (`Host` among them, or not) instead of the usual ones.
+fn http_with(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &str,
+) -> (u16, String) {
     let mut s = TcpStream::connect(addr).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    write!(
-        s,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n\r\n{body}",
+    let mut head = format!("{method} {path} HTTP/1.1\r\n");
+    for (k, v) in headers {
+        head.push_str(&format!("{k}: {v}\r\n"));
+    }
+    head.push_str(&format!(
+        "Connection: close\r\nContent-Length: {}\r\n\r\n",
         body.len()
-    )
-    .unwrap();
+    ));
+    s.write_all(head.as_bytes()).unwrap();
+    s.write_all(body.as_bytes()).unwrap();
+    read_response(s)
+}
+
+/// Status and body of the response on `s`.
+fn read_response(mut s: TcpStream) -> (u16, String) {
     let mut out = Vec::new();
     s.read_to_end(&mut out).unwrap();
     let text = String::from_utf8_lossy(&out).into_owned();
@@ -178,20 +198,238 @@ fn serve_with_allow_edits_saves_a_valid_project_and_refuses_an_invalid_one() {
     let mut project = meshmimic_core::project::Project::load(&file).unwrap();
     project.clips[0].notes = "edited in the browser".into();
     let text = project.to_json(&file).unwrap();
-    let (code, body) = http(s.addr, "POST", "/api/project", &text);
+    let (code, body) = post(&s, &text);
     assert_eq!(code, 200, "{body}");
     let back = meshmimic_core::project::Project::load(&file).unwrap();
     assert_eq!(back.clips[0].notes, "edited in the browser");
-    assert!(
-        file.with_extension("json.bak").exists()
-            || tmp.path().join("project/p.mmproj.json.bak").exists()
-    );
-    let (code, body) = http(s.addr, "POST", "/api/project", "{\"version\": 99}");
+    assert!(tmp.path().join("project/p.mmproj.json.bak").exists());
+    let (code, body) = post(&s, "{\"version\": 99}");
     assert_eq!(code, 400, "{body}");
     assert_eq!(
         meshmimic_core::project::Project::load(&file).unwrap().clips[0].notes,
         "edited in the browser"
     );
+}
+
+/// This launch's token, read from the manifest as the studio page reads it.
+fn token(s: &Serve) -> String {
+    let (code, body) = http(s.addr, "GET", "/api/manifest", "");
+    assert_eq!(code, 200, "{body}");
+    let m: serde_json::Value = serde_json::from_str(&body).unwrap();
+    m["token"].as_str().unwrap().to_string()
+}
+
+/// A POST of the project as the served studio page sends it.
+fn post(s: &Serve, body: &str) -> (u16, String) {
+    let host = s.addr.to_string();
+    let origin = format!("http://{host}");
+    let token = token(s);
+    http_with(
+        s.addr,
+        "POST",
+        "/api/project",
+        &[
+            ("Host", &host),
+            ("Origin", &origin),
+            ("Content-Type", "application/json"),
+            ("X-MeshMimic-Token", &token),
+        ],
+        body,
+    )
+}
+
+/// Threads of process `pid` (Linux).
+fn threads(pid: u32) -> Option<usize> {
+    Some(std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.count())
+}
+
+#[test]
+fn serve_refuses_hostile_pages_and_holds_many_clients() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (file, web) = fake_project(tmp.path());
+    let s = serve(
+        &[
+            file.to_str().unwrap(),
+            "--web-dir",
+            web.to_str().unwrap(),
+            "--allow-edits",
+            "--client-timeout",
+            "0.5",
+        ],
+        &[],
+    );
+    let host = s.addr.to_string();
+    let saved = std::fs::read(&file).unwrap();
+    let unchanged = |what: &str| {
+        assert_eq!(
+            std::fs::read(&file).unwrap(),
+            saved,
+            "{what} changed the project"
+        );
+    };
+    let token = token(&s);
+    assert_eq!(token.len(), 32, "{token}");
+
+    // The request any web page can send without a preflight: another origin, text/plain,
+    // no token. It once replaced the project with an empty one.
+    let (code, body) = http_with(
+        s.addr,
+        "POST",
+        "/api/project",
+        &[
+            ("Host", &host),
+            ("Origin", "http://evil.example"),
+            ("Content-Type", "text/plain"),
+        ],
+        "{\"garbage\": true}",
+    );
+    assert_eq!(code, 403, "{body}");
+    assert!(body.contains("evil.example"), "{body}");
+    unchanged("a cross-origin text/plain POST");
+    // Another origin even with the token (it cannot read it, but say it could).
+    let (code, body) = http_with(
+        s.addr,
+        "POST",
+        "/api/project",
+        &[
+            ("Host", &host),
+            ("Origin", "http://evil.example"),
+            ("Content-Type", "application/json"),
+            ("X-MeshMimic-Token", &token),
+        ],
+        &String::from_utf8_lossy(&saved),
+    );
+    assert_eq!(code, 403, "{body}");
+    unchanged("a cross-origin POST with the token");
+    // Same origin, no token or a wrong one; the right token but text/plain.
+    for (tok, ctype, want) in [
+        (None, "application/json", 403),
+        (
+            Some("0123456789abcdef0123456789abcdef"),
+            "application/json",
+            403,
+        ),
+        (Some(token.as_str()), "text/plain", 415),
+    ] {
+        let mut h = vec![("Host", host.as_str()), ("Content-Type", ctype)];
+        if let Some(t) = tok {
+            h.push(("X-MeshMimic-Token", t));
+        }
+        let (code, body) = http_with(
+            s.addr,
+            "POST",
+            "/api/project",
+            &h,
+            &String::from_utf8_lossy(&saved),
+        );
+        assert_eq!(code, want, "{tok:?} {ctype}: {body}");
+        unchanged("a POST without the token or as text/plain");
+    }
+    // DNS rebinding: a page on evil.example re-bound to 127.0.0.1 sends its own Host.
+    for path in ["/api/manifest", "/project/clip/clip.toml", "/"] {
+        let (code, body) = http_with(s.addr, "GET", path, &[("Host", "evil.example")], "");
+        assert_eq!(code, 421, "{path}: {body}");
+        assert!(!body.contains(&token) && !body.contains("format"), "{body}");
+    }
+    let (code, _) = http_with(s.addr, "GET", "/api/manifest", &[], "");
+    assert_eq!(code, 400, "no Host");
+    let (code, _) = http_with(
+        s.addr,
+        "GET",
+        "/api/manifest",
+        &[("Host", "localhost:1")],
+        "",
+    );
+    assert_eq!(code, 200, "localhost");
+
+    // With the token, a project that is not one, or that drops clips: refused, not saved.
+    for (bad, want, needle) in [
+        ("{\"garbage\": true}", 400, "garbage"),
+        ("{\"version\": 1}", 400, "clips"),
+        ("{\"clips\": []}", 400, "version"),
+        (
+            "{\"version\": 1, \"clips\": [], \"extra\": 1}",
+            400,
+            "extra",
+        ),
+        ("{\"version\": 1, \"clips\": []}", 409, "\"clip\""),
+        ("[]", 400, "object"),
+    ] {
+        let (code, body) = post(&s, bad);
+        assert_eq!(code, want, "{bad}: {body}");
+        assert!(body.contains(needle), "{bad}: {body}");
+        unchanged(bad);
+    }
+    // Saves keep more than one generation.
+    let mut p = meshmimic_core::project::Project::load(&file).unwrap();
+    for note in ["first", "second", "third"] {
+        p.clips[0].notes = note.into();
+        let (code, body) = post(&s, &p.to_json(&file).unwrap());
+        assert_eq!(code, 200, "{body}");
+    }
+    let load = |f: &Path| {
+        meshmimic_core::project::Project::load(f).unwrap().clips[0]
+            .notes
+            .clone()
+    };
+    let dir = tmp.path().join("project");
+    assert_eq!(load(&file), "third");
+    assert_eq!(load(&dir.join("p.mmproj.json.bak")), "second");
+    assert_eq!(load(&dir.join("p.mmproj.json.bak.1")), "first");
+    assert_eq!(load(&dir.join("p.mmproj.json.bak.2")), "");
+
+    // A body over the limit is refused unread.
+    let mut c = TcpStream::connect(s.addr).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    write!(
+        c,
+        "POST /api/project HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\nX-MeshMimic-Token: {token}\r\nContent-Length: 300000000\r\n\r\n{{"
+    )
+    .unwrap();
+    let (code, body) = read_response(c);
+    assert_eq!(code, 413, "{body}");
+
+    // A slow client is answered 408 and dropped after --client-timeout.
+    let t0 = std::time::Instant::now();
+    let mut c = TcpStream::connect(s.addr).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    write!(c, "GET /api/manifest HTTP/1.1\r\nHost: {host}\r\n").unwrap();
+    let (code, _) = read_response(c);
+    assert_eq!(code, 408);
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+
+    // Idle connections do not grow the server's threads (a thread per connection once).
+    let pid = s.child.id();
+    let before = threads(pid);
+    let idle: Vec<TcpStream> = (0..100)
+        .map(|_| TcpStream::connect(s.addr).unwrap())
+        .collect();
+    std::thread::sleep(Duration::from_millis(200));
+    let during = threads(pid);
+    if let (Some(b), Some(d)) = (before, during) {
+        assert!(d <= b + 1, "threads {b} → {d} with 100 idle connections");
+    }
+    drop(idle);
+
+    // 200 concurrent requests, all answered.
+    let barrier = std::sync::Arc::new(std::sync::Barrier::new(200));
+    let addr = s.addr;
+    let handles: Vec<_> = (0..200)
+        .map(|i| {
+            let barrier = barrier.clone();
+            std::thread::spawn(move || {
+                barrier.wait();
+                let path = if i % 2 == 0 {
+                    "/api/manifest"
+                } else {
+                    "/project/clip/clip.toml"
+                };
+                http(addr, "GET", path, "").0
+            })
+        })
+        .collect();
+    let codes: Vec<u16> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    assert!(codes.iter().all(|&c| c == 200), "{codes:?}");
 }
 
 #[test]

@@ -11,7 +11,7 @@ use meshmimic_core::export::mcap::{
 use meshmimic_core::export::motion::{
     RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
 };
-use meshmimic_core::export::scene::scene_xml;
+use meshmimic_core::export::scene::write_scene_xml;
 use meshmimic_core::recon::pipeline::{
     ExportSdf, ReconEdits, Reconstruction, RunSettings, export_human, human_quality,
     reconstruct_observed, trim_clip,
@@ -46,6 +46,112 @@ pub const RECORDING_FILES: &[&str] = &[
     #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
     "recording.rrd",
 ];
+
+/// An export folder being written: everything goes to `OUT.incomplete` (clearly marked by
+/// its name), and only a finished folder is renamed to `OUT` ([`StagedExport::commit`]).
+/// A process killed at any moment leaves `OUT` absent, or the previous complete export, or
+/// the new complete one, never a mix; the next export of the same folder removes the
+/// leftovers (`OUT.incomplete`, `OUT.old`) and starts over. An existing `OUT` is replaced
+/// only when it holds nothing but export files: anything else in it is the user's, and
+/// the export refuses (naming what it found) rather than delete it.
+pub struct StagedExport {
+    out: std::path::PathBuf,
+    staging: std::path::PathBuf,
+    old: std::path::PathBuf,
+}
+
+/// `OUT.incomplete`: where an export is written until it is complete.
+pub fn incomplete_path(out: &Path) -> std::path::PathBuf {
+    meshmimic_core::project::sibling_path(out, ".incomplete")
+}
+
+impl StagedExport {
+    /// Clears the leftovers of an interrupted export of `out` and creates the staging
+    /// folder; refuses an `out` that holds anything but export files.
+    pub fn begin(out: &Path) -> anyhow::Result<Self> {
+        let staging = incomplete_path(out);
+        let old = meshmimic_core::project::sibling_path(out, ".old");
+        if out.exists() {
+            if !out.is_dir() {
+                anyhow::bail!(
+                    "export folder {}: exists and is not a folder",
+                    out.display()
+                );
+            }
+            let foreign: Vec<String> = std::fs::read_dir(out)
+                .with_context(|| format!("reading {}", out.display()))?
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| !OURS.contains(&n.as_str()) && !EXPORT_FILES.contains(&n.as_str()))
+                .collect();
+            if !foreign.is_empty() {
+                anyhow::bail!(
+                    "export folder {}: holds files that are not an export's ({}): an export replaces the whole folder, so choose an empty or new folder",
+                    out.display(),
+                    foreign.join(", ")
+                );
+            }
+        }
+        for leftover in [&staging, &old] {
+            if leftover.exists() {
+                std::fs::remove_dir_all(leftover).with_context(|| {
+                    format!(
+                        "removing {} (left by an export that did not finish)",
+                        leftover.display()
+                    )
+                })?;
+            }
+        }
+        std::fs::create_dir_all(&staging)
+            .with_context(|| format!("creating {}", staging.display()))?;
+        Ok(Self {
+            out: out.to_path_buf(),
+            staging,
+            old,
+        })
+    }
+
+    /// Where the files are written until [`StagedExport::commit`].
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Puts the finished folder in place: the previous `OUT` (if any) is renamed to
+    /// `OUT.old`, the staging folder to `OUT`, and `OUT.old` is removed.
+    pub fn commit(self) -> anyhow::Result<()> {
+        if self.out.exists() {
+            std::fs::rename(&self.out, &self.old).with_context(|| {
+                format!("moving the previous export {} aside", self.out.display())
+            })?;
+        }
+        std::fs::rename(&self.staging, &self.out).with_context(|| {
+            format!(
+                "renaming {} to {}",
+                self.staging.display(),
+                self.out.display()
+            )
+        })?;
+        if self.old.exists() {
+            std::fs::remove_dir_all(&self.old)
+                .with_context(|| format!("removing {}", self.old.display()))?;
+        }
+        if let Some(parent) = self.out.parent()
+            && let Ok(d) = std::fs::File::open(if parent.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                parent
+            })
+        {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+}
+
+/// The other files of ours an export folder may hold: every recording any build writes (a
+/// folder exported with the rerun feature is still an export folder to a build without
+/// it) and `meshmimic eval`'s `metrics.json` (stale once the export is redone).
+const OURS: [&str; 3] = ["recording.mcap", "recording.rrd", "metrics.json"];
 
 /// Watches a run as it goes (a live rerun viewer, `meshmimic run --rerun`): every solver
 /// iteration as it happens, then the finished recording. The defaults do nothing.
@@ -201,7 +307,8 @@ pub fn export_reconstruction_observed(
         + rec.timings.contacts_ms
         + rec.timings.consistency_ms;
     progress("writing", 0.0);
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let staged = StagedExport::begin(out)?;
+    let out = staged.path();
     let (joints, vertices) = export_human(clip, &rec.state, &rec.frame);
     let nj = clip.meta.joint_names.len();
     let f32x3 = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
@@ -264,18 +371,15 @@ pub fn export_reconstruction_observed(
     write_motion_csv(&out.join("motion.csv"), &motion)?;
     write_motion_npz(&out.join("motion.npz"), &motion, &fk)?;
     write_motion_gmr_pkl(&out.join("motion_gmr.pkl"), &motion, &fk)?;
-    std::fs::write(
-        out.join("scene.xml"),
-        scene_xml(
-            &robot,
-            &pieces,
-            &format!(
-                "MeshMimic scene of {}: export frame, z up, metres; robot {}",
-                clip.meta.name, robot.name
-            ),
+    write_scene_xml(
+        &out.join("scene.xml"),
+        &robot,
+        &pieces,
+        &format!(
+            "MeshMimic scene of {}: export frame, z up, metres; robot {}",
+            clip.meta.name, robot.name
         ),
-    )
-    .with_context(|| format!("writing {}", out.join("scene.xml").display()))?;
+    )?;
     // The run for Foxglove (recording.mcap) and rerun (recording.rrd): everything above,
     // per frame, and the solvers' iterations.
     let t_rec = Instant::now();
@@ -369,6 +473,7 @@ pub fn export_reconstruction_observed(
         report["metrics"] = serde_json::to_value(metrics)?;
         write_report(&report)?;
     }
+    staged.commit()?;
     progress("done", 1.0);
     Ok(report)
 }

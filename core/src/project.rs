@@ -24,10 +24,16 @@
 //! clip lies below it or beside it, else absolute. `status` is `new`, `in_review`,
 //! `approved` or `rejected`. Every field has a default, so a file written by an older
 //! build (or one that leaves fields out) loads; a `version` other than
-//! [`PROJECT_VERSION`] is refused. The file holds no view state and no caches.
+//! [`PROJECT_VERSION`] is refused. A key this build does not know is refused too, with its
+//! JSON path (`clips[0].notez`): loading would drop it and the next save would lose it
+//! for good, so a typo or a newer build's field is an error, never silently gone. The file
+//! holds no view state and no caches. [`Project::from_json_strict`] (what `serve` takes
+//! from a browser) also requires `version` and `clips`.
 //!
 //! [`Project::save`] is atomic (a temporary file in the same folder, fsync, rename over
-//! the old file, which is kept as `NAME.bak`); [`Project::autosave`] writes
+//! the old file) and keeps [`BACKUP_GENERATIONS`] earlier states (`NAME.bak` the newest,
+//! then `NAME.bak.1`, `NAME.bak.2`); a kill at any moment leaves the project file old or
+//! new, never between (a test kills savers with SIGKILL). [`Project::autosave`] writes
 //! `NAME.autosave` the same way, and [`Project::recover`] loads the autosave when it is
 //! newer than the project file and says which one it used.
 
@@ -288,9 +294,41 @@ pub fn autosave_path(path: &Path) -> PathBuf {
     sibling_path(path, ".autosave")
 }
 
+/// How many earlier states [`Project::save`] keeps: `NAME.bak`, `NAME.bak.1`, `NAME.bak.2`.
+pub const BACKUP_GENERATIONS: usize = 3;
+
 /// The backup of the previous save (`NAME.bak`).
 pub fn backup_path(path: &Path) -> PathBuf {
     sibling_path(path, ".bak")
+}
+
+/// The `generation`-th backup: 0 is `NAME.bak` (the previous save), 1 is `NAME.bak.1`, ….
+pub fn backup_generation_path(path: &Path, generation: usize) -> PathBuf {
+    if generation == 0 {
+        backup_path(path)
+    } else {
+        sibling_path(path, &format!(".bak.{generation}"))
+    }
+}
+
+/// A serde_ignored path as the project's key notation: `clips[2].settings.recon.x`.
+fn json_path(p: &serde_ignored::Path<'_>) -> String {
+    use serde_ignored::Path as P;
+    match p {
+        P::Root => String::new(),
+        P::Seq { parent, index } => format!("{}[{index}]", json_path(parent)),
+        P::Map { parent, key } => {
+            let up = json_path(parent);
+            if up.is_empty() {
+                key.clone()
+            } else {
+                format!("{up}.{key}")
+            }
+        }
+        P::Some { parent } | P::NewtypeStruct { parent } | P::NewtypeVariant { parent } => {
+            json_path(parent)
+        }
+    }
 }
 
 /// Line and column (1-based) of the first `"needle"` in `text` at or after `from_line`.
@@ -492,7 +530,12 @@ impl Project {
                 }
             },
         }
-        serde_json::from_str::<Project>(text).map_err(|e| {
+        let mut unknown: Vec<String> = Vec::new();
+        let project = serde_ignored::deserialize(
+            &mut serde_json::Deserializer::from_str(text),
+            |p: serde_ignored::Path<'_>| unknown.push(json_path(&p)),
+        )
+        .map_err(|e: serde_json::Error| {
             let (key, message) = find_bad_value(&value)
                 .unwrap_or_else(|| ("(unknown)".into(), strip_position(&e.to_string())));
             ProjectError::Value {
@@ -501,7 +544,55 @@ impl Project {
                 message: strip_position(&message),
                 line: Some((e.line(), e.column())),
             }
-        })
+        })?;
+        if let Some(first) = unknown.first() {
+            let name = first.rsplit(['.', ']']).next().unwrap_or(first);
+            return Err(ProjectError::Value {
+                path: path.to_path_buf(),
+                key: first.clone(),
+                message: format!(
+                    "unknown key (this build does not know it; loading would drop it){}",
+                    if unknown.len() > 1 {
+                        format!(
+                            "; {} unknown keys in all: {}",
+                            unknown.len(),
+                            unknown.join(", ")
+                        )
+                    } else {
+                        String::new()
+                    }
+                ),
+                line: locate(text, name, 1),
+            });
+        }
+        Ok(project)
+    }
+
+    /// [`Project::from_json`] for a project that did not come from a file of ours (the web
+    /// studio's POST): the top level must also carry `version` and `clips`.
+    pub fn from_json_strict(text: &str, path: &Path) -> Result<Self, ProjectError> {
+        let project = Self::from_json(text, path)?;
+        // from_json has checked that the text is a JSON object.
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| ProjectError::Syntax {
+                path: path.to_path_buf(),
+                line: e.line(),
+                column: e.column(),
+                message: strip_position(&e.to_string()),
+            })?;
+        for key in ["version", "clips"] {
+            if value.get(key).is_none() {
+                return Err(ProjectError::Value {
+                    path: path.to_path_buf(),
+                    key: key.into(),
+                    message: format!(
+                        "missing: a project must carry \"version\": {PROJECT_VERSION} and \"clips\": [...]"
+                    ),
+                    line: None,
+                });
+            }
+        }
+        Ok(project)
     }
 
     /// Reads a project file.
@@ -524,18 +615,36 @@ impl Project {
         Ok(s)
     }
 
-    /// Saves atomically; the previous file, if any, is kept as `NAME.bak`. A stale
+    /// Saves atomically; the previous file, if any, becomes `NAME.bak` and the earlier
+    /// backups move down one generation (`NAME.bak` → `NAME.bak.1` → `NAME.bak.2`; the
+    /// oldest of [`BACKUP_GENERATIONS`] is dropped). Saving the same content again keeps
+    /// the backups as they are (an autosave loop does not push real history out). A stale
     /// `NAME.autosave` is removed (the saved file is now the newest).
+    ///
+    /// Every step is a rename or an atomic write, and the project file is replaced last:
+    /// killed at any moment, the project file holds the old state or the new one.
     pub fn save(&self, path: &Path) -> Result<(), ProjectError> {
         let json = self.to_json(path)?;
         if path.exists() {
-            let bak = backup_path(path);
             let old = std::fs::read(path).map_err(|source| ProjectError::Io {
                 path: path.to_path_buf(),
                 op: "read (for the backup)",
                 source,
             })?;
-            write_atomic(&bak, &old)?;
+            if old != json.as_bytes() {
+                for g in (1..BACKUP_GENERATIONS).rev() {
+                    let from = backup_generation_path(path, g - 1);
+                    if from.exists() {
+                        let to = backup_generation_path(path, g);
+                        std::fs::rename(&from, &to).map_err(|source| ProjectError::Io {
+                            path: from.clone(),
+                            op: "move the backup down a generation",
+                            source,
+                        })?;
+                    }
+                }
+                write_atomic(&backup_path(path), &old)?;
+            }
         }
         write_atomic(path, json.as_bytes())?;
         let auto = autosave_path(path);

@@ -1,5 +1,6 @@
 //! The project file: exact round trip, defaults for missing fields, version check,
-//! atomic save with backup, autosave recovery, specific errors.
+//! unknown keys refused, atomic save with backup generations, autosave recovery, specific
+//! errors, and savers killed with SIGKILL at random moments.
 
 #![allow(
     clippy::unwrap_used,
@@ -8,7 +9,8 @@
 )]
 
 use meshmimic_core::project::{
-    ClipStatus, LoadedFrom, Project, ProjectClip, ProjectError, autosave_path, backup_path,
+    BACKUP_GENERATIONS, ClipStatus, LoadedFrom, Project, ProjectClip, ProjectError, autosave_path,
+    backup_generation_path, backup_path,
 };
 use meshmimic_core::recon::contacts::ContactPart;
 use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings, TsdfSource};
@@ -248,4 +250,182 @@ fn the_readme_example_loads() {
     assert_eq!(p.clips[0].edits.trim, Some([10, 200]));
     assert_eq!(p.clips[0].edits.terrain.len(), 1);
     assert_eq!(p.clips[0].settings.recon.lambda_smooth, 0.001);
+}
+
+#[test]
+fn unknown_keys_are_refused_with_their_path() {
+    let f = Path::new("x.mmproj.json");
+    // The POST that once replaced a project with an empty one.
+    let e = Project::from_json(r#"{"garbage": true}"#, f).unwrap_err();
+    let m = e.to_string();
+    assert!(
+        matches!(&e, ProjectError::Value { key, .. } if key == "garbage"),
+        "{m}"
+    );
+    assert!(
+        m.contains("x.mmproj.json") && m.contains("unknown key"),
+        "{m}"
+    );
+    let e = Project::from_json(
+        "{\"version\": 1, \"clips\": [{\"name\": \"a\"}, {\"name\": \"b\",\n \"notez\": \"typo\"}]}",
+        f,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("clips[1].notez") && e.contains("line 2"), "{e}");
+    let e = Project::from_json(
+        r#"{"version": 1, "clips": [{"edits": {"trim": [1, 5], "trimm": 3}}], "x": 1}"#,
+        f,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("clips[0].edits.trimm") && e.contains("2 unknown keys") && e.contains("x"),
+        "{e}"
+    );
+    // The strict reading (a POSTed project) also needs version and clips.
+    for (text, key) in [
+        (r#"{"clips": []}"#, "version"),
+        (r#"{"version": 1}"#, "clips"),
+    ] {
+        let e = Project::from_json_strict(text, f).unwrap_err();
+        assert!(
+            matches!(&e, ProjectError::Value { key: k, .. } if k == key),
+            "{text}: {e}"
+        );
+        // A file on disk without them still loads (older builds' files).
+        assert!(Project::from_json(text, f).is_ok());
+    }
+    let text = sample().to_json(f).unwrap();
+    assert_eq!(Project::from_json_strict(&text, f).unwrap(), sample());
+}
+
+#[test]
+fn saves_keep_backup_generations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    let mut p = sample();
+    let mut states = Vec::new();
+    for k in 0..6 {
+        p.clips[0].notes = format!("state {k}");
+        p.save(&path).unwrap();
+        states.push(p.clone());
+        // Saving the same content again keeps the history (an autosave-like loop).
+        p.save(&path).unwrap();
+    }
+    assert_eq!(Project::load(&path).unwrap(), states[5]);
+    for g in 0..BACKUP_GENERATIONS {
+        let back = Project::load(&backup_generation_path(&path, g)).unwrap();
+        assert_eq!(back, states[4 - g], "generation {g}");
+    }
+    assert!(!backup_generation_path(&path, BACKUP_GENERATIONS).exists());
+    assert_eq!(
+        names(tmp.path()),
+        [
+            "p.mmproj.json",
+            "p.mmproj.json.bak",
+            "p.mmproj.json.bak.1",
+            "p.mmproj.json.bak.2"
+        ]
+    );
+}
+
+/// The child side of [`killed_savers_leave_a_loadable_project`]: saves and autosaves two
+/// projects in turn until it is killed.
+fn saver_loop(path: &Path) -> ! {
+    let (a, b) = (big(0), big(1));
+    loop {
+        a.save(path).unwrap();
+        b.autosave(path).unwrap();
+        b.save(path).unwrap();
+        a.autosave(path).unwrap();
+    }
+}
+
+/// A project large enough (~1 MB) that writing it takes a while.
+fn big(which: usize) -> Project {
+    let mut p = Project::new();
+    for i in 0..400 {
+        let mut c = ProjectClip::new(format!("clip{i}"), format!("clips/c{i}"));
+        c.notes = format!("{which}:{}", "n".repeat(1500));
+        p.clips.push(c);
+    }
+    p
+}
+
+/// `kill -9` at random moments while a process saves and autosaves: the project file,
+/// every backup and the autosave always load, each as one of the two states the saver
+/// writes (or the first state), never anything between. MESHMIMIC_KILL_TRIALS overrides
+/// the 200 trials.
+#[cfg(unix)]
+#[test]
+fn killed_savers_leave_a_loadable_project() {
+    use rand::{Rng, SeedableRng};
+    if let Some(p) = std::env::var_os("MESHMIMIC_SAVER_CHILD") {
+        saver_loop(Path::new(&p));
+    }
+    let trials: usize = std::env::var("MESHMIMIC_KILL_TRIALS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    let first = sample();
+    first.save(&path).unwrap();
+    let states = [first, big(0), big(1)];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut seen = [0usize; 3];
+    let mut leftovers = 0;
+    for trial in 0..trials {
+        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--exact",
+                "killed_savers_leave_a_loadable_project",
+                "--test-threads=1",
+            ])
+            .env("MESHMIMIC_SAVER_CHILD", &path)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_micros(rng.random_range(2_000..60_000)));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        let check = |f: &Path| -> Option<usize> {
+            if !f.exists() {
+                return None;
+            }
+            let p = Project::load(f)
+                .unwrap_or_else(|e| panic!("trial {trial}: {} does not load: {e}", f.display()));
+            Some(
+                states
+                    .iter()
+                    .position(|s| *s == p)
+                    .unwrap_or_else(|| panic!("trial {trial}: {} is no saved state", f.display())),
+            )
+        };
+        let now = check(&path).unwrap_or_else(|| panic!("trial {trial}: the project is gone"));
+        seen[now] += 1;
+        for g in 0..BACKUP_GENERATIONS {
+            check(&backup_generation_path(&path, g));
+        }
+        check(&autosave_path(&path));
+        let r = Project::recover(&path).unwrap();
+        assert!(states.contains(&r.project), "trial {trial}: recover");
+        leftovers += names(tmp.path())
+            .iter()
+            .filter(|n| n.contains(".tmp"))
+            .count();
+        for n in names(tmp.path()).iter().filter(|n| n.contains(".tmp")) {
+            std::fs::remove_file(tmp.path().join(n)).unwrap();
+        }
+    }
+    eprintln!(
+        "{trials} kills: project file was the first state {} times, state A {}, state B {}; {leftovers} temporary files left (removed)",
+        seen[0], seen[1], seen[2]
+    );
+    // The kills landed at different moments of the saving.
+    if trials >= 50 {
+        assert!(seen[1] > 0 && seen[2] > 0, "{seen:?}");
+    }
 }

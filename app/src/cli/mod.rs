@@ -75,6 +75,10 @@ pub struct ServeArgs {
     /// web/dist).
     #[arg(long)]
     web_dir: Option<PathBuf>,
+    /// Seconds a client may take to send its request head before it is answered 408 and
+    /// dropped (slow clients cannot hold the server's worker threads).
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    client_timeout: f64,
 }
 
 fn serve(a: &ServeArgs) -> anyhow::Result<()> {
@@ -96,12 +100,27 @@ fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         port: a.port,
         allow_edits: a.allow_edits,
         web_dir: a.web_dir.clone(),
+        timeouts: crate::serve::Timeouts {
+            head: std::time::Duration::try_from_secs_f64(a.client_timeout)
+                .ok()
+                .filter(|d| !d.is_zero())
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--client-timeout {}: expected a positive number of seconds",
+                        a.client_timeout
+                    )
+                })?,
+            ..crate::serve::Timeouts::default()
+        },
     })?;
     let addr = server
         .addr()
         .ok_or_else(|| anyhow::anyhow!("the server has no IP address"))?;
-    println!(
-        "serving {} at http://{addr}/ ({}; web studio from {})",
+    // Written without println!: a reader that closes the pipe after the first line
+    // (`meshmimic serve | head -1`, a test reading the address) must not make the next
+    // write panic and take the server down.
+    let mut banner = format!(
+        "serving {} at http://{addr}/ ({}; web studio from {})\n",
         project.display(),
         if a.allow_edits {
             "edits are saved back"
@@ -110,7 +129,16 @@ fn serve(a: &ServeArgs) -> anyhow::Result<()> {
         },
         server.web_dir().display()
     );
-    std::io::stdout().flush()?;
+    if a.allow_edits {
+        // For scripts (curl): the studio page gets it from api/manifest.
+        banner.push_str(&format!(
+            "saving takes POST /api/project with Content-Type: application/json and {}: {}\n",
+            crate::serve::TOKEN_HEADER,
+            server.token()
+        ));
+    }
+    let mut out = std::io::stdout();
+    let _ = out.write_all(banner.as_bytes()).and_then(|()| out.flush());
     server.run();
     Ok(())
 }

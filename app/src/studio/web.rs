@@ -29,6 +29,10 @@ struct Manifest {
     allow_edits: bool,
     /// Clip folder (project-relative, `/`-separated) → its files.
     clips: BTreeMap<String, Vec<String>>,
+    /// The server's per-launch token, which a POST of the project must carry (only with
+    /// `--allow-edits`; another origin cannot read the manifest, so it cannot either).
+    #[serde(default)]
+    token: String,
 }
 
 enum Fetch {
@@ -245,6 +249,13 @@ async fn post_project(text: &str) -> Result<(), String> {
     let init = web_sys::RequestInit::new();
     init.set_method("POST");
     init.set_body(&JsValue::from_str(text));
+    let headers = web_sys::Headers::new().map_err(js_err)?;
+    headers
+        .set("Content-Type", "application/json")
+        .map_err(js_err)?;
+    let token = MANIFEST.with(|m| m.borrow().token.clone());
+    headers.set("X-MeshMimic-Token", &token).map_err(js_err)?;
+    init.set_headers(&headers);
     let resp = JsFuture::from(window.fetch_with_str_and_init("api/project", &init))
         .await
         .map_err(js_err)?;
