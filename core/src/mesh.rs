@@ -87,6 +87,11 @@ impl TriangleMesh {
             path: path.to_path_buf(),
             source,
         })?;
+        Self::parse_obj(&text, path)
+    }
+
+    /// [`TriangleMesh::read_obj`] of OBJ text already in memory; `path` names it in errors.
+    pub fn parse_obj(text: &str, path: &Path) -> Result<Self, ObjError> {
         let mut mesh = TriangleMesh::default();
         let err = |line: usize, message: String| ObjError::Parse {
             path: path.to_path_buf(),

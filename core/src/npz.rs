@@ -262,6 +262,42 @@ fn key_part(key: &Option<String>) -> String {
     }
 }
 
+/// NumPy's own limit on a `.npy` header's length (`np.load`'s `max_header_size`).
+pub(crate) const MAX_NPY_HEADER: usize = 10_000;
+
+/// The deepest bracket nesting accepted in a `.npy` header: npyz's header parser (a PEG
+/// without memoisation) backtracks exponentially in it (2× per `[`, 3× per `{`); a
+/// plain array's header nests 2 deep (`{… 'shape': (…)}`).
+pub(crate) const MAX_NPY_HEADER_NESTING: usize = 6;
+
+/// Why the header text `text` (the dict after the length field) is refused before it
+/// is parsed, if it is: longer than [`MAX_NPY_HEADER`] or nested deeper than
+/// [`MAX_NPY_HEADER_NESTING`] (brackets counted inside strings too).
+pub(crate) fn npy_header_problem(text: &[u8]) -> Option<String> {
+    if text.len() > MAX_NPY_HEADER {
+        return Some(format!(
+            ".npy header of {} bytes, expected at most {MAX_NPY_HEADER} (NumPy's limit)",
+            text.len()
+        ));
+    }
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    for &c in text {
+        match c {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    (deepest > MAX_NPY_HEADER_NESTING).then(|| {
+        format!(
+            ".npy header nests brackets {deepest} deep, expected at most {MAX_NPY_HEADER_NESTING}"
+        )
+    })
+}
+
 /// Runs third-party parsing of untrusted bytes, turning a panic into an error message.
 fn guarded<T>(f: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
     match catch_unwind(AssertUnwindSafe(f)) {
@@ -365,9 +401,14 @@ impl NpzReader {
                 let entry = zip.by_index_raw(i).map_err(|e| e.to_string())?;
                 if let Some(k) = npyz::npz::array_name_from_file_name(entry.name()) {
                     let k = k.to_string();
-                    if !keys.contains(&k) {
-                        keys.push(k);
+                    // Which of two same-named entries a reader takes is undefined.
+                    if keys.contains(&k) {
+                        return Err(format!(
+                            "key \"{k}\": expected one entry named \"{}\", found a second one (entry {i})",
+                            entry.name()
+                        ));
                     }
+                    keys.push(k);
                 }
             }
             Ok((zip, keys))
@@ -419,8 +460,17 @@ impl NpzReader {
         let bytes = guarded(|| {
             let mut entry = zip.by_name(&name).map_err(|e| e.to_string())?;
             let declared = entry.size();
-            // Cap the up-front allocation: a corrupt size field must not allocate gigabytes.
-            let cap = usize::try_from(declared.min(1 << 28)).unwrap_or(0);
+            // Cap the up-front allocation by what the stored bytes can inflate to (deflate
+            // expands at most 1032×) and by 16 MiB: a corrupt size field must not allocate
+            // gigabytes (it is checked against the bytes read below).
+            let ratio = match entry.compression() {
+                zip::CompressionMethod::Stored => 1,
+                _ => 1032,
+            };
+            let cap = declared
+                .min(entry.compressed_size().saturating_mul(ratio))
+                .min(1 << 24);
+            let cap = usize::try_from(cap).unwrap_or(0);
             let mut bytes = Vec::with_capacity(cap);
             // One byte past the declared size, so that the CRC check at end of stream runs
             // and an over-long stream is noticed.
@@ -463,6 +513,9 @@ impl NpzReader {
                     bytes.len()
                 ),
             ));
+        }
+        if let Some(problem) = npy_header_problem(&bytes[pre..data_start]) {
+            return Err(self.corrupt(key, problem));
         }
         let header = guarded(|| {
             npyz::NpyHeader::from_reader(&bytes[..data_start])
@@ -1327,5 +1380,64 @@ np.savez_compressed(sys.argv[3], m=(np.arange(24) % 2).astype(np.uint8).reshape(
             .read_u8("m", &[Dim::Is(2), Dim::Is(3), Dim::Is(4)])
             .unwrap();
         assert_eq!(m.data[1], 1);
+    }
+
+    /// Found by tests/fuzz.rs: an entry whose zip header declares 4 GiB made the reader
+    /// reserve 256 MiB up front for a 100-byte file; the reservation is now bounded by the
+    /// bytes stored (and 16 MiB), and the claim is a Corrupt error naming the key.
+    #[test]
+    fn npz_huge_declared_entry_size_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("h.npz");
+        let mut npy = npy_header(Dtype::F32, &[2]);
+        npy.extend_from_slice(&[0u8; 8]);
+        let mut zip = ZipWriter::new(File::create(&path).unwrap());
+        let stored = FileOptions::default().compression_method(CompressionMethod::Stored);
+        zip.start_file("a.npy", stored).unwrap();
+        zip.write_all(&npy).unwrap();
+        zip.finish().unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let cd = bytes.windows(4).position(|w| w == b"PK\x01\x02").unwrap();
+        bytes[cd + 24..cd + 28].copy_from_slice(&0xffff_fffeu32.to_le_bytes());
+        let mut r = NpzReader::from_bytes(&path, bytes).unwrap();
+        let e = r.read("a").unwrap_err();
+        assert!(matches!(e, NpzError::Corrupt { .. }), "{e}");
+        let want = format!(
+            "entry holds {} bytes, its zip header says 4294967294",
+            npy.len()
+        );
+        assert!(e.to_string().contains(&want), "{e}");
+    }
+
+    /// Found by tests/fuzz.rs (a hang): 1199 `[` inserted into a header made npyz's
+    /// header parser backtrack exponentially (2× per level); deep nesting and headers
+    /// over NumPy's 10 000 bytes are now Corrupt errors before it runs.
+    #[test]
+    fn npz_deeply_nested_or_huge_header_is_an_error_not_a_hang() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("n.npz");
+        let npy = |extra: &str| {
+            let dict =
+                format!("{{'descr': '<f4', 'fortran_order': False, 'shape': (1,), {extra}}}\n");
+            let mut b = b"\x93NUMPY\x01\x00".to_vec();
+            b.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+            b.extend_from_slice(dict.as_bytes());
+            b.extend_from_slice(&1f32.to_le_bytes());
+            b
+        };
+        let deep = format!("'x': {}", "[".repeat(40));
+        let long = format!("'x': '{}'", " ".repeat(MAX_NPY_HEADER));
+        for (extra, want) in [
+            (deep.as_str(), "nests brackets 41 deep, expected at most 6"),
+            (long.as_str(), "expected at most 10000 (NumPy's limit)"),
+        ] {
+            let mut zip = ZipWriter::new(File::create(&path).unwrap());
+            zip.start_file("a.npy", FileOptions::default()).unwrap();
+            zip.write_all(&npy(extra)).unwrap();
+            zip.finish().unwrap();
+            let e = NpzReader::open(&path).unwrap().read("a").unwrap_err();
+            assert!(matches!(e, NpzError::Corrupt { .. }), "{e}");
+            assert!(e.to_string().contains(want), "{e}");
+        }
     }
 }

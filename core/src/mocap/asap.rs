@@ -29,6 +29,138 @@ fn shape_text(shape: &[u64]) -> String {
 
 /// Reads `smpl_joints` and `fps`.
 pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
+    guarded(path, || read_npz(path))
+}
+
+/// Runs npyz on untrusted bytes: a panic in it (its shape product overflows, which
+/// panics in a debug build) is an error naming the file, not a crash.
+pub(super) fn guarded(
+    path: &Path,
+    f: impl FnOnce() -> Result<MocapClip, MocapError>,
+) -> Result<MocapClip, MocapError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(MocapError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "malformed .npy header (the npy parser failed on it)",
+            ),
+        })
+    })
+}
+
+/// Fails unless the bytes that `shape` of `item`-byte elements needs fit in the `avail`
+/// bytes the file or zip entry holds: a header claiming 10^12 elements is an error here,
+/// before anything is read or allocated.
+pub(super) fn check_claim(
+    path: &Path,
+    key: &str,
+    expected: &str,
+    shape: &[u64],
+    dtype: &str,
+    item: u64,
+    avail: u64,
+) -> Result<(), MocapError> {
+    let need = shape.iter().try_fold(item, |a, &d| a.checked_mul(d));
+    match need {
+        Some(n) if n <= avail => Ok(()),
+        _ => Err(array_err(
+            path,
+            key,
+            expected,
+            format!(
+                "shape {} of {dtype}, which needs {} bytes; only {avail} bytes are present",
+                shape_text(shape),
+                need.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string())
+            ),
+        )),
+    }
+}
+
+/// Where the header of a `.npy` whose first (up to 12) bytes are `prefix` ends: the
+/// magic, version and length fields plus the length they declare; `None` when `prefix`
+/// is no `.npy` preamble (npyz then says what is wrong).
+pub(super) fn npy_header_end(prefix: &[u8]) -> Option<u64> {
+    match prefix {
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 1, _, a, b, ..] => {
+            Some(10 + u64::from(u16::from_le_bytes([*a, *b])))
+        }
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 2 | 3, _, a, b, c, d, ..] => {
+            Some(12 + u64::from(u32::from_le_bytes([*a, *b, *c, *d])))
+        }
+        _ => None,
+    }
+}
+
+/// Fails when the `.npy` header of `data` (`avail` bytes in all) declares a length
+/// past its end: npyz allocates the declared length before reading the header, so a
+/// header claiming 4 GiB must be an error first.
+pub(super) fn check_npy_preamble(
+    path: &Path,
+    key: &str,
+    expected: &str,
+    mut data: impl std::io::Read,
+    avail: u64,
+) -> Result<(), MocapError> {
+    use std::io::Read as _;
+    let io = |source| MocapError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut head = Vec::with_capacity(12);
+    (&mut data).take(12).read_to_end(&mut head).map_err(io)?;
+    let Some(end) = npy_header_end(&head) else {
+        return Ok(());
+    };
+    if end > avail {
+        return Err(array_err(
+            path,
+            key,
+            expected,
+            format!(".npy header claiming {end} bytes in {avail} bytes of data"),
+        ));
+    }
+    // The header text, checked as the npz reader checks it (npyz's parser backtracks
+    // exponentially in deep nesting): at most MAX_NPY_HEADER bytes are read.
+    let pre = if head[6] == 1 { 10 } else { 12 };
+    let text_len = end - pre;
+    if text_len > crate::npz::MAX_NPY_HEADER as u64 {
+        return Err(array_err(
+            path,
+            key,
+            expected,
+            format!(
+                ".npy header of {text_len} bytes, expected at most {} (NumPy's limit)",
+                crate::npz::MAX_NPY_HEADER
+            ),
+        ));
+    }
+    data.take(text_len).read_to_end(&mut head).map_err(io)?;
+    match crate::npz::npy_header_problem(&head[pre as usize..]) {
+        Some(problem) => Err(array_err(path, key, expected, problem)),
+        None => Ok(()),
+    }
+}
+
+/// [`check_npy_preamble`] of the entry `key` of `npz`, when there is one.
+fn check_npy_entry(
+    npz: &mut npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
+    path: &Path,
+    key: &str,
+    expected: &str,
+) -> Result<(), MocapError> {
+    let name = npyz::npz::file_name_from_array_name(key);
+    match npz.zip_archive().by_name(&name) {
+        Ok(mut entry) => {
+            let avail = entry.size();
+            check_npy_preamble(path, key, expected, &mut entry, avail)
+        }
+        // Absent or unreadable: `by_name` below says so.
+        Err(_) => Ok(()),
+    }
+}
+
+fn read_npz(path: &Path) -> Result<MocapClip, MocapError> {
     let io = |source| MocapError::Io {
         path: path.to_path_buf(),
         source,
@@ -37,6 +169,7 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
     let keys: Vec<String> = npz.array_names().map(String::from).collect();
     const JOINTS: &str = "smpl_joints";
     const EXPECTED: &str = "shape (T, 24, 3) float (SMPL-24 world joint positions)";
+    check_npy_entry(&mut npz, path, JOINTS, EXPECTED)?;
     let Some(npy) = npz.by_name(JOINTS).map_err(io)? else {
         let amass = ["poses", "trans", "betas"]
             .iter()
@@ -65,8 +198,12 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
         ));
     }
     let flat = read_floats(npy, path, JOINTS, EXPECTED)?;
-    let t = shape[0] as usize;
-    if flat.len() != t * 24 * 3 {
+    // Checked: T · 72 may overflow (wrapping, it could equal the values read).
+    if usize::try_from(shape[0])
+        .ok()
+        .and_then(|t| t.checked_mul(24 * 3))
+        != Some(flat.len())
+    {
         return Err(array_err(
             path,
             JOINTS,
@@ -74,6 +211,7 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
             format!("{} values for shape {}", flat.len(), shape_text(&shape)),
         ));
     }
+    let t = flat.len() / (24 * 3);
     let at = |f: usize, j: usize| {
         let k = (f * 24 + j) * 3;
         Point3::new(flat[k], flat[k + 1], flat[k + 2])
@@ -91,6 +229,7 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
          ASAP fitted to the G1"
             .into(),
     ];
+    check_npy_entry(&mut npz, path, "fps", "a positive scalar")?;
     let fps = match npz.by_name("fps").map_err(io)? {
         Some(npy) => {
             let v = read_floats(npy, path, "fps", "a positive scalar")?;
@@ -123,9 +262,9 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
     })
 }
 
-/// The values of a float or integer array as f64.
-fn read_floats<R: std::io::Read>(
-    npy: npyz::NpyFile<R>,
+/// The values of a float or integer array (a zip entry) as f64.
+fn read_floats(
+    npy: npyz::NpyFile<zip::read::ZipFile<'_>>,
     path: &Path,
     key: &str,
     expected: &str,
@@ -137,6 +276,28 @@ fn read_floats<R: std::io::Read>(
     let dtype = match npy.dtype() {
         npyz::DType::Plain(t) => t.to_string(),
         other => format!("{other:?}"),
+    };
+    let item = match dtype.as_str() {
+        "<f4" | "<i4" => 4,
+        "<f8" | "<i8" => 8,
+        _ => 0,
+    };
+    let npy = if item > 0 {
+        // The entry's size, to check the header's claim against before reading.
+        let header = npy.header().clone();
+        let entry = npy.into_inner();
+        check_claim(
+            path,
+            key,
+            expected,
+            header.shape(),
+            &dtype,
+            item,
+            entry.size(),
+        )?;
+        npyz::NpyFile::with_header(header, entry)
+    } else {
+        npy
     };
     Ok(match dtype.as_str() {
         "<f4" => npy
@@ -221,5 +382,105 @@ mod tests {
                 other => panic!("{file:?}: expected Array, got {other:?}"),
             }
         }
+    }
+
+    /// A `.npy` (1.0) of `values` f32s whose header says `shape` (any text).
+    fn npy_claiming(shape: &str, values: usize) -> Vec<u8> {
+        let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+        while (10 + dict.len() + 1) % 64 != 0 {
+            dict.push(' ');
+        }
+        dict.push('\n');
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        npy.extend_from_slice(dict.as_bytes());
+        for i in 0..values {
+            npy.extend_from_slice(&(i as f32).to_le_bytes());
+        }
+        npy
+    }
+
+    /// Found in review for tests/fuzz.rs (its npy-shape mutations cover both): `T · 24 · 3`
+    /// wrapped for T = 2^61 (so no data "matched" the shape and building 2^61 frames
+    /// panicked), and a 10^12-frame claim was only an I/O error at the end of the data;
+    /// both are now Array errors saying what was claimed.
+    #[test]
+    fn huge_or_wrapping_shapes_are_array_errors() -> Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("bad.npz");
+        for (shape, values, need) in [
+            ("(1000000000000, 24, 3)", 144, "288000000000000 bytes"),
+            ("(2305843009213693952, 24, 3)", 0, "more than 2^64 bytes"),
+        ] {
+            let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
+            zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
+            std::io::Write::write_all(&mut zip, &npy_claiming(shape, values))?;
+            zip.finish()?;
+            match read(&path) {
+                Err(MocapError::Array {
+                    key,
+                    expected,
+                    found,
+                    ..
+                }) => {
+                    assert_eq!(key, "smpl_joints");
+                    assert!(expected.contains("(T, 24, 3)"), "{expected}");
+                    let want = format!("shape {shape} of <f4, which needs {need}; only ");
+                    assert!(found.starts_with(&want), "{found}");
+                }
+                other => panic!("expected Array, got {other:?}"),
+            }
+        }
+        Ok(())
+    }
+
+    /// Found by tests/fuzz.rs: a `.npy` entry whose version byte says 2 reads its header
+    /// length from 4 bytes (here 662 372 470, from the header text), and npyz allocated
+    /// that much before reading; now checked against the entry's size first.
+    #[test]
+    fn a_header_length_past_the_entry_is_an_array_error() -> Result<(), Box<dyn std::error::Error>>
+    {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("bad.npz");
+        let mut npy = npy_claiming("(2, 24, 3)", 144);
+        npy[6] = 2;
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
+        zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
+        std::io::Write::write_all(&mut zip, &npy)?;
+        zip.finish()?;
+        match read(&path) {
+            Err(MocapError::Array { key, found, .. }) => {
+                assert_eq!(key, "smpl_joints");
+                let want = format!(
+                    ".npy header claiming 662372482 bytes in {} bytes",
+                    npy.len()
+                );
+                assert!(found.starts_with(&want), "{found}");
+            }
+            other => panic!("expected Array, got {other:?}"),
+        }
+        Ok(())
+    }
+
+    /// Found by tests/fuzz.rs (a hang in the npz reader, the same npyz parser here):
+    /// deeply nested header text is refused before npyz's backtracking parser sees it.
+    #[test]
+    fn a_deeply_nested_header_is_an_array_error_not_a_hang()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("deep.npz");
+        let shape = format!("(2, 24, 3), 'x': {}", "{".repeat(40));
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
+        zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
+        std::io::Write::write_all(&mut zip, &npy_claiming(&shape, 144))?;
+        zip.finish()?;
+        match read(&path) {
+            Err(MocapError::Array { key, found, .. }) => {
+                assert_eq!(key, "smpl_joints");
+                assert!(found.contains("nests brackets 41 deep"), "{found}");
+            }
+            other => panic!("expected Array, got {other:?}"),
+        }
+        Ok(())
     }
 }

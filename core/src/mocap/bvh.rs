@@ -278,7 +278,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Bvh, MocapError> {
         if !t.eq_ignore_ascii_case("ROOT") {
             return Err(tk.err(line, "`ROOT`", format!("`{t}`")));
         }
-        parse_joint(&mut tk, None, &mut joints, &mut channel_count)?;
+        parse_joint(&mut tk, None, &mut joints, &mut channel_count, 0)?;
     }
     if joints.is_empty() {
         return Err(tk.err(tk.last_line, "a `ROOT` joint", "none"));
@@ -332,7 +332,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Bvh, MocapError> {
             format!("{frame_time}"),
         ));
     }
-    let mut frames = Vec::with_capacity(n_frames);
+    // Not `n_frames`: the header's count is checked against the lines present below, and
+    // a claim of 10^12 frames must be that error, not a 10^12-element allocation.
+    let mut frames = Vec::with_capacity(n_frames.min(lines.len() - motion_line));
     let mut last_line = ft_line;
     for (line, l) in rest.by_ref().take(n_frames) {
         last_line = line;
@@ -375,14 +377,27 @@ pub fn parse(text: &str, path: &Path) -> Result<Bvh, MocapError> {
     })
 }
 
-/// Parses `name { OFFSET … CHANNELS … (JOINT … | End Site { … })* }` after ROOT / JOINT.
+/// The deepest joint nesting read (the hierarchy is read recursively: a deeper file is an
+/// error, not a stack overflow; real rigs nest a few dozen joints deep).
+pub const MAX_JOINT_DEPTH: usize = 256;
+
+/// Parses `name { OFFSET … CHANNELS … (JOINT … | End Site { … })* }` after ROOT / JOINT;
+/// `depth` is the number of joints above this one.
 fn parse_joint(
     tk: &mut Tokens,
     parent: Option<usize>,
     joints: &mut Vec<BvhJoint>,
     channel_count: &mut usize,
+    depth: usize,
 ) -> Result<(), MocapError> {
-    let (_, name) = tk.next("a joint name")?;
+    let (line, name) = tk.next("a joint name")?;
+    if depth >= MAX_JOINT_DEPTH {
+        return Err(tk.err(
+            line,
+            format!("at most {MAX_JOINT_DEPTH} nested joints"),
+            format!("joint `{name}` at depth {}", depth + 1),
+        ));
+    }
     let name = name.to_string();
     tk.expect("{")?;
     tk.expect("OFFSET")?;
@@ -424,7 +439,7 @@ fn parse_joint(
         if t == "}" {
             return Ok(());
         } else if t.eq_ignore_ascii_case("JOINT") {
-            parse_joint(tk, Some(index), joints, channel_count)?;
+            parse_joint(tk, Some(index), joints, channel_count, depth + 1)?;
         } else if t.eq_ignore_ascii_case("End") {
             tk.expect("Site")?;
             tk.expect("{")?;
@@ -1093,5 +1108,58 @@ Frame Time: 0.5
                 ("003_02", 181),
             ],
         );
+    }
+
+    /// Found in review for tests/fuzz.rs (its huge-number mutations cover it): `Frames: 1e12`
+    /// reserved room for 10^12 frames before a line was read (an out-of-memory abort); now
+    /// it is the frame-count error.
+    #[test]
+    fn a_huge_frame_count_is_an_error_not_an_allocation() {
+        for claim in ["1e12", "999999999999"] {
+            let text = TWO_JOINTS.replace("Frames: 2", &format!("Frames: {claim}"));
+            match parse(&text, Path::new("huge.bvh")) {
+                Err(MocapError::Syntax {
+                    expected, found, ..
+                }) => {
+                    assert!(
+                        expected.starts_with("1000000000000 frame lines")
+                            || expected.starts_with("999999999999 frame lines"),
+                        "{expected}"
+                    );
+                    assert_eq!(found, "2 frame lines");
+                }
+                other => panic!("expected Syntax, got {other:?}"),
+            }
+        }
+    }
+
+    /// Found in review for tests/fuzz.rs (as the MJCF reader's stack overflow was found by
+    /// it): thousands of nested JOINTs overflow the stack of the recursive hierarchy
+    /// reader; deeper than MAX_JOINT_DEPTH is now a Syntax error.
+    #[test]
+    fn deeply_nested_joints_are_an_error_not_a_stack_overflow() {
+        let nest = |n: usize| {
+            let open = "JOINT j { OFFSET 0 0 0 CHANNELS 0 ".repeat(n);
+            TWO_JOINTS.replacen(
+                "  JOINT Knee",
+                &format!("{open}{}\n  JOINT Knee", "} ".repeat(n)),
+                1,
+            )
+        };
+        let ok = parse(&nest(MAX_JOINT_DEPTH - 2), Path::new("deep.bvh"));
+        assert_eq!(ok.map(|b| b.joints.len()).ok(), Some(MAX_JOINT_DEPTH));
+        match parse(&nest(5000), Path::new("deep.bvh")) {
+            Err(MocapError::Syntax {
+                line,
+                expected,
+                found,
+                ..
+            }) => {
+                assert_eq!(line, 6);
+                assert_eq!(expected, "at most 256 nested joints");
+                assert_eq!(found, "joint `j` at depth 257");
+            }
+            other => panic!("expected Syntax, got {other:?}"),
+        }
     }
 }

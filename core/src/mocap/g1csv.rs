@@ -206,8 +206,23 @@ fn parse_rows(text: &str, path: &Path) -> Result<Vec<Row>, MocapError> {
 
 /// The `fps` of `<stem>.npz` beside `path`, if there is one with a positive scalar `fps`.
 fn sibling_fps(path: &Path) -> Option<f64> {
+    // npyz on untrusted bytes: a panic in it (an overflowing shape product panics in a
+    // debug build) means no rate from the sibling, not a crash.
+    std::panic::catch_unwind(|| sibling_fps_unguarded(path))
+        .ok()
+        .flatten()
+}
+
+fn sibling_fps_unguarded(path: &Path) -> Option<f64> {
     let npz = path.with_extension("npz");
     let mut archive = npyz::npz::NpzArchive::open(&npz).ok()?;
+    {
+        // npyz allocates the header length the entry declares and backtracks
+        // exponentially on deeply nested header text: both are checked first.
+        let mut entry = archive.zip_archive().by_name("fps.npy").ok()?;
+        let avail = entry.size();
+        super::asap::check_npy_preamble(&npz, "fps", "a scalar", &mut entry, avail).ok()?;
+    }
     let npy = archive.by_name("fps").ok()??;
     let dtype = match npy.dtype() {
         npyz::DType::Plain(t) => t.to_string(),

@@ -105,11 +105,19 @@ fn shape_text(shape: &[u64]) -> String {
 
 /// Reads the `(T, 53, 3)` joint positions and the boxes in `box_models/` beside the file.
 pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
+    super::asap::guarded(path, || read_npy(path))
+}
+
+fn read_npy(path: &Path) -> Result<MocapClip, MocapError> {
     let io = |source| MocapError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let file_len = file.metadata().map_err(io)?.len();
+    const KEY: &str = "joint positions";
+    super::asap::check_npy_preamble(path, KEY, EXPECTED, &mut file, file_len)?;
+    std::io::Seek::rewind(&mut file).map_err(io)?;
     let npy = npyz::NpyFile::new(std::io::BufReader::new(file)).map_err(io)?;
     let array_err = |expected: &str, found: String| MocapError::Array {
         path: path.to_path_buf(),
@@ -126,6 +134,22 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
         npyz::DType::Plain(t) => t.to_string(),
         other => format!("{other:?}"),
     };
+    let item = match dtype.as_str() {
+        "<f4" => 4,
+        "<f8" => 8,
+        _ => 0,
+    };
+    if item > 0 {
+        super::asap::check_claim(
+            path,
+            "joint positions",
+            EXPECTED,
+            &shape,
+            &dtype,
+            item,
+            file_len,
+        )?;
+    }
     let flat: Vec<f64> = match dtype.as_str() {
         "<f4" => npy
             .into_vec::<f32>()
@@ -136,13 +160,18 @@ pub fn read(path: &Path) -> Result<MocapClip, MocapError> {
         "<f8" => npy.into_vec::<f64>().map_err(io)?,
         _ => return Err(array_err(EXPECTED, format!("dtype {dtype}"))),
     };
-    let t = shape[0] as usize;
-    if flat.len() != t * 53 * 3 {
+    // Checked: T · 159 may overflow (wrapping, it could equal the values read).
+    if usize::try_from(shape[0])
+        .ok()
+        .and_then(|t| t.checked_mul(53 * 3))
+        != Some(flat.len())
+    {
         return Err(array_err(
             EXPECTED,
             format!("{} values for shape {}", flat.len(), shape_text(&shape)),
         ));
     }
+    let t = flat.len() / (53 * 3);
     let at = |f: usize, j: usize| {
         let k = (f * 53 + j) * 3;
         Point3::new(flat[k], flat[k + 1], flat[k + 2])
@@ -384,6 +413,86 @@ mod tests {
         assert!(clip.solids.is_empty());
         // Hips = joint 0 of frame 1: values 159, 160, 161.
         assert_eq!(clip.joints[1][0], Point3::new(159.0, 160.0, 161.0));
+        Ok(())
+    }
+
+    /// A `.npy` (1.0) of `values` f32s whose header says `shape` (any text).
+    fn npy_claiming(shape: &str, values: usize) -> Vec<u8> {
+        let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+        while (10 + dict.len() + 1) % 64 != 0 {
+            dict.push(' ');
+        }
+        dict.push('\n');
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        npy.extend_from_slice(dict.as_bytes());
+        for i in 0..values {
+            npy.extend_from_slice(&(i as f32).to_le_bytes());
+        }
+        npy
+    }
+
+    /// Found in review for tests/fuzz.rs (its npy-shape mutations cover both): a first
+    /// dimension T with T · 159 ≡ the values present (mod 2^64) passed the length check and
+    /// indexing past the data panicked; a 10^12-frame claim was an I/O error at the end of
+    /// the file. Both are Array errors now.
+    #[test]
+    fn huge_or_wrapping_shapes_are_array_errors() -> Result<(), Box<dyn std::error::Error>> {
+        // The inverse of 159 modulo 2^64 (Newton): T · 159 wraps to exactly 317, the values
+        // present.
+        let mut inv: u64 = 159;
+        for _ in 0..6 {
+            inv = inv.wrapping_mul(2u64.wrapping_sub(159u64.wrapping_mul(inv)));
+        }
+        let wrap = 317u64.wrapping_mul(inv);
+        assert_eq!(wrap.wrapping_mul(159), 317);
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("bad.npy");
+        for shape in [
+            "(1000000000000, 53, 3)".to_string(),
+            format!("({wrap}, 53, 3)"),
+        ] {
+            let bytes = npy_claiming(&shape, 317);
+            std::fs::write(&path, &bytes)?;
+            match read(&path) {
+                Err(MocapError::Array {
+                    expected, found, ..
+                }) => {
+                    assert!(expected.contains("(T, 53, 3)"), "{expected}");
+                    assert!(
+                        found.starts_with(&format!("shape {shape} of <f4, which needs ")),
+                        "{found}"
+                    );
+                    assert!(
+                        found.ends_with(&format!("only {} bytes are present", bytes.len())),
+                        "{found}"
+                    );
+                }
+                other => panic!("expected Array, got {other:?}"),
+            }
+        }
+        Ok(())
+    }
+
+    /// Found by tests/fuzz.rs (in the ASAP reader, the same npyz call here): a version-2
+    /// header length read from the header text made npyz allocate 662 MB first.
+    #[test]
+    fn a_header_length_past_the_file_is_an_array_error() -> Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("bad.npy");
+        let mut npy = npy_claiming("(2, 53, 3)", 318);
+        npy[6] = 2;
+        std::fs::write(&path, &npy)?;
+        match read(&path) {
+            Err(MocapError::Array { found, .. }) => {
+                let want = format!(
+                    ".npy header claiming 662372482 bytes in {} bytes",
+                    npy.len()
+                );
+                assert!(found.starts_with(&want), "{found}");
+            }
+            other => panic!("expected Array, got {other:?}"),
+        }
         Ok(())
     }
 }

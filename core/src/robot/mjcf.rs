@@ -546,6 +546,36 @@ fn parse_geom(e: &Elem) -> Result<Option<Collider>, RobotError> {
     }))
 }
 
+/// The deepest nesting of `<body>` (or `<default>`) elements read: the readers descend
+/// recursively, so a deeper file is an error rather than a stack overflow (real robots
+/// nest a few dozen bodies deep).
+pub(crate) const MAX_NESTING: usize = 256;
+
+/// Fails when `tag` elements nest more than [`MAX_NESTING`] deep at `node` (counted
+/// without recursion: parent-child chains of `tag` only, as the recursive readers walk).
+fn check_nesting(node: Node, tag: &str, source: &str) -> Result<(), RobotError> {
+    let mut deepest = 0;
+    let mut stack = vec![(node, 1usize)];
+    while let Some((n, depth)) = stack.pop() {
+        deepest = deepest.max(depth);
+        stack.extend(
+            n.children()
+                .filter(|c| c.has_tag_name(tag))
+                .map(|c| (c, depth + 1)),
+        );
+    }
+    if deepest > MAX_NESTING {
+        return Err(RobotError::Structure {
+            file: source.to_owned(),
+            message: format!(
+                "<{tag}> elements nest {deepest} deep at <{}>, expected at most {MAX_NESTING}",
+                label(node)
+            ),
+        });
+    }
+    Ok(())
+}
+
 pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| xml_error(source, e))?;
     let root = doc.root_element();
@@ -568,7 +598,10 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
     for child in root.children().filter(Node::is_element) {
         match child.tag_name().name() {
             "compiler" => parse_compiler(child, &mut ctx)?,
-            "default" => parse_default(child, &Class::default(), true, &mut ctx)?,
+            "default" => {
+                check_nesting(child, "default", source)?;
+                parse_default(child, &Class::default(), true, &mut ctx)?;
+            }
             "include" => return Err(unsupported(source, child, "<include>")),
             _ => {}
         }
@@ -595,6 +628,7 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         joints: Vec::new(),
         floating: false,
     };
+    check_nesting(top, "body", source)?;
     parse_body(top, None, "main", &ctx, &mut out)?;
     Ok(RobotModel {
         name: root.attribute("model").unwrap_or("robot").to_owned(),
@@ -602,4 +636,38 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         joints: out.joints,
         floating: out.floating,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nested(tag: &str, depth: usize) -> String {
+        let (open, close) = (format!("<{tag}>"), format!("</{tag}>"));
+        let inner = format!("{}{}", open.repeat(depth), close.repeat(depth));
+        match tag {
+            "body" => format!("<mujoco><worldbody>{inner}</worldbody></mujoco>"),
+            _ => format!("<mujoco>{inner}<worldbody><body/></worldbody></mujoco>"),
+        }
+    }
+
+    /// Found by tests/fuzz.rs: 2995 nested <body> elements overflowed the stack of the
+    /// recursive descent; deep nesting is now a specific error.
+    #[test]
+    fn deeply_nested_bodies_are_an_error_not_a_stack_overflow() {
+        let ok = parse(&nested("body", MAX_NESTING), "deep.xml");
+        assert_eq!(ok.map(|m| m.bodies.len()).ok(), Some(MAX_NESTING));
+        for tag in ["body", "default"] {
+            let e = parse(&nested(tag, 5000), "deep.xml")
+                .map(|_| ())
+                .unwrap_err();
+            let m = e.to_string();
+            assert!(
+                m.starts_with("deep.xml: ")
+                    && m.contains(&format!("<{tag}> elements nest 5000 deep"))
+                    && m.contains("expected at most 256"),
+                "{m}"
+            );
+        }
+    }
 }

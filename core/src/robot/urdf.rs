@@ -186,11 +186,14 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
             roots.len()
         )));
     };
-    let children_of = |link: &str| -> Vec<usize> {
-        (0..joints.len())
-            .filter(|&k| joints[k].parent == link)
-            .collect()
-    };
+    // Each link's child joints in document order, gathered once (a scan of every joint
+    // per link was quadratic in the number of joints).
+    let mut children: HashMap<&str, Vec<usize>> = HashMap::new();
+    for (k, j) in joints.iter().enumerate() {
+        children.entry(j.parent.as_str()).or_default().push(k);
+    }
+    let children_of =
+        |link: &str| -> Vec<usize> { children.get(link).cloned().unwrap_or_default() };
     let mut model = RobotModel {
         name: robot.attribute("name").unwrap_or("robot").to_owned(),
         bodies: Vec::new(),
@@ -309,4 +312,34 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         }
     }
     Ok(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found in review for tests/fuzz.rs: each link's child joints were found by scanning
+    /// every joint (quadratic in the joints); a 20 000-link chain now parses in one pass.
+    #[test]
+    fn a_long_chain_parses_in_linear_time() {
+        let n = 20_000;
+        let mut text = String::from("<robot name=\"chain\">");
+        for i in 0..n {
+            text.push_str(&format!("<link name=\"l{i}\"/>"));
+        }
+        for i in 1..n {
+            text.push_str(&format!(
+                "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/>\
+                 <child link=\"l{i}\"/></joint>",
+                i - 1
+            ));
+        }
+        text.push_str("</robot>");
+        let start = std::time::Instant::now();
+        let m = parse(&text, "chain.urdf").unwrap();
+        let secs = start.elapsed().as_secs_f64();
+        assert_eq!((m.bodies.len(), m.joints.len()), (n, n - 1));
+        assert_eq!(m.bodies[n - 1].parent, Some(n - 2));
+        assert!(secs < 5.0, "{secs} s");
+    }
 }
