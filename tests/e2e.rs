@@ -809,3 +809,69 @@ fn killed_exports_leave_complete_folders_or_marked_incomplete_ones() {
         "mine"
     );
 }
+
+/// A 10 000-frame clip (walk1 at 48×36 played forward and back, no jump at any seam) runs
+/// end to end; its peak memory (VmHWM, polled) and wall time are printed and the memory
+/// must stay within 4 GB. `cargo test --release -p meshmimic --test e2e long_clip --
+/// --ignored --nocapture`; MESHMIMIC_LONG_FRAMES overrides the 10 000.
+#[cfg(target_os = "linux")]
+#[test]
+#[ignore]
+fn long_clip_runs_within_4_gb() {
+    let tmp = tempfile::tempdir().unwrap();
+    let short = tmp.path().join("walk1");
+    synth_no_frames("walk1", &short, "48x36");
+    let total: usize = std::env::var("MESHMIMIC_LONG_FRAMES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10_000);
+    let clip = meshmimic_core::bundle::read_bundle(&short).unwrap();
+    let order = meshmimic_core::bundle::ping_pong_order(clip.meta.frames, total);
+    let long = clip.reordered(&order);
+    // MESHMIMIC_LONG_DIR keeps the long bundle there (for a profiler).
+    let dir = std::env::var_os("MESHMIMIC_LONG_DIR")
+        .map_or_else(|| tmp.path().join("long"), std::path::PathBuf::from);
+    meshmimic_core::bundle::write_bundle(&dir, &long, None).unwrap();
+    drop((clip, long));
+    let out = tmp.path().join("out");
+    let t0 = std::time::Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
+        .args(["run", dir.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let mut peak_kb = 0u64;
+    let code = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if let Ok(text) = std::fs::read_to_string(&status)
+            && let Some(kb) = text
+                .lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        {
+            peak_kb = peak_kb.max(kb);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut stdout).unwrap();
+    eprintln!(
+        "{total} frames: run {:.1} s, peak memory {:.2} GB; {}",
+        t0.elapsed().as_secs_f64(),
+        peak_kb as f64 / 1e6,
+        stdout.trim()
+    );
+    assert!(code.success());
+    assert_eq!(
+        std::fs::read_to_string(out.join("motion.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        total
+    );
+    assert!(peak_kb < 4_000_000, "peak {peak_kb} kB");
+}

@@ -63,9 +63,87 @@ pub struct ExportHuman {
 /// Joints and vertices of every frame, frame-major.
 pub type JointsAndVertices = (Vec<Vector3<f64>>, Vec<Vector3<f64>>);
 
+/// The first non-finite coordinate of frame-major points (`per_frame` a frame): (frame,
+/// point within the frame, coordinate, value).
+fn non_finite_point(points: &[[f32; 3]], per_frame: usize) -> Option<(usize, usize, usize, f32)> {
+    let i = points
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite()))?;
+    let c = points[i].iter().position(|c| !c.is_finite()).unwrap_or(0);
+    let per_frame = per_frame.max(1);
+    Some((i / per_frame, i % per_frame, c, points[i][c]))
+}
+
 impl ExportHuman {
-    /// Writes `human.npz`.
+    /// Checks what [`ExportHuman::write`] would write: counts (T·J joints, T·V vertices,
+    /// T translations), face indices below V, every coordinate finite, scale finite and
+    /// > 0. The error names `path`, the key, the frame and the joint or vertex.
+    pub fn check(&self, path: &Path) -> Result<(), NpzError> {
+        let j = self.joint_names.len();
+        let t = self.translations.len();
+        let v = self.num_vertices;
+        let bad = |key: &str, message: String| NpzError::InvalidArray {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            message,
+        };
+        for (key, len, want, what) in [
+            ("joints", self.joints.len(), t * j, "T·J"),
+            ("vertices", self.vertices.len(), t * v, "T·V"),
+        ] {
+            if len != want {
+                return Err(bad(
+                    key,
+                    format!("expected {want} points ({what}, T = {t} translations), found {len}"),
+                ));
+            }
+        }
+        for (key, points, per) in [
+            ("joints", &self.joints, j),
+            ("vertices", &self.vertices, v),
+            ("translations", &self.translations, 1),
+        ] {
+            if let Some((frame, k, c, value)) = non_finite_point(points, per) {
+                let point = match key {
+                    "joints" => match self.joint_names.get(k) {
+                        Some(name) => format!(", joint {k} \"{name}\""),
+                        None => format!(", joint {k}"),
+                    },
+                    "vertices" => format!(", vertex {k}"),
+                    _ => String::new(),
+                };
+                let coord = ["x", "y", "z"][c];
+                return Err(bad(
+                    key,
+                    format!(
+                        "expected finite coordinates, found {value} at frame {frame}{point}, {coord}"
+                    ),
+                ));
+            }
+        }
+        if let Some((f, face)) = self
+            .faces
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.iter().any(|&i| i as usize >= v))
+        {
+            return Err(bad(
+                "faces",
+                format!("expected vertex indices < V = {v}, found face {f} = {face:?}"),
+            ));
+        }
+        if !(self.scale.is_finite() && self.scale > 0.0) {
+            return Err(bad(
+                "scale",
+                format!("expected a finite scale > 0, found {}", self.scale),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Writes `human.npz`, after [`ExportHuman::check`] (nothing is created when it fails).
     pub fn write(&self, path: &Path) -> Result<(), NpzError> {
+        self.check(path)?;
         let j = self.joint_names.len();
         let t = self.translations.len();
         let mut w = NpzWriter::create(path)?;
@@ -344,4 +422,75 @@ pub fn check_result_dir(dir: &Path) -> Result<(), EvalError> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn human() -> ExportHuman {
+        let (t, j, v) = (3, 2, 4);
+        ExportHuman {
+            joint_names: vec!["pelvis".into(), "left_hip".into()],
+            joints: (0..t * j).map(|i| [i as f32, 0.0, 1.0]).collect(),
+            vertices: (0..t * v).map(|i| [0.0, i as f32, 1.0]).collect(),
+            num_vertices: v,
+            faces: vec![[0, 1, 2], [1, 2, 3]],
+            scale: 1.5,
+            translations: (0..t).map(|i| [i as f32, 0.0, 1.0]).collect(),
+        }
+    }
+
+    /// `human.npz` is refused before it is created when a vertex or a joint is not finite;
+    /// the error names the file, the key, the frame, the vertex or joint and the value.
+    #[test]
+    fn human_export_refuses_non_finite_points() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("human.npz");
+        let mut h = human();
+        h.vertices[4 + 3][1] = f32::NAN; // frame 1, vertex 3, y
+        let e = h.write(&path).unwrap_err().to_string();
+        for n in [
+            "key \"vertices\"",
+            "expected finite coordinates, found NaN at frame 1, vertex 3, y",
+            &*path.display().to_string(),
+        ] {
+            assert!(e.contains(n), "message lacks {n:?}: {e}");
+        }
+        let mut h = human();
+        h.joints[2 * 2 + 1][2] = f32::NEG_INFINITY; // frame 2, joint 1 "left_hip", z
+        let e = h.write(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("key \"joints\"")
+                && e.contains("found -inf at frame 2, joint 1 \"left_hip\", z"),
+            "{e}"
+        );
+        let mut h = human();
+        h.translations[0][0] = f32::INFINITY;
+        let e = h.write(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("key \"translations\"") && e.contains("found inf at frame 0, x"),
+            "{e}"
+        );
+        let mut h = human();
+        h.scale = f64::NAN;
+        let e = h.write(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("key \"scale\"") && e.contains("expected a finite scale > 0, found NaN"),
+            "{e}"
+        );
+        let mut h = human();
+        h.faces[1][2] = 4;
+        let e = h.write(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("key \"faces\"") && e.contains("found face 1 = [1, 2, 4]"),
+            "{e}"
+        );
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert!(left.is_empty(), "files left behind: {left:?}");
+        // The valid human is written and reads back.
+        human().write(&path).unwrap();
+        let (joints, vertices) = ExportHuman::read_points(&path).unwrap();
+        assert_eq!((joints.len(), vertices.len()), (6, 12));
+    }
 }

@@ -136,7 +136,7 @@ pub enum BundleError {
 
     /// A NaN or infinity where only finite values are allowed.
     #[error(
-        "{file}: key \"{key}\": non-finite value {value} at {} (flat index {flat_index}): {}",
+        "{file}: key \"{key}\": expected finite values, found non-finite value {value} at {} (flat index {flat_index}): {}",
         position(*.frame, .element),
         .path.display()
     )]

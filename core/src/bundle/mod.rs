@@ -6,6 +6,10 @@
 //!
 //! Reading validates every key, dtype, shape, frame count and finiteness and returns a
 //! [`BundleError`] that names the file, the key, what was expected and what was found.
+//! NaN or infinity is an error everywhere except in `depth`, where (with ≤ 0) it marks an
+//! invalid pixel (DESIGN.md) that every consumer skips. A frame whose mask has no person
+//! pixel (the tracker lost the person) or whose depth has no valid pixel loads with a
+//! warning naming the frames; a clip where every frame is so is rejected.
 
 mod error;
 mod read;
@@ -21,7 +25,7 @@ pub use read::{
     BundleFiles, read_bundle, read_bundle_from_files, read_bundle_with_warnings, read_clip_meta,
     slash_path,
 };
-pub use trim::{TrimError, check_trim};
+pub use trim::{TrimError, check_trim, ping_pong_order};
 pub use validate::validate_clip;
 pub use write::write_bundle;
 

@@ -5,7 +5,9 @@ use std::collections::{BTreeMap, HashSet};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
-use super::validate::{CLIP_TOML, GROUND_TRUTH, HUMAN, MASKS, Notes, SCENE, validate_meta};
+use super::validate::{
+    CLIP_TOML, GROUND_TRUTH, HUMAN, MASKS, Notes, SCENE, frame_warnings, validate_meta,
+};
 use super::{
     BundleError, Clip, ClipMeta, FRAME_EXTENSIONS, FrameFiles, GroundTruth, HumanArrays,
     MaskArrays, NamedArray, SMPLX_PARAM_NAMES, SceneArrays, validate_clip,
@@ -133,6 +135,7 @@ fn read_from(dir: &Path, src: Source) -> Result<(Clip, Vec<String>), BundleError
         frames,
     };
     validate_clip(&clip, dir)?;
+    warnings.extend(frame_warnings(&clip));
     Ok((clip, warnings))
 }
 
@@ -326,10 +329,20 @@ fn read_meta_from(
     };
     let table: toml::Table = toml::from_str(&text).map_err(|e| {
         let (line, column) = e.span().map_or((0, 0), |s| line_col(&text, s.start));
+        // The text the error points at (e.g. the key given twice), when short.
+        let at = e
+            .span()
+            .and_then(|s| text.get(s))
+            .map(str::trim)
+            .filter(|s| !s.is_empty() && s.len() <= 60 && !s.contains('\n'));
+        let message = match at {
+            Some(at) => format!("{}, at `{at}`", e.message().trim()),
+            None => e.message().trim().to_string(),
+        };
         BundleError::Toml {
             line,
             column,
-            message: e.message().trim().to_string().into(),
+            message: message.into(),
             path: path.clone().into(),
         }
     })?;
@@ -726,7 +739,7 @@ fn find_frames_from(
                 let [iw, ih] = meta.image_size;
                 if (w as usize, h as usize) != (iw, ih) {
                     return Err(bad(format!(
-                        "image is {w}×{h}, clip.toml image_size is [{iw}, {ih}]"
+                        "expected {iw}×{ih} (clip.toml image_size = [{iw}, {ih}]), found an image of {w}×{h}"
                     )));
                 }
             }

@@ -460,7 +460,7 @@ fn corrupt_missing_toml_key_fps() {
     edit_toml(&dir, |t| {
         t.remove("fps");
     });
-    let e = read_err(&dir, &["clip.toml", "missing key \"fps\""]);
+    let e = read_err(&dir, &["clip.toml", "missing key \"fps\"", "(a number)"]);
     assert!(matches!(e, BundleError::MissingTomlKey { .. }), "{e:?}");
 }
 
@@ -485,7 +485,15 @@ fn corrupt_zero_frames() {
     edit_toml(&dir, |t| {
         t.insert("frames".into(), toml::Value::Integer(0));
     });
-    let e = read_err(&dir, &["clip.toml", "\"frames\""]);
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"frames\"",
+            "expected at least 1 frame",
+            "found 0",
+        ],
+    );
     assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
 }
 
@@ -590,7 +598,13 @@ fn corrupt_nan_in_intrinsics() {
     });
     let e = read_err(
         &dir,
-        &["scene.npz", "\"intrinsics\"", "NaN", "element [0, 2]"],
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "element [0, 2]",
+        ],
     );
     assert!(
         matches!(e, BundleError::NonFinite { frame: None, .. }),
@@ -606,7 +620,13 @@ fn corrupt_nan_in_vertices_at_frame_2() {
     });
     let e = read_err(
         &dir,
-        &["human.npz", "\"vertices\"", "frame 2", "element [5, 1]"],
+        &[
+            "human.npz",
+            "\"vertices\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "frame 2, element [5, 1]",
+        ],
     );
     assert!(
         matches!(e, BundleError::NonFinite { frame: Some(2), .. }),
@@ -622,7 +642,13 @@ fn corrupt_inf_in_gt_joints() {
     });
     let e = read_err(
         &dir,
-        &["ground_truth.npz", "\"joints_world\"", "inf", "frame 3"],
+        &[
+            "ground_truth.npz",
+            "\"joints_world\"",
+            "expected finite values",
+            "found non-finite value inf",
+            "frame 3, element [0, 0]",
+        ],
     );
     assert!(matches!(e, BundleError::NonFinite { .. }), "{e:?}");
 }
@@ -768,6 +794,7 @@ fn corrupt_mask_value_2() {
             "frame 3",
             "x = 5, y = 2",
             "value 2",
+            "expected 0 or 1",
         ],
     );
     assert!(
@@ -786,7 +813,13 @@ fn corrupt_vertex_part_label() {
     });
     let e = read_err(
         &dir,
-        &["human.npz", "\"vertex_part\"", "vertex 7", "part 6"],
+        &[
+            "human.npz",
+            "\"vertex_part\"",
+            "vertex 7",
+            "part 6",
+            "expected 0..=5",
+        ],
     );
     assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
 }
@@ -804,6 +837,8 @@ fn corrupt_cam_to_world_not_rigid() {
             "\"cam_to_world\"",
             "frame 1",
             "not orthonormal",
+            "expected max |RᵀR − I| ≤ 1e-3",
+            "found 1.",
         ],
     );
     assert!(
@@ -815,7 +850,15 @@ fn corrupt_cam_to_world_not_rigid() {
         m[16] /= 1.01;
         m[2 * 16 + 14] = 0.5; // frame 2, bottom row
     });
-    let e = read_err(&dir, &["scene.npz", "frame 2", "bottom row"]);
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"cam_to_world\"",
+            "frame 2",
+            "bottom row: expected [0, 0, 0, 1], found [0.0, 0.0, 0.5, 1.0]",
+        ],
+    );
     assert!(
         matches!(e, BundleError::InvalidValue { frame: Some(2), .. }),
         "{e:?}"
@@ -828,14 +871,29 @@ fn corrupt_intrinsics_not_a_k() {
     rewrite_npz(&dir.join("scene.npz"), |a| {
         f64s(get(a, "intrinsics"))[4] = 0.0;
     });
-    let e = read_err(&dir, &["scene.npz", "\"intrinsics\"", "fy"]);
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "fy = K[1][1] > 0",
+            "found fx = 5, fy = 0",
+        ],
+    );
     assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
     rewrite_npz(&dir.join("scene.npz"), |a| {
         let k = f64s(get(a, "intrinsics"));
         k[4] = 5.5;
         k[7] = 0.2;
     });
-    let e = read_err(&dir, &["scene.npz", "\"intrinsics\"", "bottom row"]);
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "bottom row: expected [0, 0, 1], found [0.0, 0.2, 1.0]",
+        ],
+    );
     assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
 }
 
@@ -846,7 +904,14 @@ fn corrupt_world_from_pi3_not_rigid() {
         let m = f64s(get(a, "world_from_pi3"));
         m[0] = -m[0];
     });
-    let e = read_err(&dir, &["ground_truth.npz", "\"world_from_pi3\""]);
+    let e = read_err(
+        &dir,
+        &[
+            "ground_truth.npz",
+            "\"world_from_pi3\"",
+            "rotation part is not orthonormal: expected max |RᵀR − I| ≤ 1e-3",
+        ],
+    );
     assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
 }
 
@@ -870,7 +935,14 @@ fn corrupt_frame_image_wrong_size() {
     image::RgbImage::new(5, 5)
         .save(dir.join("frames/000000.png"))
         .unwrap();
-    let e = read_err(&dir, &["frames/000000.png", "5×5", "image_size"]);
+    let e = read_err(
+        &dir,
+        &[
+            "frames/000000.png",
+            "expected 16×12 (clip.toml image_size = [16, 12])",
+            "found an image of 5×5",
+        ],
+    );
     assert!(matches!(e, BundleError::BadFrame { frame: 0, .. }), "{e:?}");
 }
 
@@ -933,6 +1005,1039 @@ fn corrupt_smplx_param_wrong_dtype() {
     });
     let e = read_err(&dir, &["human.npz", "\"betas\"", "<f4", "<f8"]);
     assert!(matches!(e, BundleError::WrongDtype { .. }), "{e:?}");
+}
+
+// ---------------------------------------------------------------- corruptions: counts and sizes
+
+/// A `.npy` entry written by hand (for dtypes and layouts the writer never produces).
+fn raw_npy(descr: &str, shape: &[usize], data: &[u8]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(data);
+    out
+}
+
+/// Writes an npz of raw `.npy` entries (names without `.npy`); duplicates are allowed.
+fn write_raw_npz(path: &Path, entries: &[(&str, Vec<u8>)]) {
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    for (name, bytes) in entries {
+        let opts =
+            zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        z.start_file(format!("{name}.npy"), opts).unwrap();
+        std::io::Write::write_all(&mut z, bytes).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+#[test]
+fn corrupt_frame_count_in_clip_toml_disagrees_with_arrays() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert("frames".into(), toml::Value::Integer(5));
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"depth\"",
+            "expected shape [5, 6, 8]",
+            "T from clip.toml frames = 5",
+            "found [4, 6, 8]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_negative_frame_count() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert("frames".into(), toml::Value::Integer(-3));
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"frames\"",
+            "expected a non-negative integer",
+            "found integer -3",
+        ],
+    );
+    assert!(matches!(e, BundleError::BadTomlValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_joint_names_count_disagrees_with_joints() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        let Some(toml::Value::Array(a)) = t.get_mut("joint_names") else {
+            panic!()
+        };
+        a.push("left_big_toe".into());
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"joints\"",
+            "expected shape [4, 23, 3]",
+            "J from clip.toml joint_names = 23",
+            "found [4, 22, 3]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_keypoint_joints_count_disagrees_with_keypoints_2d() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        let Some(toml::Value::Array(a)) = t.get_mut("keypoint_joints") else {
+            panic!()
+        };
+        a.pop();
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"keypoints_2d\"",
+            "expected shape [4, 21, 3]",
+            "K from clip.toml keypoint_joints = 21",
+            "found [4, 22, 3]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_duplicate_joint_name() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        let Some(toml::Value::Array(a)) = t.get_mut("joint_names") else {
+            panic!()
+        };
+        a.push("left_big_toe".into());
+        a.push("left_big_toe".into());
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"joint_names\"",
+            "index 23",
+            "expected a joint name not used before",
+            "found \"left_big_toe\" a second time",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_duplicate_toml_key() {
+    let (_t, dir, _) = written();
+    let p = dir.join("clip.toml");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("{text}fps = 25.0\n")).unwrap();
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "TOML syntax error at line",
+            "column 1: duplicate key, at `fps`",
+        ],
+    );
+    assert!(matches!(e, BundleError::Toml { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_duplicate_npz_key() {
+    let (_t, dir, clip) = written();
+    let shape = [T, H, W];
+    let zeros = vec![0u8; T * H * W];
+    write_raw_npz(
+        &dir.join("masks.npz"),
+        &[
+            ("person", raw_npy("|u1", &shape, &clip.masks.person)),
+            ("person", raw_npy("|u1", &shape, &zeros)),
+        ],
+    );
+    let e = read_err(
+        &dir,
+        &[
+            "masks.npz",
+            "key \"person\"",
+            "expected one entry named \"person.npy\"",
+            "found a second one",
+        ],
+    );
+    assert!(matches!(e, BundleError::CorruptNpz { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_depth_size_zero_width() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert(
+            "depth_size".into(),
+            toml::Value::Array(vec![toml::Value::Integer(0), toml::Value::Integer(6)]),
+        );
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"depth_size\"",
+            "expected [W, H] with W, H ≥ 1",
+            "found [0, 6]",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_depth_array_zero_width() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        let d = get(a, "depth");
+        d.shape = vec![T, H, 0];
+        f32s(d).clear();
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"depth\"",
+            "expected shape [4, 6, 8]",
+            "depth_size = [8, 6]",
+            "found [4, 6, 0]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_depth_stored_width_by_height() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        get(a, "depth").shape = vec![T, W, H];
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"depth\"",
+            "expected shape [4, 6, 8]",
+            "found [4, 8, 6]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_image_size_zero() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert(
+            "image_size".into(),
+            toml::Value::Array(vec![toml::Value::Integer(16), toml::Value::Integer(0)]),
+        );
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"image_size\"",
+            "expected [W, H]",
+            "found [16, 0]",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_nan_fps() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert("fps".into(), toml::Value::Float(f64::NAN));
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"fps\"",
+            "expected a finite number > 0",
+            "found NaN",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_infinite_fps() {
+    let (_t, dir, _) = written();
+    edit_toml(&dir, |t| {
+        t.insert("fps".into(), toml::Value::Float(f64::INFINITY));
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "clip.toml",
+            "\"fps\"",
+            "expected a finite number > 0",
+            "found inf",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_missing_scene_npz() {
+    let (_t, dir, _) = written();
+    std::fs::remove_file(dir.join("scene.npz")).unwrap();
+    let e = read_err(&dir, &["scene.npz", "not found"]);
+    assert!(matches!(e, BundleError::MissingFile { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_missing_masks_npz() {
+    let (_t, dir, _) = written();
+    std::fs::remove_file(dir.join("masks.npz")).unwrap();
+    let e = read_err(&dir, &["masks.npz", "not found"]);
+    assert!(matches!(e, BundleError::MissingFile { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_missing_key_cam_to_world() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        a.retain(|(k, _)| k != "cam_to_world")
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "missing key \"cam_to_world\"",
+            "keys present: depth, conf, intrinsics",
+        ],
+    );
+    assert!(matches!(e, BundleError::MissingKey { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_cam_to_world_3x4() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        let m = get(a, "cam_to_world");
+        let v: Vec<f64> = f64s(m)
+            .chunks_exact(16)
+            .flat_map(|c| c[..12].to_vec())
+            .collect();
+        m.shape = vec![T, 3, 4];
+        m.data = ArrayData::F64(v);
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"cam_to_world\"",
+            "expected shape [4, 4, 4]",
+            "found [4, 3, 4]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_intrinsics_per_frame() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        let k = get(a, "intrinsics");
+        let one = f64s(k).clone();
+        k.shape = vec![T, 3, 3];
+        k.data = ArrayData::F64(one.repeat(T));
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "expected 2 dimensions [3, 3]",
+            "found 3 dimensions [4, 3, 3]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongRank { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_zero_intrinsics() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f64s(get(a, "intrinsics")).fill(0.0);
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "expected fx = K[0][0] > 0 and fy = K[1][1] > 0",
+            "found fx = 0, fy = 0",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_intrinsics_fx_zero() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f64s(get(a, "intrinsics"))[0] = 0.0;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "expected fx = K[0][0] > 0",
+            "found fx = 0, fy = 5.5",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_negative_focal_length() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f64s(get(a, "intrinsics"))[0] = -5.0;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"intrinsics\"",
+            "expected fx = K[0][0] > 0",
+            "found fx = -5, fy = 5.5",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_zero_vertices() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        let v = get(a, "vertices");
+        v.shape = vec![T, 0, 3];
+        f32s(v).clear();
+        set(
+            a,
+            "faces",
+            NpzArray {
+                shape: vec![0, 3],
+                data: ArrayData::I32(vec![]),
+            },
+        );
+        a.retain(|(k, _)| k != "vertex_part");
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"vertices\"",
+            "expected at least 1 vertex",
+            "found V = 0",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+// ---------------------------------------------------------------- corruptions: masks
+
+#[test]
+fn corrupt_mask_wrong_size() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("masks.npz"), |a| {
+        let m = get(a, "person");
+        m.shape = vec![T, H / 2, W * 2];
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "masks.npz",
+            "\"person\"",
+            "expected shape [4, 6, 8]",
+            "depth_size = [8, 6]",
+            "found [4, 3, 16]",
+        ],
+    );
+    assert!(matches!(e, BundleError::WrongShape { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_mask_as_bool() {
+    let (_t, dir, clip) = written();
+    write_raw_npz(
+        &dir.join("masks.npz"),
+        &[("person", raw_npy("|b1", &[T, H, W], &clip.masks.person))],
+    );
+    let e = read_err(
+        &dir,
+        &["masks.npz", "\"person\"", "expected dtype |u1", "found |b1"],
+    );
+    assert!(matches!(e, BundleError::WrongDtype { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_mask_as_float() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("masks.npz"), |a| {
+        let m = get(a, "person");
+        if let ArrayData::U8(v) = &m.data {
+            m.data = ArrayData::F32(v.iter().map(|&x| f32::from(x)).collect());
+        }
+    });
+    let e = read_err(
+        &dir,
+        &["masks.npz", "\"person\"", "expected dtype |u1", "found <f4"],
+    );
+    assert!(matches!(e, BundleError::WrongDtype { .. }), "{e:?}");
+}
+
+/// A frame with no person pixel is a frame where the tracker lost the person (occluded,
+/// out of view): the bundle loads, with a warning naming the frames.
+#[test]
+fn corrupt_empty_mask_frames_warn() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("masks.npz"), |a| {
+        if let ArrayData::U8(v) = &mut get(a, "person").data {
+            v[H * W..3 * H * W].fill(0);
+        }
+    });
+    let (_, warnings) = read_bundle_with_warnings(&dir).unwrap();
+    let w = warnings.join("\n");
+    for n in [
+        "masks.npz",
+        "\"person\"",
+        "no person pixel in frame(s) 1–2",
+        "(2 of 4)",
+    ] {
+        assert!(w.contains(n), "warning lacks {n:?}: {w}");
+    }
+}
+
+#[test]
+fn corrupt_all_masks_empty() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("masks.npz"), |a| {
+        if let ArrayData::U8(v) = &mut get(a, "person").data {
+            v.fill(0);
+        }
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "masks.npz",
+            "\"person\"",
+            "expected the tracked person (value 1) in at least one frame",
+            "found an empty mask",
+            "all 4 frames",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::InvalidValue { frame: None, .. }),
+        "{e:?}"
+    );
+}
+
+// ---------------------------------------------------------------- corruptions: depth
+
+/// The sample clip with a flat depth (every pixel 2.0: no depth edge anywhere), no
+/// confidence, the same camera in every frame and the person only at pixel (0, 0): every
+/// inner pixel is a background point unless its depth (or a neighbour's) is invalid.
+fn plane_clip() -> Clip {
+    let mut clip = sample_clip();
+    clip.scene.depth = vec![2.0; T * H * W];
+    clip.scene.conf = None;
+    clip.scene.world_from_camera = vec![rot_y(0.0, [0.0; 3]); T];
+    clip.masks.person = (0..T * H * W).map(|i| u8::from(i % (H * W) == 0)).collect();
+    clip
+}
+
+/// Writes `clip`, reads it back (it must load), back-projects every pixel and returns
+/// the pixels (x, y) that became background points; every point and normal is finite.
+fn background_pixels(clip: &Clip) -> std::collections::BTreeSet<(u16, u16)> {
+    use crate::scene::points::{PointOptions, background_points};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("plane");
+    write_bundle(&dir, clip, Some(&sample_rgb())).unwrap();
+    let back = read_bundle(&dir).unwrap();
+    let opt = PointOptions {
+        stride: 1,
+        mask_dilate_px: 0,
+        ..PointOptions::default()
+    };
+    let pts = background_points(&back.meta, &back.scene, &back.masks, &opt);
+    assert!(!pts.points.is_empty());
+    assert!(
+        pts.points
+            .iter()
+            .chain(&pts.normals)
+            .all(|p| p.iter().all(|c| c.is_finite())),
+        "a non-finite point or normal"
+    );
+    assert_eq!(
+        pts.median_depth, 2.0,
+        "invalid pixels are not in the median"
+    );
+    pts.source.iter().map(|s| (s.u, s.v)).collect()
+}
+
+/// The inner pixels of the plane clip minus `bad` and their 4-neighbours (a pixel next to
+/// an invalid one is a depth edge).
+fn expected_pixels(bad: &[(u16, u16)]) -> std::collections::BTreeSet<(u16, u16)> {
+    let near = |x: u16, y: u16| {
+        bad.iter()
+            .any(|&(bx, by)| (x == bx && y.abs_diff(by) <= 1) || (y == by && x.abs_diff(bx) <= 1))
+    };
+    (1..H as u16 - 1)
+        .flat_map(|y| (1..W as u16 - 1).map(move |x| (x, y)))
+        .filter(|&(x, y)| !near(x, y))
+        .collect()
+}
+
+/// DESIGN.md: non-finite depth is an invalid pixel ("no measurement"). It is not an error;
+/// it is treated as missing: the pixel and its neighbours give no scene point, and no NaN
+/// reaches the points, normals or the clip's depth scale.
+#[test]
+fn corrupt_nan_depth_is_treated_as_missing() {
+    let mut clip = plane_clip();
+    assert_eq!(background_pixels(&clip), expected_pixels(&[]));
+    for t in 0..T {
+        clip.scene.depth[t * H * W + 2 * W + 3] = f32::NAN;
+    }
+    assert_eq!(background_pixels(&clip), expected_pixels(&[(3, 2)]));
+}
+
+#[test]
+fn corrupt_inf_depth_is_treated_as_missing() {
+    let mut clip = plane_clip();
+    for t in 0..T {
+        clip.scene.depth[t * H * W + 2 * W + 3] = f32::INFINITY;
+        clip.scene.depth[t * H * W + 3 * W + 5] = f32::NEG_INFINITY;
+    }
+    assert_eq!(background_pixels(&clip), expected_pixels(&[(3, 2), (5, 3)]));
+}
+
+#[test]
+fn corrupt_depth_frame_without_valid_pixel_warns() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f32s(get(a, "depth"))[2 * H * W..3 * H * W].fill(f32::NAN);
+    });
+    let (_, warnings) = read_bundle_with_warnings(&dir).unwrap();
+    let w = warnings.join("\n");
+    for n in [
+        "scene.npz",
+        "\"depth\"",
+        "no valid pixel (finite and > 0) in frame(s) 2",
+        "(1 of 4)",
+    ] {
+        assert!(w.contains(n), "warning lacks {n:?}: {w}");
+    }
+}
+
+#[test]
+fn corrupt_depth_without_any_valid_pixel() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        let d = f32s(get(a, "depth"));
+        for (i, x) in d.iter_mut().enumerate() {
+            *x = [f32::NAN, f32::INFINITY, 0.0, -1.0][i % 4];
+        }
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"depth\"",
+            "expected at least one valid pixel (finite and > 0)",
+            "found none in any of the 4 frames",
+            "48 NaN, 48 infinite, 96 ≤ 0",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+#[test]
+fn corrupt_nan_in_conf() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f32s(get(a, "conf"))[H * W + 2 * W + 3] = f32::NAN;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"conf\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "frame 1, element [2, 3]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(1), .. }),
+        "{e:?}"
+    );
+}
+
+// ---------------------------------------------------------------- corruptions: non-finite
+
+#[test]
+fn corrupt_nan_in_cam_to_world() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f64s(get(a, "cam_to_world"))[2 * 16 + 4 + 3] = f64::NAN; // frame 2, t_y
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"cam_to_world\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "frame 2, element [1, 3]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(2), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_inf_in_cam_to_world_rotation() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        f64s(get(a, "cam_to_world"))[0] = f64::INFINITY;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "scene.npz",
+            "\"cam_to_world\"",
+            "expected finite values",
+            "found non-finite value inf",
+            "frame 0, element [0, 0]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(0), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_nan_in_keypoints_2d() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "keypoints_2d"))[22 * 3 + 5 * 3] = f32::NAN;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"keypoints_2d\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "frame 1, element [5, 0]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(1), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_inf_in_keypoints_2d_confidence() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "keypoints_2d"))[3 * 22 * 3 + 21 * 3 + 2] = f32::INFINITY;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"keypoints_2d\"",
+            "expected finite values",
+            "found non-finite value inf",
+            "frame 3, element [21, 2]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(3), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_nan_in_joints() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "joints"))[3 * 3 + 2] = f32::NAN;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"joints\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "frame 0, element [3, 2]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(0), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_inf_in_transl() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "transl"))[3 * 3 + 2] = f32::INFINITY;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"transl\"",
+            "expected finite values",
+            "found non-finite value inf",
+            "frame 3, element [2]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(3), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_negative_inf_in_vertices() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "vertices"))[9 * 3] = f32::NEG_INFINITY;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"vertices\"",
+            "expected finite values",
+            "found non-finite value -inf",
+            "frame 0, element [9, 0]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(0), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_nan_in_gt_scene_points() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("ground_truth.npz"), |a| {
+        f32s(get(a, "scene_points"))[4 * 3 + 1] = f32::NAN;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "ground_truth.npz",
+            "\"scene_points\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "element [4, 1]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: None, .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_gt_scale_zero() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("ground_truth.npz"), |a| {
+        f64s(get(a, "scale"))[0] = 0.0;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "ground_truth.npz",
+            "\"scale\"",
+            "expected a scale > 0",
+            "found 0",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+// ---------------------------------------------------------------- corruptions: SMPL-X
+
+#[test]
+fn corrupt_nan_in_smplx_betas() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "betas"))[3] = f32::NAN;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"betas\"",
+            "expected finite values",
+            "found non-finite value NaN",
+            "element [3]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: None, .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_inf_in_smplx_body_pose() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "body_pose"))[2 * 63 + 7 * 3 + 1] = f32::INFINITY;
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"body_pose\"",
+            "expected finite values",
+            "found non-finite value inf",
+            "frame 2, element [7, 1]",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::NonFinite { frame: Some(2), .. }),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn corrupt_smplx_pose_frame_count_mismatch() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        let g = get(a, "global_orient");
+        g.shape = vec![T - 1, 3];
+        f32s(g).truncate((T - 1) * 3);
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"global_orient\"",
+            "expected a per-frame array of shape [4, …]",
+            "T from clip.toml frames = 4",
+            "found shape [3, 3]",
+        ],
+    );
+    assert!(matches!(e, BundleError::InvalidValue { .. }), "{e:?}");
+}
+
+fn identity_rotations(n: usize) -> Vec<f32> {
+    (0..n)
+        .flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+        .collect()
+}
+
+#[test]
+fn corrupt_smplx_global_orient_matrix_not_orthonormal() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        let mut m = identity_rotations(T);
+        m[9 + 4] = 1.1; // frame 1, R[1][1]
+        set(
+            a,
+            "global_orient",
+            NpzArray {
+                shape: vec![T, 3, 3],
+                data: ArrayData::F32(m),
+            },
+        );
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"global_orient\"",
+            "at frame 1",
+            "the rotation matrix is not orthonormal",
+            "expected max |RᵀR − I| ≤ 1e-3",
+            "found 2.100e-1",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::InvalidValue { frame: Some(1), .. }),
+        "{e:?}"
+    );
+    // A valid rotation-matrix pose loads.
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        f32s(get(a, "global_orient"))[9 + 4] = 1.0;
+    });
+    read_bundle(&dir).unwrap();
+}
+
+#[test]
+fn corrupt_smplx_body_pose_matrix_is_a_reflection() {
+    let (_t, dir, _) = written();
+    rewrite_npz(&dir.join("human.npz"), |a| {
+        let mut m = identity_rotations(T * 21);
+        m[(3 * 21 + 4) * 9 + 8] = -1.0; // frame 3, joint 4: diag(1, 1, −1)
+        set(
+            a,
+            "body_pose",
+            NpzArray {
+                shape: vec![T, 21, 3, 3],
+                data: ArrayData::F32(m),
+            },
+        );
+    });
+    let e = read_err(
+        &dir,
+        &[
+            "human.npz",
+            "\"body_pose\"",
+            "at frame 3",
+            "rotation matrix [4] is a reflection",
+            "expected determinant +1",
+            "found -1.0000",
+        ],
+    );
+    assert!(
+        matches!(e, BundleError::InvalidValue { frame: Some(3), .. }),
+        "{e:?}"
+    );
 }
 
 // ---------------------------------------------------------------- writer refusals

@@ -31,10 +31,29 @@ pub fn check_trim(range: [usize; 2], frames: usize) -> Result<(), TrimError> {
     Ok(())
 }
 
-/// The frames `[start, end)` of a frame-major flat array of `per_frame` values a frame.
-fn frames_of<T: Clone>(v: &[T], per_frame: usize, [start, end]: [usize; 2]) -> Vec<T> {
-    let (a, b) = (start * per_frame, end * per_frame);
-    v.get(a..b).map(<[T]>::to_vec).unwrap_or_default()
+/// The frames `order` (input frame indices, in output order) of a frame-major flat array
+/// of `per_frame` values a frame; frames past the array's end are left out.
+fn frames_of<T: Clone>(v: &[T], per_frame: usize, order: &[usize]) -> Vec<T> {
+    let mut out = Vec::with_capacity(order.len() * per_frame);
+    for &t in order {
+        if let Some(f) = v.get(t * per_frame..(t + 1) * per_frame) {
+            out.extend_from_slice(f);
+        }
+    }
+    out
+}
+
+/// Frame indices that play a clip of `frames` frames forward, then backward, then forward
+/// again, … until `total` frames: a long clip without a jump at any seam (for tests of
+/// long clips' time and memory). `frames` must be at least 1.
+pub fn ping_pong_order(frames: usize, total: usize) -> Vec<usize> {
+    let period = (2 * frames).saturating_sub(2).max(1);
+    (0..total)
+        .map(|i| {
+            let k = i % period;
+            if k < frames { k } else { period - k }
+        })
+        .collect()
 }
 
 impl Clip {
@@ -44,14 +63,24 @@ impl Clip {
     /// not per frame (intrinsics, faces, vertex parts, the ground-truth scene and its
     /// transform) is kept as is. The π³ world stays the first *original* camera's.
     pub fn trimmed(&self, range: [usize; 2]) -> Result<Clip, TrimError> {
+        check_trim(range, self.meta.frames)?;
+        let order: Vec<usize> = (range[0]..range[1]).collect();
+        Ok(self.reordered(&order))
+    }
+
+    /// The clip with frames `order` (indices into this clip's frames, each below its
+    /// frame count, in the new order; repeats allowed): per-frame arrays as in
+    /// [`Clip::trimmed`], the rest kept as is.
+    pub fn reordered(&self, order: &[usize]) -> Clip {
         let frames = self.meta.frames;
-        check_trim(range, frames)?;
+        let order: Vec<usize> = order.iter().copied().filter(|&t| t < frames).collect();
+        let range = order.as_slice();
         let px = self.meta.depth_pixels();
         let nv = self.human.num_vertices;
         let nj = self.meta.joint_names.len();
         let per = |len: usize| len.checked_div(frames).unwrap_or(0);
         let mut meta = self.meta.clone();
-        meta.frames = range[1] - range[0];
+        meta.frames = order.len();
         let scene = SceneArrays {
             depth: frames_of(&self.scene.depth, px, range),
             conf: self.scene.conf.as_ref().map(|c| frames_of(c, px, range)),
@@ -105,13 +134,27 @@ impl Clip {
         let frame_files = self.frames.as_ref().map(|f| FrameFiles {
             paths: frames_of(&f.paths, 1, range),
         });
-        Ok(Clip {
+        Clip {
             meta,
             scene,
             masks,
             human,
             ground_truth,
             frames: frame_files,
-        })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ping_pong_order;
+
+    #[test]
+    fn ping_pong_plays_forward_then_back_without_repeating_the_turn() {
+        assert_eq!(ping_pong_order(3, 9), [0, 1, 2, 1, 0, 1, 2, 1, 0]);
+        assert_eq!(ping_pong_order(1, 3), [0, 0, 0]);
+        assert_eq!(ping_pong_order(2, 5), [0, 1, 0, 1, 0]);
+        let o = ping_pong_order(251, 10_000);
+        assert!(o.windows(2).all(|w| w[0].abs_diff(w[1]) == 1));
     }
 }

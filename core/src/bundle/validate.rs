@@ -116,12 +116,17 @@ pub(crate) fn validate_meta(meta: &ClipMeta, dir: &Path) -> Result<(), BundleErr
     let mut seen = HashSet::new();
     for (i, name) in meta.joint_names.iter().enumerate().skip(NUM_BODY_JOINTS) {
         if name.is_empty() {
-            return Err(inv("joint_names", format!("index {i}: empty joint name")));
+            return Err(inv(
+                "joint_names",
+                format!("index {i}: expected a joint name, found an empty string"),
+            ));
         }
         if BODY_JOINT_NAMES.contains(&name.as_str()) || !seen.insert(name.as_str()) {
             return Err(inv(
                 "joint_names",
-                format!("index {i}: joint name \"{name}\" appears twice"),
+                format!(
+                    "index {i}: expected a joint name not used before, found \"{name}\" a second time"
+                ),
             ));
         }
     }
@@ -217,30 +222,49 @@ pub(crate) fn rigid_problem(m: &[[f64; 4]; 4]) -> Option<String> {
         .zip(bottom)
         .any(|(a, b)| (a - b).abs() > BOTTOM_ROW_TOL)
     {
-        return Some(format!("bottom row is {:?}, expected [0, 0, 0, 1]", m[3]));
+        return Some(format!(
+            "bottom row: expected [0, 0, 0, 1], found {:?}",
+            m[3]
+        ));
     }
+    let r = [
+        [m[0][0], m[0][1], m[0][2]],
+        [m[1][0], m[1][1], m[1][2]],
+        [m[2][0], m[2][1], m[2][2]],
+    ];
+    rotation_problem(&r).map(|p| format!("rotation part {p}"))
+}
+
+/// Why `r` is not a rotation (orthonormal, determinant +1), if it is not (finiteness
+/// checked by the caller).
+pub(crate) fn rotation_problem(r: &[[f64; 3]; 3]) -> Option<String> {
     let mut worst: f64 = 0.0;
     for a in 0..3 {
         for b in 0..3 {
-            let dot: f64 = (0..3).map(|r| m[r][a] * m[r][b]).sum();
+            let dot: f64 = (0..3).map(|k| r[k][a] * r[k][b]).sum();
             let want = if a == b { 1.0 } else { 0.0 };
             worst = worst.max((dot - want).abs());
         }
     }
     if worst > ORTHONORMAL_TOL {
         return Some(format!(
-            "rotation part is not orthonormal (max |RᵀR − I| = {worst:.3e}, allowed {ORTHONORMAL_TOL:e})"
+            "is not orthonormal: expected max |RᵀR − I| ≤ {ORTHONORMAL_TOL:e}, found {worst:.3e}"
         ));
     }
-    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
     if det < 0.0 {
         return Some(format!(
-            "rotation part has determinant {det:.4} (a reflection), expected +1"
+            "is a reflection: expected determinant +1, found {det:.4}"
         ));
     }
     None
+}
+
+/// A depth pixel that measured something (DESIGN.md: ≤ 0 or non-finite = invalid).
+pub(crate) fn valid_depth(d: f32) -> bool {
+    d.is_finite() && d > 0.0
 }
 
 fn intrinsics_problem(k: &[[f64; 3]; 3]) -> Option<String> {
@@ -258,9 +282,23 @@ fn intrinsics_problem(k: &[[f64; 3]; 3]) -> Option<String> {
         .zip([0.0, 0.0, 1.0])
         .any(|(a, b)| (a - b).abs() > BOTTOM_ROW_TOL)
     {
-        return Some(format!("bottom row is {:?}, expected [0, 0, 1]", k[2]));
+        return Some(format!("bottom row: expected [0, 0, 1], found {:?}", k[2]));
     }
     None
+}
+
+/// The clip's sizes, as [`validate_clip`]'s checkers use them.
+#[derive(Clone, Copy)]
+struct Dims {
+    /// Frames T.
+    t: usize,
+    /// Depth width and height.
+    w: usize,
+    h: usize,
+    /// Joints J, keypoints K, vertices V.
+    j: usize,
+    k: usize,
+    v: usize,
 }
 
 /// Checks everything DESIGN.md requires of a clip: shapes, frame counts, finiteness,
@@ -269,18 +307,49 @@ fn intrinsics_problem(k: &[[f64; 3]; 3]) -> Option<String> {
 pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
     let meta = &clip.meta;
     validate_meta(meta, dir)?;
-    let t = meta.frames;
-    let (w, h) = (meta.depth_w(), meta.depth_h());
-    let j = meta.joint_names.len();
-    let k = meta.keypoint_joints.len();
-    let v = clip.human.num_vertices;
-    let notes = Notes::new(meta, Some(v));
+    let d = Dims {
+        t: meta.frames,
+        w: meta.depth_w(),
+        h: meta.depth_h(),
+        j: meta.joint_names.len(),
+        k: meta.keypoint_joints.len(),
+        v: clip.human.num_vertices,
+    };
+    let notes = Notes::new(meta, Some(d.v));
+    validate_scene(clip, dir, d, &notes)?;
+    validate_masks(clip, dir, d, &notes)?;
+    validate_human(clip, dir, d, &notes)?;
+    validate_ground_truth(clip, dir, d, &notes)?;
+    validate_frames(clip, dir, d, &notes)
+}
 
-    // scene.npz
+/// scene.npz: depth, confidence, cameras, K.
+fn validate_scene(clip: &Clip, dir: &Path, d: Dims, notes: &Notes) -> Result<(), BundleError> {
+    let Dims { t, w, h, .. } = d;
     let s = &clip.scene;
     check_len(dir, SCENE, "depth", s.depth.len(), &[t, h, w], &notes.thw)?;
+    // Non-finite or ≤ 0 depth is an invalid pixel (DESIGN.md), skipped by every consumer;
+    // a clip without a single valid pixel has no scene at all.
+    if !s.depth.iter().any(|&d| valid_depth(d)) {
+        let nan = s.depth.iter().filter(|d| d.is_nan()).count();
+        let inf = s.depth.iter().filter(|d| d.is_infinite()).count();
+        return Err(invalid(
+            dir,
+            SCENE,
+            "depth",
+            None,
+            format!(
+                "expected at least one valid pixel (finite and > 0) in the clip, found none in \
+                 any of the {t} frames ({} pixels: {nan} NaN, {inf} infinite, {} ≤ 0)",
+                s.depth.len(),
+                s.depth.len() - nan - inf
+            ),
+        ));
+    }
     if let Some(conf) = &s.conf {
         check_len(dir, SCENE, "conf", conf.len(), &[t, h, w], &notes.thw)?;
+        // Confidence is compared with a threshold: a NaN would silently pass as trusted.
+        check_finite(dir, SCENE, "conf", conf, &[t, h, w], true)?;
     }
     check_len(
         dir,
@@ -314,8 +383,12 @@ pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
     if let Some(msg) = intrinsics_problem(&s.intrinsics) {
         return Err(invalid(dir, SCENE, "intrinsics", None, msg));
     }
+    Ok(())
+}
 
-    // masks.npz
+/// masks.npz: the person mask.
+fn validate_masks(clip: &Clip, dir: &Path, d: Dims, notes: &Notes) -> Result<(), BundleError> {
+    let Dims { t, w, h, .. } = d;
     let person = &clip.masks.person;
     check_len(dir, MASKS, "person", person.len(), &[t, h, w], &notes.thw)?;
     if let Some(i) = person.iter().position(|&m| m > 1) {
@@ -333,8 +406,26 @@ pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
             ),
         ));
     }
+    // Frames without the person only warn ([`frame_warnings`]); a clip without the person
+    // in any frame is a failed track.
+    if !person.contains(&1) {
+        return Err(invalid(
+            dir,
+            MASKS,
+            "person",
+            None,
+            format!(
+                "expected the tracked person (value 1) in at least one frame, found an empty \
+                 mask (no pixel = 1) in all {t} frames"
+            ),
+        ));
+    }
+    Ok(())
+}
 
-    // human.npz
+/// human.npz: vertices, faces, joints, keypoints, parts, SMPL-X parameters.
+fn validate_human(clip: &Clip, dir: &Path, d: Dims, notes: &Notes) -> Result<(), BundleError> {
+    let Dims { t, j, k, v, .. } = d;
     let hu = &clip.human;
     if v == 0 {
         return Err(invalid(
@@ -434,9 +525,58 @@ pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
             ));
         }
         check_len(dir, HUMAN, &p.name, p.data.len(), &p.shape, "its own shape")?;
+        let per_frame = p.shape.len() >= 2 && p.shape[0] == t;
+        check_finite(dir, HUMAN, &p.name, &p.data, &p.shape, per_frame)?;
+        if p.name == "betas" {
+            continue; // any shape: [10], [1, 10] or [T, 10]
+        }
+        // Poses and expressions are per frame (the trim and the export cut them by frame).
+        if !per_frame {
+            return Err(invalid(
+                dir,
+                HUMAN,
+                &p.name,
+                None,
+                format!(
+                    "expected a per-frame array of shape [{t}, …] ({}), found shape {:?}",
+                    notes.t, p.shape
+                ),
+            ));
+        }
+        // Poses stored as rotation matrices [T, …, 3, 3] must be rotations.
+        let rank = p.shape.len();
+        if p.name != "expression" && rank >= 3 && p.shape[rank - 2..] == [3, 3] {
+            for (i, m) in p.data.chunks_exact(9).enumerate() {
+                let r = [0, 1, 2].map(|a| [0, 1, 2].map(|b| f64::from(m[3 * a + b])));
+                if let Some(problem) = rotation_problem(&r) {
+                    let idx = unravel(i, &p.shape[..rank - 2]);
+                    let which = if idx.len() > 1 {
+                        format!("rotation matrix {:?}", &idx[1..])
+                    } else {
+                        "the rotation matrix".into()
+                    };
+                    return Err(invalid(
+                        dir,
+                        HUMAN,
+                        &p.name,
+                        Some(idx[0]),
+                        format!("{which} {problem}"),
+                    ));
+                }
+            }
+        }
     }
+    Ok(())
+}
 
-    // ground_truth.npz
+/// ground_truth.npz (when the clip has one).
+fn validate_ground_truth(
+    clip: &Clip,
+    dir: &Path,
+    d: Dims,
+    notes: &Notes,
+) -> Result<(), BundleError> {
+    let Dims { t, j, .. } = d;
     if let Some(gt) = &clip.ground_truth {
         let g = GROUND_TRUTH;
         check_len(
@@ -479,8 +619,13 @@ pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
             return Err(invalid(dir, g, "world_from_pi3", None, msg));
         }
     }
+    Ok(())
+}
 
-    // frames
+/// the frame files.
+fn validate_frames(clip: &Clip, dir: &Path, d: Dims, notes: &Notes) -> Result<(), BundleError> {
+    let meta = &clip.meta;
+    let Dims { t, .. } = d;
     if let Some(frames) = &clip.frames {
         let Some(fd) = &meta.frames_dir else {
             return Err(invalid(
@@ -503,4 +648,69 @@ pub fn validate_clip(clip: &Clip, dir: &Path) -> Result<(), BundleError> {
         }
     }
     Ok(())
+}
+
+/// Frame numbers as ranges: `1, 3–5, 9`.
+fn frame_ranges(frames: &[usize]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < frames.len() {
+        let mut j = i;
+        while j + 1 < frames.len() && frames[j + 1] == frames[j] + 1 {
+            j += 1;
+        }
+        out.push(if j == i {
+            frames[i].to_string()
+        } else {
+            format!("{}–{}", frames[i], frames[j])
+        });
+        i = j + 1;
+    }
+    out.join(", ")
+}
+
+/// Warnings about single frames of a valid clip ([`validate_clip`] rejects a clip where
+/// every frame has the problem): frames whose mask has no person pixel, frames without a
+/// valid depth pixel.
+pub(crate) fn frame_warnings(clip: &Clip) -> Vec<String> {
+    let t = clip.meta.frames;
+    let n = clip.meta.depth_pixels();
+    let mut out = Vec::new();
+    if n == 0 {
+        return out;
+    }
+    let empty: Vec<usize> = clip
+        .masks
+        .person
+        .chunks_exact(n)
+        .enumerate()
+        .filter(|(_, m)| !m.contains(&1))
+        .map(|(f, _)| f)
+        .collect();
+    if !empty.is_empty() {
+        out.push(format!(
+            "{MASKS}: key \"person\": no person pixel in frame(s) {} ({} of {t}): the \
+             person's depth is not used there, and any of the person seen there stays in the \
+             scene",
+            frame_ranges(&empty),
+            empty.len()
+        ));
+    }
+    let no_depth: Vec<usize> = clip
+        .scene
+        .depth
+        .chunks_exact(n)
+        .enumerate()
+        .filter(|(_, d)| !d.iter().any(|&x| valid_depth(x)))
+        .map(|(f, _)| f)
+        .collect();
+    if !no_depth.is_empty() {
+        out.push(format!(
+            "{SCENE}: key \"depth\": no valid pixel (finite and > 0) in frame(s) {} ({} of \
+             {t}): those frames add nothing to the scene",
+            frame_ranges(&no_depth),
+            no_depth.len()
+        ));
+    }
+    out
 }

@@ -1002,24 +1002,26 @@ pub fn validate(rec: &Recording) -> Result<(), McapError> {
             what: "the camera intrinsics".into(),
         });
     }
-    if rec
+    if let Some((i, v)) = rec
         .terrain
         .vertices
         .iter()
-        .any(|v| !v.iter().all(|c| c.is_finite()))
+        .enumerate()
+        .find(|(_, v)| !v.iter().all(|c| c.is_finite()))
     {
         return Err(McapError::NotFinite {
-            what: "a terrain vertex".into(),
+            what: format!("terrain vertex {i} ({}, {}, {})", v.x, v.y, v.z),
         });
     }
     check_faces("terrain", &rec.terrain.faces, rec.terrain.vertices.len())?;
-    if rec
+    if let Some((i, p)) = rec
         .scene_points
         .iter()
-        .any(|p| !p.iter().all(|c| c.is_finite()))
+        .enumerate()
+        .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
     {
         return Err(McapError::NotFinite {
-            what: "a scene point".into(),
+            what: format!("scene point {i} {p:?}"),
         });
     }
     for (frame, c) in rec.cameras.iter().enumerate() {
@@ -1042,9 +1044,13 @@ pub fn validate(rec: &Recording) -> Result<(), McapError> {
                     found: vs.len(),
                 });
             }
-            if vs.iter().any(|p| !p.iter().all(|c| c.is_finite())) {
+            if let Some((i, p)) = vs
+                .iter()
+                .enumerate()
+                .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+            {
                 return Err(McapError::NotFinite {
-                    what: format!("frame {frame}: a human vertex"),
+                    what: format!("frame {frame}: human vertex {i} {p:?}"),
                 });
             }
         }

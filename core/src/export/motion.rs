@@ -70,8 +70,15 @@ pub enum MotionError {
         expected: usize,
         found: usize,
     },
-    #[error("frame {frame}: {what} is not finite")]
-    NotFinite { frame: usize, what: &'static str },
+    /// A NaN or infinity: `what` is the array (`root_pos`, `joint_pos`, `joint_vel`, …),
+    /// `column` the joint, body or coordinate within the frame.
+    #[error("frame {frame}: {what}, {column}: expected a finite number, found {value}")]
+    NotFinite {
+        frame: usize,
+        what: &'static str,
+        column: String,
+        value: f64,
+    },
     #[error("frame {frame}: {what} is not a unit quaternion (norm {norm})")]
     NotUnit {
         frame: usize,
@@ -177,16 +184,13 @@ impl RobotMotion {
                     found: self.joint_pos[t].len(),
                 });
             }
-            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-            for (what, ok) in [
-                ("root_pos", finite(&self.root_pos[t])),
-                ("root_quat_wxyz", finite(&self.root_quat_wxyz[t])),
-                ("joint_pos", finite(&self.joint_pos[t])),
-            ] {
-                if !ok {
-                    return Err(MotionError::NotFinite { frame: t, what });
-                }
-            }
+            finite_row(t, "root_pos", &self.root_pos[t], |i| XYZ[i].into())?;
+            finite_row(t, "root_quat_wxyz", &self.root_quat_wxyz[t], |i| {
+                WXYZ[i].into()
+            })?;
+            finite_row(t, "joint_pos", &self.joint_pos[t], |i| {
+                joint_column(&self.joint_names, i)
+            })?;
             let norm = qnorm(&self.root_quat_wxyz[t]);
             if (norm - 1.0).abs() > UNIT_TOL {
                 return Err(MotionError::NotUnit {
@@ -197,6 +201,84 @@ impl RobotMotion {
             }
         }
         Ok(())
+    }
+}
+
+const XYZ: [&str; 3] = ["x", "y", "z"];
+const WXYZ: [&str; 4] = ["w", "x", "y", "z"];
+
+/// `joint "name" (index i)`, or `joint i` past the names.
+fn joint_column(names: &[String], i: usize) -> String {
+    match names.get(i) {
+        Some(n) => format!("joint \"{n}\" (index {i})"),
+        None => format!("joint {i}"),
+    }
+}
+
+/// `body "name" (index b) z`.
+fn body_column(names: &[String], b: usize, coord: &str) -> String {
+    match names.get(b) {
+        Some(n) => format!("body \"{n}\" (index {b}) {coord}"),
+        None => format!("body {b} {coord}"),
+    }
+}
+
+/// The first non-finite value of one frame's row, named by `column(i)`.
+fn finite_row(
+    frame: usize,
+    what: &'static str,
+    row: &[f64],
+    column: impl Fn(usize) -> String,
+) -> Result<(), MotionError> {
+    match row.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(MotionError::NotFinite {
+            frame,
+            what,
+            column: column(i),
+            value: row[i],
+        }),
+    }
+}
+
+/// The first non-finite value of per-frame, per-body vectors.
+fn finite_bodies<const N: usize>(
+    what: &'static str,
+    frames: &[Vec<[f64; N]>],
+    names: &[String],
+    coords: &[&str; N],
+) -> Result<(), MotionError> {
+    for (t, bodies) in frames.iter().enumerate() {
+        for (b, v) in bodies.iter().enumerate() {
+            finite_row(t, what, v, |i| body_column(names, b, coords[i]))?;
+        }
+    }
+    Ok(())
+}
+
+impl MotionArrays {
+    /// Every array of `motion.npz` finite (the derived velocities included).
+    pub fn check_finite(&self) -> Result<(), MotionError> {
+        if !self.fps.is_finite() {
+            return Err(MotionError::BadFps(self.fps));
+        }
+        for t in 0..self.frames() {
+            finite_row(t, "root_pos", &self.root_pos[t], |i| XYZ[i].into())?;
+            finite_row(t, "root_quat_w", &self.root_quat_w[t], |i| WXYZ[i].into())?;
+            for (what, rows) in [
+                ("joint_pos", &self.joint_pos),
+                ("joint_vel", &self.joint_vel),
+            ] {
+                if let Some(row) = rows.get(t) {
+                    finite_row(t, what, row, |i| joint_column(&self.joint_names, i))?;
+                }
+            }
+        }
+        let names = &self.body_names;
+        finite_bodies("body_pos_w", &self.body_pos_w, names, &XYZ)?;
+        finite_bodies("body_quat_w", &self.body_quat_w, names, &WXYZ)?;
+        finite_bodies("body_lin_vel_w", &self.body_lin_vel_w, names, &XYZ)?;
+        finite_bodies("body_ang_vel_w", &self.body_ang_vel_w, names, &XYZ)
     }
 }
 
@@ -515,20 +597,15 @@ fn body_poses(
         }
         let mut fp = Vec::with_capacity(b_n);
         let mut fq = Vec::with_capacity(b_n);
-        for (p, q) in frame {
-            if !p.iter().all(|x| x.is_finite()) {
-                return Err(MotionError::NotFinite {
-                    frame: t,
-                    what: "a body position from the FK",
-                });
-            }
+        for (b, (p, q)) in frame.into_iter().enumerate() {
+            let names = &m.body_names;
+            finite_row(t, "a body position from the FK", &p, |i| {
+                body_column(names, b, XYZ[i])
+            })?;
+            finite_row(t, "a body quaternion from the FK", &q, |i| {
+                body_column(names, b, WXYZ[i])
+            })?;
             let norm = qnorm(&q);
-            if !norm.is_finite() {
-                return Err(MotionError::NotFinite {
-                    frame: t,
-                    what: "a body quaternion from the FK",
-                });
-            }
             if (norm - 1.0).abs() > UNIT_TOL {
                 return Err(MotionError::NotUnit {
                     frame: t,
@@ -623,10 +700,12 @@ fn flat<const N: usize>(v: &[Vec<[f64; N]>]) -> Vec<f64> {
 
 /// Writes `motion.npz` at 50 fps ([`NPZ_FPS`]): see the module documentation for the keys.
 pub fn write_motion_npz(path: &Path, m: &RobotMotion, fk: BodyFk) -> Result<(), MotionIoError> {
-    let a = motion_arrays(m, fk, NPZ_FPS).map_err(|source| MotionIoError::Motion {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let a = motion_arrays(m, fk, NPZ_FPS)
+        .and_then(|a| a.check_finite().map(|()| a))
+        .map_err(|source| MotionIoError::Motion {
+            path: path.to_path_buf(),
+            source,
+        })?;
     let t_n = a.frames();
     let nq = a.joint_names.len();
     let b_n = a.body_names.len();
@@ -683,10 +762,21 @@ pub fn write_motion_gmr_pkl(path: &Path, m: &RobotMotion, fk: BodyFk) -> Result<
         .collect();
     let dof_pos: Vec<f64> = m.joint_pos.iter().flatten().copied().collect();
     let mut local = Vec::with_capacity(t_n * b_n * 3);
-    for ((p, q), bodies) in m.root_pos.iter().zip(&m.root_quat_wxyz).zip(&body_pos) {
+    for (t, ((p, q), bodies)) in m
+        .root_pos
+        .iter()
+        .zip(&m.root_quat_wxyz)
+        .zip(&body_pos)
+        .enumerate()
+    {
         let inv = qconj(&qnormalize(*q));
-        for bp in bodies {
-            local.extend(qrotate(&inv, &[bp[0] - p[0], bp[1] - p[1], bp[2] - p[2]]));
+        for (b, bp) in bodies.iter().enumerate() {
+            let v = qrotate(&inv, &[bp[0] - p[0], bp[1] - p[1], bp[2] - p[2]]);
+            finite_row(t, "local_body_pos", &v, |i| {
+                body_column(&m.body_names, b, XYZ[i])
+            })
+            .map_err(motion_err)?;
+            local.extend(v);
         }
     }
 

@@ -42,6 +42,69 @@ pub enum ExportError {
     },
     #[error("{count} triangles do not fit a binary STL (at most 2^32 − 1): {}", .path.display())]
     TooManyTriangles { path: PathBuf, count: usize },
+    /// Data that must not reach the file (a NaN or infinite coordinate, a face index past
+    /// the vertices), found before the file is created: `message` names the vertex, face or
+    /// piece, what was expected and what was found.
+    #[error("{message}: {}", .path.display())]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// Checks a mesh before it is written to `path`: every vertex finite (and, with
+/// `f32_range`, within f32 range: binary STL stores f32), every face index below the
+/// vertex count.
+pub fn check_mesh(path: &Path, mesh: &TriangleMesh, f32_range: bool) -> Result<(), ExportError> {
+    let invalid = |message: String| ExportError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    for (i, v) in mesh.vertices.iter().enumerate() {
+        if !v.iter().all(|c| c.is_finite()) {
+            return Err(invalid(format!(
+                "terrain vertex {i}: expected finite coordinates, found ({}, {}, {})",
+                v.x, v.y, v.z
+            )));
+        }
+        if f32_range && !v.iter().all(|&c| (c as f32).is_finite()) {
+            return Err(invalid(format!(
+                "terrain vertex {i}: expected coordinates within the f32 range of binary STL, \
+                 found ({}, {}, {})",
+                v.x, v.y, v.z
+            )));
+        }
+    }
+    let n = mesh.vertices.len();
+    if let Some((f, face)) = mesh
+        .faces
+        .iter()
+        .enumerate()
+        .find(|(_, f)| f.iter().any(|&i| i as usize >= n))
+    {
+        return Err(invalid(format!(
+            "terrain face {f}: expected vertex indices < {n} (the vertex count), found {face:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks the convex pieces before `scene.xml` is written to `path`: every vertex finite.
+pub fn check_pieces(path: &Path, pieces: &[ConvexPiece]) -> Result<(), ExportError> {
+    for p in pieces {
+        if let Some((i, v)) = p
+            .vertices
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(ExportError::Invalid {
+                path: path.to_path_buf(),
+                message: format!(
+                    "terrain piece \"{}\" vertex {i}: expected finite coordinates, found ({}, {}, {})",
+                    p.name, v.x, v.y, v.z
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------
@@ -392,7 +455,9 @@ pub fn terrain_mesh(set: &PrimitiveSet) -> TriangleMesh {
 // Files
 
 /// Writes `mesh` as Wavefront OBJ, `comment` (any number of lines) as `#` lines on top.
+/// Refuses (before creating the file) a mesh that [`check_mesh`] rejects.
 pub fn write_obj(path: &Path, mesh: &TriangleMesh, comment: &str) -> Result<(), ExportError> {
+    check_mesh(path, mesh, false)?;
     std::fs::write(path, mesh.to_obj(comment)).map_err(|source| ExportError::Write {
         path: path.to_path_buf(),
         source,
@@ -429,8 +494,10 @@ pub fn stl_bytes(mesh: &TriangleMesh) -> Option<Vec<u8>> {
     Some(out)
 }
 
-/// Writes `mesh` as binary STL (see [`stl_bytes`]).
+/// Writes `mesh` as binary STL (see [`stl_bytes`]); refuses (before creating the file) a
+/// mesh that [`check_mesh`] rejects.
 pub fn write_stl(path: &Path, mesh: &TriangleMesh) -> Result<(), ExportError> {
+    check_mesh(path, mesh, true)?;
     let bytes = stl_bytes(mesh).ok_or_else(|| ExportError::TooManyTriangles {
         path: path.to_path_buf(),
         count: mesh.faces.len(),
@@ -1235,5 +1302,80 @@ mod tests {
                 p.volume()
             );
         }
+    }
+
+    /// `terrain.obj` / `terrain.stl` are refused before they are created when a vertex is
+    /// not finite (or a face points past the vertices); the error names the file, the
+    /// vertex and the value.
+    #[test]
+    fn terrain_writers_refuse_non_finite_vertices() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut set = PrimitiveSet::new();
+        horizontal(&mut set, 0.3, l_outline(), SurfaceKind::Top);
+        let good = terrain_mesh(&set);
+        let mut mesh = good.clone();
+        mesh.vertices[2].z = f64::NAN;
+        let obj = dir.path().join("terrain.obj");
+        let stl = dir.path().join("terrain.stl");
+        for e in [
+            write_obj(&obj, &mesh, "test").unwrap_err(),
+            write_stl(&stl, &mesh).unwrap_err(),
+        ] {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("terrain vertex 2: expected finite coordinates, found (")
+                    && msg.contains(", NaN)")
+                    && msg.contains("terrain."),
+                "{msg}"
+            );
+        }
+        // Finite in f64 but not in the f32 of binary STL.
+        let mut mesh = good.clone();
+        mesh.vertices[0].x = 1e39;
+        let msg = write_stl(&stl, &mesh).unwrap_err().to_string();
+        assert!(
+            msg.contains("terrain vertex 0") && msg.contains("f32 range"),
+            "{msg}"
+        );
+        let mut mesh = good.clone();
+        mesh.faces[1][0] = mesh.vertices.len() as u32;
+        let msg = write_obj(&obj, &mesh, "").unwrap_err().to_string();
+        assert!(
+            msg.contains("terrain face 1: expected vertex indices <"),
+            "{msg}"
+        );
+        assert!(!obj.exists() && !stl.exists());
+        write_obj(&obj, &good, "test").unwrap();
+        write_stl(&stl, &good).unwrap();
+    }
+
+    /// `scene.xml` is refused before it is created when a convex piece has a non-finite
+    /// vertex or the MJCF would hold a NaN or an infinity.
+    #[test]
+    fn scene_xml_refuses_non_finite_terrain() {
+        use crate::export::scene::write_scene_xml;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("scene.xml");
+        let robot = crate::robot::RobotModel::g1();
+        let mut set = PrimitiveSet::new();
+        horizontal(&mut set, 0.3, l_outline(), SurfaceKind::Top);
+        let good = convex_pieces(&set, DEFAULT_SLAB_THICKNESS_M);
+        let mut pieces = good.clone();
+        pieces[1].vertices[3].y = f64::INFINITY;
+        let msg = write_scene_xml(&path, &robot, &pieces, "test")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("terrain piece \"terrain_1\" vertex 3: expected finite coordinates")
+                && msg.contains("inf")
+                && msg.contains("scene.xml"),
+            "{msg}"
+        );
+        assert!(!path.exists());
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert!(left.is_empty(), "files left behind: {left:?}");
+        write_scene_xml(&path, &robot, &good, "test").unwrap();
+        let xml = std::fs::read_to_string(&path).unwrap();
+        assert!(xml.contains("terrain_1") && !xml.contains("NaN"));
     }
 }

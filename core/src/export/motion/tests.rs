@@ -594,3 +594,114 @@ fn motion_check_export_script_smoke() {
     assert!(!pass && log.contains("body_pos_w"), "{log}");
     eprintln!("{log}");
 }
+
+/// `motion.csv`, `motion.npz` and `motion_gmr.pkl` refuse a motion with a NaN, naming the
+/// frame and the joint, and create no file (nor a `.partial`).
+#[test]
+fn motion_writers_refuse_non_finite_values_before_creating_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut m = analytic(30.0, 5, 3, 1.0, names("b", 2));
+    m.joint_pos[2][1] = f64::NAN;
+    let csv = dir.path().join("motion.csv");
+    let npz = dir.path().join("motion.npz");
+    let pkl = dir.path().join("motion_gmr.pkl");
+    let errors = [
+        write_motion_csv(&csv, &m).unwrap_err(),
+        write_motion_npz(&npz, &m, &two_body_fk).unwrap_err(),
+        write_motion_gmr_pkl(&pkl, &m, &two_body_fk).unwrap_err(),
+    ];
+    for (e, path) in errors.iter().zip([&csv, &npz, &pkl]) {
+        assert!(
+            matches!(
+                e,
+                MotionIoError::Motion {
+                    source: MotionError::NotFinite {
+                        frame: 2,
+                        what: "joint_pos",
+                        ..
+                    },
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let msg = e.to_string();
+        for n in [
+            "frame 2",
+            "joint_pos",
+            "joint \"joint_1\" (index 1)",
+            "expected a finite number, found NaN",
+            &*path.display().to_string(),
+        ] {
+            assert!(msg.contains(n), "message lacks {n:?}: {msg}");
+        }
+    }
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+
+    // The root: frame 4, z.
+    let mut m = analytic(30.0, 5, 3, 1.0, names("b", 2));
+    m.root_pos[4][2] = f64::INFINITY;
+    let e = write_motion_csv(&csv, &m).unwrap_err().to_string();
+    assert!(
+        e.contains("frame 4: root_pos, z: expected a finite number, found inf"),
+        "{e}"
+    );
+    assert!(!csv.exists());
+}
+
+/// A NaN body pose from the FK names the frame and the body; derived values that
+/// overflow (velocities of a finite but huge motion) are caught before `motion.npz` is
+/// created.
+#[test]
+fn motion_writers_refuse_non_finite_fk_and_derived_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = analytic(30.0, 5, 3, 1.0, names("b", 2));
+    // Frame 2 (t = 2/30 s) has joint 0 = 0.5 · t.
+    let nan_fk = |p: &[f64; 3], q: &[f64; 4], j: &[f64]| {
+        let mut v = two_body_fk(p, q, j);
+        if (j[0] - 0.5 * 2.0 / 30.0).abs() < 1e-12 {
+            v[1].0[1] = f64::NAN;
+        }
+        v
+    };
+    let pkl = dir.path().join("motion_gmr.pkl");
+    let e = write_motion_gmr_pkl(&pkl, &m, &nan_fk)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(
+            "frame 2: a body position from the FK, body \"b_1\" (index 1) y: expected a finite number, found NaN"
+        ),
+        "{e}"
+    );
+    assert!(!pkl.exists());
+
+    let mut m = analytic(30.0, 4, 3, 1.0, names("b", 2));
+    m.root_pos[1][0] = 1.7e308;
+    m.root_pos[2][0] = -1.7e308;
+    m.check().unwrap();
+    let npz = dir.path().join("motion.npz");
+    let e = write_motion_npz(&npz, &m, &two_body_fk).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            MotionIoError::Motion {
+                source: MotionError::NotFinite {
+                    what: "body_lin_vel_w",
+                    ..
+                },
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .contains("body \"b_0\" (index 0) x: expected a finite number, found inf"),
+        "{e}"
+    );
+    assert!(!npz.exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+}
