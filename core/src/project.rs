@@ -480,6 +480,42 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ProjectError> {
     Ok(())
 }
 
+/// How old a temporary file of [`write_atomic`] must be before a save takes it for the
+/// leftover of a process that was killed while writing (a write takes milliseconds).
+const STALE_TEMPORARY: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Removes `NAME.tmp<pid>`, `NAME.bak.tmp<pid>`, … beside `path` that are older than
+/// [`STALE_TEMPORARY`]: what savers killed mid-write left (best effort; a file that
+/// cannot be removed stays).
+fn remove_stale_temporaries(path: &Path) {
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let Ok(entries) = std::fs::read_dir(project_dir(path)) else {
+        return;
+    };
+    let now = std::time::SystemTime::now();
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(name.as_str()) else {
+            continue;
+        };
+        let ours = [".tmp", ".bak.tmp", ".autosave.tmp"].iter().any(|prefix| {
+            rest.strip_prefix(prefix)
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        });
+        let old = e
+            .metadata()
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| now.duration_since(t).ok())
+            .is_some_and(|age| age > STALE_TEMPORARY);
+        if ours && old {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 fn modified(path: &Path) -> Option<std::time::SystemTime> {
     std::fs::metadata(path).and_then(|m| m.modified()).ok()
 }
@@ -655,6 +691,7 @@ impl Project {
                 source,
             })?;
         }
+        remove_stale_temporaries(path);
         Ok(())
     }
 

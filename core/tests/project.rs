@@ -330,6 +330,49 @@ fn saves_keep_backup_generations() {
     );
 }
 
+#[test]
+fn a_save_removes_temporaries_left_by_killed_savers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("p.mmproj.json");
+    sample().save(&path).unwrap();
+    let old = SystemTime::now() - Duration::from_secs(600);
+    let mut made = Vec::new();
+    for name in [
+        "p.mmproj.json.tmp123",
+        "p.mmproj.json.bak.tmp45",
+        "p.mmproj.json.autosave.tmp6",
+        "p.mmproj.json.tmp77",
+        "p.mmproj.json.tmpx",
+        "q.mmproj.json.tmp9",
+    ] {
+        let f = tmp.path().join(name);
+        std::fs::write(&f, "{").unwrap();
+        made.push(f);
+    }
+    // All but the fourth are old (a saver killed long ago); the fourth may be another
+    // process writing right now.
+    for (i, f) in made.iter().enumerate() {
+        if i != 3 {
+            std::fs::File::options()
+                .write(true)
+                .open(f)
+                .unwrap()
+                .set_modified(old)
+                .unwrap();
+        }
+    }
+    sample().save(&path).unwrap();
+    assert_eq!(
+        names(tmp.path()),
+        [
+            "p.mmproj.json",
+            "p.mmproj.json.tmp77",
+            "p.mmproj.json.tmpx",
+            "q.mmproj.json.tmp9"
+        ]
+    );
+}
+
 /// The child side of [`killed_savers_leave_a_loadable_project`]: saves and autosaves two
 /// projects in turn until it is killed.
 fn saver_loop(path: &Path) -> ! {
