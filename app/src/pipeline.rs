@@ -324,6 +324,9 @@ pub fn export_reconstruction_observed(
             .collect(),
     };
     human.write(&out.join("human.npz"))?;
+    // Every frame's vertices are held three ways on a long clip (the clip's, these f64,
+    // the recording's): free each copy as soon as it is written.
+    drop(human);
     let set = rec.frame.primitives(&rec.scene.fit.primitives);
     let mesh = terrain_mesh(&set);
     write_obj(
@@ -384,6 +387,7 @@ pub fn export_reconstruction_observed(
     // per frame, and the solvers' iterations.
     let t_rec = Instant::now();
     let recording = run_recording(clip, rec, &mesh, &vertices, &robot, &configs, &ret.frames);
+    drop(vertices);
     let path = out.join("recording.mcap");
     let mcap = write_recording_mcap(&path, &recording)
         .with_context(|| format!("writing {}", path.display()))?;
@@ -411,6 +415,7 @@ pub fn export_reconstruction_observed(
     #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
     let recording_rrd_ms: Option<f64> = None;
     observer.finished(&recording);
+    drop(recording);
     let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
     // Left foot, right foot, left hand, right hand.
     let frames_in_contact: Vec<usize> = (0..4)
