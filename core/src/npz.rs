@@ -270,6 +270,25 @@ pub(crate) const MAX_NPY_HEADER: usize = 10_000;
 /// plain array's header nests 2 deep (`{… 'shape': (…)}`).
 pub(crate) const MAX_NPY_HEADER_NESTING: usize = 6;
 
+/// The `.npy` preamble at the start of `bytes` (magic, version, header length): the
+/// preamble's own length (10 for version 1, 12 for 2 and 3) and the header length it
+/// declares, or why it is none. Also for the mocap readers, which check the declared
+/// length against the data before npyz allocates it.
+pub(crate) fn npy_preamble(bytes: &[u8]) -> Result<(usize, u64), String> {
+    match bytes {
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 1, _, a, b, ..] => {
+            Ok((10, u64::from(u16::from_le_bytes([*a, *b]))))
+        }
+        [0x93, b'N', b'U', b'M', b'P', b'Y', 2 | 3, _, a, b, c, d, ..] => {
+            Ok((12, u64::from(u32::from_le_bytes([*a, *b, *c, *d]))))
+        }
+        [0x93, b'N', b'U', b'M', b'P', b'Y', v, _, _, _, ..] => {
+            Err(format!("unsupported .npy format version {v}"))
+        }
+        _ => Err("not an .npy entry (no \\x93NUMPY magic)".into()),
+    }
+}
+
 /// Why the header text `text` (the dict after the length field) is refused before it
 /// is parsed, if it is: longer than [`MAX_NPY_HEADER`] or nested deeper than
 /// [`MAX_NPY_HEADER_NESTING`] (brackets counted inside strings too).
@@ -491,18 +510,9 @@ impl NpzReader {
     }
 
     fn parse_npy(&self, key: &str, bytes: Vec<u8>) -> Result<RawArray, NpzError> {
-        if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-            return Err(self.corrupt(key, "not an .npy entry (no \\x93NUMPY magic)"));
-        }
-        let (pre, header_len) = match bytes[6] {
-            1 => (10, usize::from(u16::from_le_bytes([bytes[8], bytes[9]]))),
-            2 | 3 if bytes.len() >= 12 => {
-                let n = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-                (12, usize::try_from(n).unwrap_or(usize::MAX))
-            }
-            v => {
-                return Err(self.corrupt(key, format!("unsupported .npy format version {v}")));
-            }
+        let (pre, header_len) = match npy_preamble(&bytes) {
+            Ok((pre, len)) => (pre, usize::try_from(len).unwrap_or(usize::MAX)),
+            Err(m) => return Err(self.corrupt(key, m)),
         };
         let data_start = pre + header_len;
         if header_len > bytes.len() - pre {

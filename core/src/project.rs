@@ -528,6 +528,17 @@ impl Project {
 
     /// Parses project JSON; `path` names the file in errors.
     pub fn from_json(text: &str, path: &Path) -> Result<Self, ProjectError> {
+        Self::parse(text, path, false)
+    }
+
+    /// [`Project::from_json`] for a project that did not come from a file of ours (the web
+    /// studio's POST): the top level must also carry `version` and `clips`.
+    pub fn from_json_strict(text: &str, path: &Path) -> Result<Self, ProjectError> {
+        Self::parse(text, path, true)
+    }
+
+    /// [`Project::from_json`], and with `strict` [`Project::from_json_strict`].
+    fn parse(text: &str, path: &Path, strict: bool) -> Result<Self, ProjectError> {
         let value: serde_json::Value =
             serde_json::from_str(text).map_err(|e| ProjectError::Syntax {
                 path: path.to_path_buf(),
@@ -601,32 +612,19 @@ impl Project {
                 line: locate(text, name, 1),
             });
         }
-        Ok(project)
-    }
-
-    /// [`Project::from_json`] for a project that did not come from a file of ours (the web
-    /// studio's POST): the top level must also carry `version` and `clips`.
-    pub fn from_json_strict(text: &str, path: &Path) -> Result<Self, ProjectError> {
-        let project = Self::from_json(text, path)?;
-        // from_json has checked that the text is a JSON object.
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| ProjectError::Syntax {
+        if strict
+            && let Some(key) = ["version", "clips"]
+                .into_iter()
+                .find(|k| value.get(k).is_none())
+        {
+            return Err(ProjectError::Value {
                 path: path.to_path_buf(),
-                line: e.line(),
-                column: e.column(),
-                message: strip_position(&e.to_string()),
-            })?;
-        for key in ["version", "clips"] {
-            if value.get(key).is_none() {
-                return Err(ProjectError::Value {
-                    path: path.to_path_buf(),
-                    key: key.into(),
-                    message: format!(
-                        "missing: a project must carry \"version\": {PROJECT_VERSION} and \"clips\": [...]"
-                    ),
-                    line: None,
-                });
-            }
+                key: key.into(),
+                message: format!(
+                    "missing: a project must carry \"version\": {PROJECT_VERSION} and \"clips\": [...]"
+                ),
+                line: None,
+            });
         }
         Ok(project)
     }

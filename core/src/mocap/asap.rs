@@ -77,21 +77,6 @@ pub(super) fn check_claim(
     }
 }
 
-/// Where the header of a `.npy` whose first (up to 12) bytes are `prefix` ends: the
-/// magic, version and length fields plus the length they declare; `None` when `prefix`
-/// is no `.npy` preamble (npyz then says what is wrong).
-pub(super) fn npy_header_end(prefix: &[u8]) -> Option<u64> {
-    match prefix {
-        [0x93, b'N', b'U', b'M', b'P', b'Y', 1, _, a, b, ..] => {
-            Some(10 + u64::from(u16::from_le_bytes([*a, *b])))
-        }
-        [0x93, b'N', b'U', b'M', b'P', b'Y', 2 | 3, _, a, b, c, d, ..] => {
-            Some(12 + u64::from(u32::from_le_bytes([*a, *b, *c, *d])))
-        }
-        _ => None,
-    }
-}
-
 /// Fails when the `.npy` header of `data` (`avail` bytes in all) declares a length
 /// past its end: npyz allocates the declared length before reading the header, so a
 /// header claiming 4 GiB must be an error first.
@@ -109,9 +94,11 @@ pub(super) fn check_npy_preamble(
     };
     let mut head = Vec::with_capacity(12);
     (&mut data).take(12).read_to_end(&mut head).map_err(io)?;
-    let Some(end) = npy_header_end(&head) else {
+    // Not a preamble at all: npyz says what is wrong.
+    let Ok((pre, text_len)) = crate::npz::npy_preamble(&head) else {
         return Ok(());
     };
+    let end = pre as u64 + text_len;
     if end > avail {
         return Err(array_err(
             path,
@@ -122,8 +109,6 @@ pub(super) fn check_npy_preamble(
     }
     // The header text, checked as the npz reader checks it (npyz's parser backtracks
     // exponentially in deep nesting): at most MAX_NPY_HEADER bytes are read.
-    let pre = if head[6] == 1 { 10 } else { 12 };
-    let text_len = end - pre;
     if text_len > crate::npz::MAX_NPY_HEADER as u64 {
         return Err(array_err(
             path,
@@ -136,7 +121,7 @@ pub(super) fn check_npy_preamble(
         ));
     }
     data.take(text_len).read_to_end(&mut head).map_err(io)?;
-    match crate::npz::npy_header_problem(&head[pre as usize..]) {
+    match crate::npz::npy_header_problem(&head[pre..]) {
         Some(problem) => Err(array_err(path, key, expected, problem)),
         None => Ok(()),
     }
@@ -384,22 +369,6 @@ mod tests {
         }
     }
 
-    /// A `.npy` (1.0) of `values` f32s whose header says `shape` (any text).
-    fn npy_claiming(shape: &str, values: usize) -> Vec<u8> {
-        let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + dict.len() + 1) % 64 != 0 {
-            dict.push(' ');
-        }
-        dict.push('\n');
-        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-        npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
-        npy.extend_from_slice(dict.as_bytes());
-        for i in 0..values {
-            npy.extend_from_slice(&(i as f32).to_le_bytes());
-        }
-        npy
-    }
-
     /// Found in review for tests/fuzz.rs (its npy-shape mutations cover both): `T · 24 · 3`
     /// wrapped for T = 2^61 (so no data "matched" the shape and building 2^61 frames
     /// panicked), and a 10^12-frame claim was only an I/O error at the end of the data;
@@ -414,7 +383,7 @@ mod tests {
         ] {
             let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
             zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
-            std::io::Write::write_all(&mut zip, &npy_claiming(shape, values))?;
+            std::io::Write::write_all(&mut zip, &crate::mocap::npy_claiming(shape, values))?;
             zip.finish()?;
             match read(&path) {
                 Err(MocapError::Array {
@@ -442,7 +411,7 @@ mod tests {
     {
         let dir = tempfile::tempdir()?;
         let path = dir.path().join("bad.npz");
-        let mut npy = npy_claiming("(2, 24, 3)", 144);
+        let mut npy = crate::mocap::npy_claiming("(2, 24, 3)", 144);
         npy[6] = 2;
         let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
         zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
@@ -472,7 +441,7 @@ mod tests {
         let shape = format!("(2, 24, 3), 'x': {}", "{".repeat(40));
         let mut zip = zip::ZipWriter::new(std::fs::File::create(&path)?);
         zip.start_file("smpl_joints.npy", zip::write::FileOptions::default())?;
-        std::io::Write::write_all(&mut zip, &npy_claiming(&shape, 144))?;
+        std::io::Write::write_all(&mut zip, &crate::mocap::npy_claiming(&shape, 144))?;
         zip.finish()?;
         match read(&path) {
             Err(MocapError::Array { key, found, .. }) => {

@@ -416,22 +416,6 @@ mod tests {
         Ok(())
     }
 
-    /// A `.npy` (1.0) of `values` f32s whose header says `shape` (any text).
-    fn npy_claiming(shape: &str, values: usize) -> Vec<u8> {
-        let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
-        while (10 + dict.len() + 1) % 64 != 0 {
-            dict.push(' ');
-        }
-        dict.push('\n');
-        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-        npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
-        npy.extend_from_slice(dict.as_bytes());
-        for i in 0..values {
-            npy.extend_from_slice(&(i as f32).to_le_bytes());
-        }
-        npy
-    }
-
     /// Found in review for tests/fuzz.rs (its npy-shape mutations cover both): a first
     /// dimension T with T · 159 ≡ the values present (mod 2^64) passed the length check and
     /// indexing past the data panicked; a 10^12-frame claim was an I/O error at the end of
@@ -452,7 +436,7 @@ mod tests {
             "(1000000000000, 53, 3)".to_string(),
             format!("({wrap}, 53, 3)"),
         ] {
-            let bytes = npy_claiming(&shape, 317);
+            let bytes = crate::mocap::npy_claiming(&shape, 317);
             std::fs::write(&path, &bytes)?;
             match read(&path) {
                 Err(MocapError::Array {
@@ -480,7 +464,7 @@ mod tests {
     fn a_header_length_past_the_file_is_an_array_error() -> Result<(), Box<dyn std::error::Error>> {
         let dir = tempfile::tempdir()?;
         let path = dir.path().join("bad.npy");
-        let mut npy = npy_claiming("(2, 53, 3)", 318);
+        let mut npy = crate::mocap::npy_claiming("(2, 53, 3)", 318);
         npy[6] = 2;
         std::fs::write(&path, &npy)?;
         match read(&path) {

@@ -384,6 +384,24 @@ pub(crate) mod testing {
     }
 }
 
+/// A `.npy` (1.0) of `values` f32s whose header says `shape` (any text): the readers'
+/// tests of shapes that claim more than the data holds.
+#[cfg(test)]
+pub(crate) fn npy_claiming(shape: &str, values: usize) -> Vec<u8> {
+    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    npy.extend_from_slice(dict.as_bytes());
+    for i in 0..values {
+        npy.extend_from_slice(&(i as f32).to_le_bytes());
+    }
+    npy
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
