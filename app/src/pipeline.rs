@@ -13,7 +13,7 @@ use meshmimic_core::export::motion::{
 };
 use meshmimic_core::export::scene::write_scene_xml;
 use meshmimic_core::recon::pipeline::{
-    ExportSdf, ReconEdits, Reconstruction, RunSettings, export_human, human_quality,
+    ExportSdf, FrameVertices, ReconEdits, Reconstruction, RunSettings, export_joints, export_vertices, human_quality,
     reconstruct_observed, trim_clip,
 };
 use meshmimic_core::recon::solver::{Snapshot, Stage};
@@ -22,6 +22,7 @@ use meshmimic_core::retarget::terrain::pieces_mesh;
 use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality_tracked};
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::scene::export::{convex_pieces, terrain_mesh, write_obj, write_stl};
+use rayon::prelude::*;
 use std::path::Path;
 use std::time::Instant;
 
@@ -309,13 +310,15 @@ pub fn export_reconstruction_observed(
     progress("writing", 0.0);
     let staged = StagedExport::begin(out)?;
     let out = staged.path();
-    let (joints, vertices) = export_human(clip, &rec.state, &rec.frame);
+    // The vertices are made a frame at a time wherever they are used (human.npz, the
+    // quality figures, the recordings): a long clip never holds them all in f64.
+    let joints = export_joints(clip, &rec.state, &rec.frame);
+    let vertices = |t: usize| export_vertices(clip, t, &rec.state, &rec.frame);
     let nj = clip.meta.joint_names.len();
     let f32x3 = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
     let human = ExportHuman {
         joint_names: clip.meta.joint_names.clone(),
         joints: joints.iter().map(f32x3).collect(),
-        vertices: vertices.iter().map(f32x3).collect(),
         num_vertices: clip.human.num_vertices,
         faces: clip.human.faces.clone(),
         scale: rec.state.alpha,
@@ -323,9 +326,9 @@ pub fn export_reconstruction_observed(
             .map(|t| f32x3(&joints[t * nj]))
             .collect(),
     };
-    human.write(&out.join("human.npz"))?;
-    // Every frame's vertices are held three ways on a long clip (the clip's, these f64,
-    // the recording's): free each copy as soon as it is written.
+    human.write(&out.join("human.npz"), &|t| {
+        vertices(t).iter().map(f32x3).collect()
+    })?;
     drop(human);
     let set = rec.frame.primitives(&rec.scene.fit.primitives);
     let mesh = terrain_mesh(&set);
@@ -387,7 +390,6 @@ pub fn export_reconstruction_observed(
     // per frame, and the solvers' iterations.
     let t_rec = Instant::now();
     let recording = run_recording(clip, rec, &mesh, &vertices, &robot, &configs, &ret.frames);
-    drop(vertices);
     let path = out.join("recording.mcap");
     let mcap = write_recording_mcap(&path, &recording)
         .with_context(|| format!("writing {}", path.display()))?;
@@ -494,13 +496,12 @@ fn run_recording(
     clip: &Clip,
     rec: &Reconstruction,
     terrain: &meshmimic_core::mesh::TriangleMesh,
-    vertices: &[nalgebra::Point3<f64>],
+    vertices: &FrameVertices<'_>,
     robot: &RobotModel,
     configs: &[RobotConfig],
     retarget: &[FrameResult],
 ) -> Recording {
     let f = &rec.frame;
-    let nv = clip.human.num_vertices.max(1);
     let points: Vec<[f32; 3]> = rec
         .scene
         .cloud
@@ -529,10 +530,11 @@ fn run_recording(
         .collect();
     let human = HumanTrack {
         faces: clip.human.faces.clone(),
-        vertices: vertices
-            .chunks(nv)
-            .map(|c| {
-                c.iter()
+        vertices: (0..clip.meta.frames)
+            .into_par_iter()
+            .map(|t| {
+                vertices(t)
+                    .iter()
                     .map(|p| [p.x as f32, p.y as f32, p.z as f32])
                     .collect()
             })

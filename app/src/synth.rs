@@ -124,18 +124,17 @@ fn write_generated(
                     .map(|q| [q.x as f32, q.y as f32, q.z as f32])
             })
             .collect(),
-        vertices: s
-            .motion
-            .vertices
-            .iter()
-            .flat_map(|f| f.iter().map(|q| [q.x as f32, q.y as f32, q.z as f32]))
-            .collect(),
         num_vertices: s.body.num_vertices(),
         faces: s.body.faces.clone(),
         scale: s.clip.ground_truth.as_ref().map_or(1.0, |g| g.scale),
         translations: pelvis,
     };
-    human.write(&truth_dir.join("human.npz"))?;
+    human.write(&truth_dir.join("human.npz"), &|t| {
+        s.motion.vertices[t]
+            .iter()
+            .map(|q| [q.x as f32, q.y as f32, q.z as f32])
+            .collect()
+    })?;
     let p0 = &s.motion.poses[s.motion.poses.len() / 2].position[0];
     let mesh = terrain_mesh(&s.motion.terrain, [p0.x, p0.y], 14.0);
     std::fs::write(

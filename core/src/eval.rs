@@ -51,14 +51,21 @@ pub struct ExportHuman {
     pub joint_names: Vec<String>,
     /// (T·J) joints, export frame, metres.
     pub joints: Vec<[f32; 3]>,
-    /// (T·V) vertices, export frame, metres.
-    pub vertices: Vec<[f32; 3]>,
+    /// V: the vertices of a frame (they are not held here: [`ExportHuman::write`] takes
+    /// them a frame at a time).
     pub num_vertices: usize,
     pub faces: Vec<[u32; 3]>,
     pub scale: f64,
     /// (T) global translation of the body (pelvis), export frame.
     pub translations: Vec<[f32; 3]>,
 }
+
+/// One frame's vertices for [`ExportHuman::write`]: `vertices(t)` (V points, export frame,
+/// metres).
+pub type ExportVertices<'a> = dyn Fn(usize) -> Vec<[f32; 3]> + Sync + 'a;
+
+/// Frames of vertices made at once (in parallel) while `human.npz` is written.
+const VERTEX_BATCH_FRAMES: usize = 64;
 
 /// Joints and vertices of every frame, frame-major.
 pub type JointsAndVertices = (Vec<Vector3<f64>>, Vec<Vector3<f64>>);
@@ -75,9 +82,10 @@ fn non_finite_point(points: &[[f32; 3]], per_frame: usize) -> Option<(usize, usi
 }
 
 impl ExportHuman {
-    /// Checks what [`ExportHuman::write`] would write: counts (T·J joints, T·V vertices,
-    /// T translations), face indices below V, every coordinate finite, scale finite and
-    /// > 0. The error names `path`, the key, the frame and the joint or vertex.
+    /// Checks what [`ExportHuman::write`] would write, the vertices aside (they are checked
+    /// as they are made): counts (T·J joints, T translations), face indices below V, every
+    /// coordinate finite, scale finite and > 0. The error names `path`, the key, the frame
+    /// and the joint.
     pub fn check(&self, path: &Path) -> Result<(), NpzError> {
         let j = self.joint_names.len();
         let t = self.translations.len();
@@ -87,20 +95,18 @@ impl ExportHuman {
             key: key.to_string(),
             message,
         };
-        for (key, len, want, what) in [
-            ("joints", self.joints.len(), t * j, "T·J"),
-            ("vertices", self.vertices.len(), t * v, "T·V"),
-        ] {
-            if len != want {
-                return Err(bad(
-                    key,
-                    format!("expected {want} points ({what}, T = {t} translations), found {len}"),
-                ));
-            }
+        let len = self.joints.len();
+        if len != t * j {
+            return Err(bad(
+                "joints",
+                format!(
+                    "expected {} points (T·J, T = {t} translations), found {len}",
+                    t * j
+                ),
+            ));
         }
         for (key, points, per) in [
             ("joints", &self.joints, j),
-            ("vertices", &self.vertices, v),
             ("translations", &self.translations, 1),
         ] {
             if let Some((frame, k, c, value)) = non_finite_point(points, per) {
@@ -109,7 +115,6 @@ impl ExportHuman {
                         Some(name) => format!(", joint {k} \"{name}\""),
                         None => format!(", joint {k}"),
                     },
-                    "vertices" => format!(", vertex {k}"),
                     _ => String::new(),
                 };
                 let coord = ["x", "y", "z"][c];
@@ -141,11 +146,16 @@ impl ExportHuman {
         Ok(())
     }
 
-    /// Writes `human.npz`, after [`ExportHuman::check`] (nothing is created when it fails).
-    pub fn write(&self, path: &Path) -> Result<(), NpzError> {
+    /// Writes `human.npz`, after [`ExportHuman::check`]; `vertices(t)` gives frame `t`'s
+    /// vertices, made a batch of frames at a time (in parallel) and written as they come,
+    /// so a long clip's vertices are never all in memory. A frame with the wrong count or a
+    /// non-finite coordinate stops the write (the error names the frame and the vertex);
+    /// nothing is created when anything fails.
+    pub fn write(&self, path: &Path, vertices: &ExportVertices<'_>) -> Result<(), NpzError> {
         self.check(path)?;
         let j = self.joint_names.len();
         let t = self.translations.len();
+        let v = self.num_vertices;
         let mut w = NpzWriter::create(path)?;
         let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
         w.write(
@@ -155,10 +165,36 @@ impl ExportHuman {
             Compression::Deflate(1),
         )?;
         w.write_strings("joint_names", &[j], &self.joint_names, Compression::Stored)?;
-        w.write(
+        let batch = |b: usize| -> Result<Vec<f32>, NpzError> {
+            let frames = b * VERTEX_BATCH_FRAMES..((b + 1) * VERTEX_BATCH_FRAMES).min(t);
+            let made: Vec<Vec<[f32; 3]>> = frames.clone().into_par_iter().map(vertices).collect();
+            let mut out = Vec::with_capacity(made.len() * v * 3);
+            for (f, points) in frames.zip(made) {
+                let bad = |message: String| NpzError::InvalidArray {
+                    path: path.to_path_buf(),
+                    key: "vertices".into(),
+                    message,
+                };
+                if points.len() != v {
+                    return Err(bad(format!(
+                        "expected {v} vertices (V) at frame {f}, found {}",
+                        points.len()
+                    )));
+                }
+                if let Some((_, k, c, value)) = non_finite_point(&points, v) {
+                    let coord = ["x", "y", "z"][c];
+                    return Err(bad(format!(
+                        "expected finite coordinates, found {value} at frame {f}, vertex {k}, {coord}"
+                    )));
+                }
+                out.extend(points.iter().flatten());
+            }
+            Ok(out)
+        };
+        w.write_pieces(
             "vertices",
-            &[t, self.num_vertices, 3],
-            &flat(&self.vertices),
+            &[t, v, 3],
+            (0..t.div_ceil(VERTEX_BATCH_FRAMES)).map(batch),
             Compression::Deflate(1),
         )?;
         let faces: Vec<i32> = self.faces.iter().flatten().map(|&i| i as i32).collect();
@@ -433,7 +469,6 @@ mod tests {
         ExportHuman {
             joint_names: vec!["pelvis".into(), "left_hip".into()],
             joints: (0..t * j).map(|i| [i as f32, 0.0, 1.0]).collect(),
-            vertices: (0..t * v).map(|i| [0.0, i as f32, 1.0]).collect(),
             num_vertices: v,
             faces: vec![[0, 1, 2], [1, 2, 3]],
             scale: 1.5,
@@ -441,15 +476,26 @@ mod tests {
         }
     }
 
-    /// `human.npz` is refused before it is created when a vertex or a joint is not finite;
-    /// the error names the file, the key, the frame, the vertex or joint and the value.
+    /// Frame `t`'s 4 vertices (12 in all over the 3 frames).
+    fn vertex(t: usize) -> Vec<[f32; 3]> {
+        (0..4).map(|i| [0.0, (t * 4 + i) as f32, 1.0]).collect()
+    }
+
+    /// `human.npz` is refused (and not created) when a vertex or a joint is not finite or a
+    /// frame has the wrong vertex count; the error names the file, the key, the frame, the
+    /// vertex or joint and the value.
     #[test]
     fn human_export_refuses_non_finite_points() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("human.npz");
-        let mut h = human();
-        h.vertices[4 + 3][1] = f32::NAN; // frame 1, vertex 3, y
-        let e = h.write(&path).unwrap_err().to_string();
+        let nan = |t: usize| {
+            let mut v = vertex(t);
+            if t == 1 {
+                v[3][1] = f32::NAN; // frame 1, vertex 3, y
+            }
+            v
+        };
+        let e = human().write(&path, &nan).unwrap_err().to_string();
         for n in [
             "key \"vertices\"",
             "expected finite coordinates, found NaN at frame 1, vertex 3, y",
@@ -457,9 +503,15 @@ mod tests {
         ] {
             assert!(e.contains(n), "message lacks {n:?}: {e}");
         }
+        let short = |t: usize| vertex(t)[..if t == 2 { 3 } else { 4 }].to_vec();
+        let e = human().write(&path, &short).unwrap_err().to_string();
+        assert!(
+            e.contains("key \"vertices\"") && e.contains("expected 4 vertices (V) at frame 2, found 3"),
+            "{e}"
+        );
         let mut h = human();
         h.joints[2 * 2 + 1][2] = f32::NEG_INFINITY; // frame 2, joint 1 "left_hip", z
-        let e = h.write(&path).unwrap_err().to_string();
+        let e = h.write(&path, &vertex).unwrap_err().to_string();
         assert!(
             e.contains("key \"joints\"")
                 && e.contains("found -inf at frame 2, joint 1 \"left_hip\", z"),
@@ -467,21 +519,21 @@ mod tests {
         );
         let mut h = human();
         h.translations[0][0] = f32::INFINITY;
-        let e = h.write(&path).unwrap_err().to_string();
+        let e = h.write(&path, &vertex).unwrap_err().to_string();
         assert!(
             e.contains("key \"translations\"") && e.contains("found inf at frame 0, x"),
             "{e}"
         );
         let mut h = human();
         h.scale = f64::NAN;
-        let e = h.write(&path).unwrap_err().to_string();
+        let e = h.write(&path, &vertex).unwrap_err().to_string();
         assert!(
             e.contains("key \"scale\"") && e.contains("expected a finite scale > 0, found NaN"),
             "{e}"
         );
         let mut h = human();
         h.faces[1][2] = 4;
-        let e = h.write(&path).unwrap_err().to_string();
+        let e = h.write(&path, &vertex).unwrap_err().to_string();
         assert!(
             e.contains("key \"faces\"") && e.contains("found face 1 = [1, 2, 4]"),
             "{e}"
@@ -489,8 +541,9 @@ mod tests {
         let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert!(left.is_empty(), "files left behind: {left:?}");
         // The valid human is written and reads back.
-        human().write(&path).unwrap();
+        human().write(&path, &vertex).unwrap();
         let (joints, vertices) = ExportHuman::read_points(&path).unwrap();
         assert_eq!((joints.len(), vertices.len()), (6, 12));
+        assert_eq!(vertices[11], Vector3::new(0.0, 11.0, 1.0));
     }
 }

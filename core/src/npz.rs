@@ -849,6 +849,9 @@ pub struct NpzWriter {
     zip: Option<ZipWriter<BufWriter<File>>>,
     keys: Vec<String>,
     buf: Vec<u8>,
+    /// Set when an entry was cut short ([`NpzWriter::write_pieces`]): the archive cannot
+    /// be finished.
+    poisoned: Option<String>,
 }
 
 impl std::fmt::Debug for NpzWriter {
@@ -881,6 +884,7 @@ impl NpzWriter {
             zip: Some(ZipWriter::new(BufWriter::with_capacity(1 << 20, file))),
             keys: Vec::new(),
             buf: Vec::with_capacity(WRITE_CHUNK * 8),
+            poisoned: None,
         })
     }
 
@@ -992,6 +996,69 @@ impl NpzWriter {
         Ok(())
     }
 
+    /// Writes a numeric array whose data arrive in pieces (a long clip's vertices, one
+    /// batch of frames at a time, without ever holding the whole array): `pieces` yields
+    /// the elements in C order; an `Err` piece stops the write with that error, and pieces
+    /// that do not add up to `shape` are an error. After an error the archive is unusable
+    /// (drop it: the final path is never created).
+    pub fn write_pieces<T, I>(
+        &mut self,
+        key: &str,
+        shape: &[usize],
+        pieces: I,
+        compression: Compression,
+    ) -> Result<(), NpzError>
+    where
+        T: Element,
+        I: IntoIterator<Item = Result<Vec<T>, NpzError>>,
+    {
+        let len = shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .ok_or_else(|| self.invalid(key, format!("shape {shape:?} is too large")))?;
+        self.begin(key, T::DTYPE, shape, len, compression)?;
+        let mut written = 0usize;
+        for piece in pieces {
+            let piece = match piece {
+                Ok(p) => p,
+                Err(e) => {
+                    self.poisoned = Some(key.to_string());
+                    return Err(e);
+                }
+            };
+            written = written.saturating_add(piece.len());
+            if written > len {
+                break;
+            }
+            for chunk in piece.chunks(WRITE_CHUNK) {
+                self.buf.clear();
+                for &x in chunk {
+                    x.put_le(&mut self.buf);
+                }
+                if let Err(e) = self.flush_buf() {
+                    self.poisoned = Some(key.to_string());
+                    return Err(e);
+                }
+            }
+        }
+        if written != len {
+            // The entry is cut short: the archive may not be finished.
+            self.poisoned = Some(key.to_string());
+            return Err(self.invalid(
+                key,
+                format!(
+                    "shape {shape:?} holds {len} elements, the pieces gave {}",
+                    if written > len {
+                        format!("more than {len}")
+                    } else {
+                        written.to_string()
+                    }
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Writes a 0-d scalar.
     pub fn write_scalar<T: Element>(&mut self, key: &str, value: T) -> Result<(), NpzError> {
         self.write(key, &[], &[value], Compression::Stored)
@@ -1046,6 +1113,9 @@ impl NpzWriter {
 
     /// Completes the archive and moves it to its final path.
     pub fn finish(mut self) -> Result<(), NpzError> {
+        if let Some(key) = self.poisoned.clone() {
+            return Err(self.invalid(&key, "this entry's write failed: the archive is not finished"));
+        }
         let Some(mut zip) = self.zip.take() else {
             return Ok(());
         };
@@ -1161,6 +1231,59 @@ mod tests {
             ),
             ("no_names".into(), a(vec![0], ArrayData::Str(vec![]))),
         ]
+    }
+
+    /// An array written in pieces gives the same bytes as written whole; pieces that fall
+    /// short, run over or fail leave no archive, and the archive cannot be finished.
+    #[test]
+    fn npz_written_in_pieces_is_byte_identical_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let data: Vec<f32> = (0..(3 * 70_001)).map(|i| (i as f32).sin()).collect();
+        let whole = dir.path().join("whole.npz");
+        let mut w = NpzWriter::create(&whole).unwrap();
+        w.write("v", &[3, 70_001], &data, Compression::Deflate(1)).unwrap();
+        w.finish().unwrap();
+        let pieces = dir.path().join("pieces.npz");
+        let mut w = NpzWriter::create(&pieces).unwrap();
+        let cuts = [0, 5, 70_000, 140_003, data.len()];
+        w.write_pieces(
+            "v",
+            &[3, 70_001],
+            cuts.windows(2).map(|c| Ok(data[c[0]..c[1]].to_vec())),
+            Compression::Deflate(1),
+        )
+        .unwrap();
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&pieces).unwrap());
+
+        let bad = dir.path().join("bad.npz");
+        for (case, pieces, want) in [
+            ("short", vec![Ok(vec![1.0f32; 5])], "the pieces gave 5"),
+            ("long", vec![Ok(vec![1.0; 4]), Ok(vec![1.0; 4])], "more than 6"),
+            (
+                "failed",
+                vec![
+                    Ok(vec![1.0; 2]),
+                    Err(NpzError::InvalidArray {
+                        path: bad.clone(),
+                        key: "v".into(),
+                        message: "frame 1 is not finite".into(),
+                    }),
+                ],
+                "frame 1 is not finite",
+            ),
+        ] {
+            let mut w = NpzWriter::create(&bad).unwrap();
+            let e = w
+                .write_pieces("v", &[2, 3], pieces, Compression::Stored)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want) && e.contains("bad.npz"), "{case}: {e}");
+            let e = w.finish().unwrap_err().to_string();
+            assert!(e.contains("not finished"), "{case}: {e}");
+            assert!(!bad.exists(), "{case}");
+            assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "{case}");
+        }
     }
 
     fn write_sample(path: &Path) {

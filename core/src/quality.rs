@@ -70,24 +70,39 @@ where
     F: AsRef<[Vector3<f64>]> + Sync,
     S: SignedDistance + ?Sized,
 {
-    let per_frame_max_m: Vec<f64> = frames
-        .par_iter()
-        .map(|frame| {
-            frame
-                .as_ref()
+    PenetrationStats::from_per_frame(
+        frames
+            .par_iter()
+            .map(|frame| deepest_penetration(frame.as_ref().iter().copied(), sdf))
+            .collect(),
+    )
+}
+
+/// The deepest penetration `max(0, −d)` of one frame's vertices (non-finite distances
+/// skipped; 0 when nothing penetrates).
+pub fn deepest_penetration<I, S>(vertices: I, sdf: &S) -> f64
+where
+    I: IntoIterator<Item = Vector3<f64>>,
+    S: SignedDistance + ?Sized,
+{
+    vertices
+        .into_iter()
+        .map(|p| -sdf.signed_distance(&p))
+        .filter(|depth| depth.is_finite())
+        .fold(0.0, f64::max)
+}
+
+impl PenetrationStats {
+    /// The clip's figures from each frame's deepest penetration.
+    pub fn from_per_frame(per_frame_max_m: Vec<f64>) -> Self {
+        PenetrationStats {
+            max_m: per_frame_max_m.iter().copied().fold(0.0, f64::max),
+            frames_deeper_than_1cm: per_frame_max_m
                 .iter()
-                .map(|p| -sdf.signed_distance(p))
-                .filter(|depth| depth.is_finite())
-                .fold(0.0, f64::max)
-        })
-        .collect();
-    PenetrationStats {
-        max_m: per_frame_max_m.iter().copied().fold(0.0, f64::max),
-        frames_deeper_than_1cm: per_frame_max_m
-            .iter()
-            .filter(|&&d| d > PENETRATION_FRAME_DEPTH_M)
-            .count(),
-        per_frame_max_m,
+                .filter(|&&d| d > PENETRATION_FRAME_DEPTH_M)
+                .count(),
+            per_frame_max_m,
+        }
     }
 }
 

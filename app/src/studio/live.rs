@@ -5,7 +5,9 @@ use super::pipeline::{SceneView, StageId, Update};
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::geometry::SignedDistance;
 use meshmimic_core::recon::contacts::ContactPairs;
-use meshmimic_core::recon::pipeline::{ExportSdf, export_human, human_quality_detail};
+use meshmimic_core::recon::pipeline::{
+    ExportSdf, export_joints, export_vertices, human_quality_detail,
+};
 use meshmimic_core::recon::solver::{Snapshot, State};
 use meshmimic_core::retarget::{
     RetargetProblem, RetargetSnapshot, RobotConfig, robot_quality_tracked,
@@ -149,8 +151,8 @@ impl Live {
             return;
         };
         let t_n = clip.meta.frames;
-        let nv = clip.human.num_vertices;
-        let (joints, vertices) = export_human(clip, state, frame);
+        let joints = export_joints(clip, state, frame);
+        let vertices = |t: usize| export_vertices(clip, t, state, frame);
         let sdf = ExportSdf {
             tsdf: &scene.stage.tsdf_mesh,
             frame: (**frame).clone(),
@@ -174,12 +176,18 @@ impl Live {
                 let Some(c) = self.contacts.as_ref().and_then(|c| c.state.get(t)) else {
                     return 0.0;
                 };
-                (0..2)
-                    .filter(|&k| c[k] && !feet[k].is_empty())
+                let standing: Vec<usize> =
+                    (0..2).filter(|&k| c[k] && !feet[k].is_empty()).collect();
+                if standing.is_empty() {
+                    return 0.0;
+                }
+                let v = vertices(t);
+                standing
+                    .into_iter()
                     .map(|k| {
                         let gap = feet[k]
                             .iter()
-                            .map(|&i| sdf.signed_distance(&vertices[t * nv + i].coords))
+                            .map(|&i| sdf.signed_distance(&v[i].coords))
                             .fold(f64::INFINITY, f64::min);
                         if gap > 0.02 { gap } else { 0.0 }
                     })

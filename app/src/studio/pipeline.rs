@@ -6,7 +6,7 @@
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::recon::contacts::{Candidate, ContactPairs, frame_candidates};
 use meshmimic_core::recon::pipeline::{
-    ReconEdits, RunSettings, contacts_for_state, export_human, optimised_frame, problem_tsdf,
+    ReconEdits, RunSettings, contacts_for_state, export_joints, optimised_frame, problem_tsdf,
 };
 use meshmimic_core::recon::solver::{Problem, Snapshot, Solver, Stage, State};
 use meshmimic_core::retarget::solver::{HumanMotion, RetargetProblem, Retargeter};
@@ -511,7 +511,7 @@ impl LivePipeline {
         };
         let state = &solver.state;
         let frame = optimised_frame(&self.clip, &scene.stage, state);
-        let (joints, _) = export_human(&self.clip, state, &frame);
+        let joints = export_joints(&self.clip, state, &frame);
         let nj = self.clip.meta.joint_names.len().max(1);
         let human_joints: Vec<Vec<Vector3<f64>>> = joints
             .chunks(nj)

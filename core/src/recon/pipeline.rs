@@ -364,40 +364,63 @@ pub fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
     })
 }
 
-/// The human of a state in the export frame: joints (T·J) and vertices (T·V).
+/// A metric point in π³ axes (the solver's world) in the export frame:
+/// `v_export = R v_w + α t`.
+fn to_export(frame: &ExportFrame, p: &Point3<f64>) -> Point3<f64> {
+    Point3::from(frame.rotation * p.coords + frame.translation * frame.scale)
+}
+
+/// The joints of a state in the export frame, every frame (T·J, frame-major).
+pub fn export_joints(clip: &Clip, state: &State, frame: &ExportFrame) -> Vec<Point3<f64>> {
+    (0..clip.meta.frames)
+        .flat_map(|t| {
+            world_joints(clip, t, state)
+                .iter()
+                .map(|p| to_export(frame, p))
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// The body vertices of frame `t` of a state in the export frame (V). A long clip's
+/// vertices are made a frame at a time from this: all of them at once in f64 were the
+/// largest allocation of a run (2 GB at 10 000 frames).
+pub fn export_vertices(
+    clip: &Clip,
+    t: usize,
+    state: &State,
+    frame: &ExportFrame,
+) -> Vec<Point3<f64>> {
+    world_vertices(clip, t, state)
+        .iter()
+        .map(|p| to_export(frame, p))
+        .collect()
+}
+
+/// The human of a state in the export frame: joints (T·J) and vertices (T·V), every frame
+/// held at once (tests and short clips; a run goes a frame at a time through
+/// [`export_joints`] and [`export_vertices`]).
 pub fn export_human(
     clip: &Clip,
     state: &State,
     frame: &ExportFrame,
 ) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
-    // v_export = R v_w + α t (v_w metric in π³ axes).
-    let to_export =
-        |p: &Point3<f64>| Point3::from(frame.rotation * p.coords + frame.translation * frame.scale);
-    let joints = (0..clip.meta.frames)
-        .flat_map(|t| {
-            world_joints(clip, t, state)
-                .iter()
-                .map(to_export)
-                .collect::<Vec<_>>()
-        })
-        .collect();
     let vertices = (0..clip.meta.frames)
         .into_par_iter()
-        .flat_map_iter(|t| {
-            world_vertices(clip, t, state)
-                .iter()
-                .map(to_export)
-                .collect::<Vec<_>>()
-        })
+        .flat_map_iter(|t| export_vertices(clip, t, state, frame))
         .collect();
-    (joints, vertices)
+    (export_joints(clip, state, frame), vertices)
 }
 
-/// DESIGN.md's quality figures of an exported human against the terrain SDF.
+/// One frame's vertices, made on demand: `vertices(t)` (V points).
+pub type FrameVertices<'a> = dyn Fn(usize) -> Vec<Point3<f64>> + Sync + 'a;
+
+/// DESIGN.md's quality figures of an exported human against the terrain SDF;
+/// `vertices(t)` gives frame `t`'s vertices (export frame).
 pub fn human_quality(
     clip: &Clip,
     joints: &[Point3<f64>],
-    vertices: &[Point3<f64>],
+    vertices: &FrameVertices<'_>,
     contacts: &ContactPairs,
     sdf: &dyn SignedDistance,
 ) -> QualityFigures {
@@ -412,47 +435,50 @@ pub struct HumanQualityDetail {
     pub skate: quality::FootSkate,
 }
 
-/// [`human_quality`] and its per-frame parts.
+/// [`human_quality`] and its per-frame parts. One pass over the frames (in parallel, a
+/// frame's vertices made, used and dropped): the deepest penetration, the foot-sole
+/// points and the contact vertices of each frame.
 pub fn human_quality_detail(
     clip: &Clip,
     joints: &[Point3<f64>],
-    vertices: &[Point3<f64>],
+    vertices: &FrameVertices<'_>,
     contacts: &ContactPairs,
     sdf: &dyn SignedDistance,
 ) -> HumanQualityDetail {
-    let nv = clip.human.num_vertices;
     let nj = clip.meta.joint_names.len();
     let t = clip.meta.frames;
-    let frames: Vec<Vec<Vector3<f64>>> = (0..t)
-        .map(|f| {
-            vertices[f * nv..(f + 1) * nv]
-                .iter()
-                .map(|p| p.coords)
-                .collect()
-        })
-        .collect();
-    let pen = quality::penetration(&frames, sdf);
     // Feet: every 4th sole vertex of each foot as a track.
     let parts = clip.human.vertex_part.clone().unwrap_or_default();
-    let tracks: Vec<Vec<Vector3<f64>>> = parts
+    let feet: Vec<usize> = parts
         .iter()
         .enumerate()
         .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
         .map(|(i, _)| i)
         .step_by(4)
-        .map(|i| (0..t).map(|f| vertices[f * nv + i].coords).collect())
         .collect();
-    let skate = quality::foot_skate(&tracks, sdf);
-    let contact_points: Vec<Vector3<f64>> = contacts
-        .pairs
-        .iter()
-        .enumerate()
-        .flat_map(|(f, ps)| {
-            ps.iter()
-                .map(move |p| vertices[f * nv + p.vertex as usize].coords)
+    let per_frame: Vec<(f64, Vec<Vector3<f64>>, Vec<Vector3<f64>>)> = (0..t)
+        .into_par_iter()
+        .map(|f| {
+            let v = vertices(f);
+            let deepest = quality::deepest_penetration(v.iter().map(|p| p.coords), sdf);
+            let feet = feet.iter().map(|&i| v[i].coords).collect();
+            let touching = contacts
+                .pairs
+                .get(f)
+                .map(|ps| ps.iter().map(|p| v[p.vertex as usize].coords).collect())
+                .unwrap_or_default();
+            (deepest, feet, touching)
         })
         .collect();
-    let contact = quality::contact_distance_m(contact_points.iter(), sdf);
+    let pen = quality::PenetrationStats::from_per_frame(
+        per_frame.iter().map(|(d, _, _)| *d).collect(),
+    );
+    let tracks: Vec<Vec<Vector3<f64>>> = (0..feet.len())
+        .map(|k| per_frame.iter().map(|(_, feet, _)| feet[k]).collect())
+        .collect();
+    let skate = quality::foot_skate(&tracks, sdf);
+    let contact =
+        quality::contact_distance_m(per_frame.iter().flat_map(|(_, _, c)| c.iter()), sdf);
     let jframes: Vec<Vec<Vector3<f64>>> = (0..t)
         .map(|f| {
             joints[f * nj..(f + 1) * nj]
