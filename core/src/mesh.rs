@@ -46,22 +46,13 @@ impl TriangleMesh {
         0.5 * (b - a).cross(&(c - a)).norm()
     }
 
-    /// Deterministic surface samples at about one per `spacing_m`² (a regular barycentric
-    /// grid per triangle, so flat regions are covered evenly).
+    /// Deterministic surface samples at about one per `spacing_m`² (rows across each
+    /// triangle, [`sample_triangle`], so flat regions are covered evenly and the count
+    /// follows the area, whatever the triangles' shape).
     pub fn sample_surface(&self, spacing_m: f64) -> Vec<Vector3<f64>> {
         let mut out = Vec::new();
         for f in &self.faces {
-            let [a, b, c] = f.map(|i| self.vertices[i as usize].coords);
-            let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
-            let n = ((longest / spacing_m).ceil() as usize).max(1);
-            for i in 0..n {
-                for j in 0..(n - i) {
-                    // Centres of the sub-triangles pointing "up" in barycentric space.
-                    let u = (i as f64 + 1.0 / 3.0) / n as f64;
-                    let v = (j as f64 + 1.0 / 3.0) / n as f64;
-                    out.push(a + (b - a) * u + (c - a) * v);
-                }
-            }
+            sample_triangle(f.map(|i| self.vertices[i as usize].coords), spacing_m, &mut out);
         }
         out
     }
@@ -146,6 +137,78 @@ impl TriangleMesh {
     }
 }
 
+/// Samples of one triangle about `spacing` apart. A well-shaped triangle gets the regular
+/// barycentric grid (centres of the `n²` sub-triangles pointing "up", `n` = longest edge /
+/// spacing): 1–3 samples per spacing² (2 for a right isosceles one). That grid's count grows with the longest edge
+/// squared, not with the area: a ground polygon's sliver, 40 m long and centimetres wide,
+/// would get 3.6 million samples at 1.5 cm (a 300-frame clip's evaluation asked for
+/// billions and was killed at 24 GB). A triangle whose grid would hold over four times its
+/// area's worth gets rows instead, parallel to its longest edge, `spacing` apart across
+/// it, each row's span cut into pieces about `spacing` long at whose midpoints the samples
+/// lie; a triangle thinner than `spacing` gets its centroid. (The grid stays where it
+/// fits: the retargeter's terrain samples come from here, and its results move with them.)
+fn sample_triangle(corners: [Vector3<f64>; 3], spacing: f64, out: &mut Vec<Vector3<f64>>) {
+    let edge = |k: usize| (corners[(k + 1) % 3] - corners[k]).norm();
+    // `a → b` the longest edge, `c` the apex.
+    let k = (0..3)
+        .max_by(|&i, &j| edge(i).total_cmp(&edge(j)))
+        .unwrap_or(0);
+    let (a, b, c) = (corners[k], corners[(k + 1) % 3], corners[(k + 2) % 3]);
+    let base = b - a;
+    let len = base.norm();
+    let centroid = (a + b + c) / 3.0;
+    if !(spacing > 0.0 && len.is_finite() && len > 0.0) {
+        if centroid.iter().all(|x| x.is_finite()) {
+            out.push(centroid);
+        }
+        return;
+    }
+    let u = base / len;
+    let across = (c - a) - u * (c - a).dot(&u);
+    let height = across.norm();
+    if !(height.is_finite() && height > 0.0) {
+        out.push(centroid);
+        return;
+    }
+    let grid = ((len / spacing).ceil() as usize).max(1);
+    let area_worth = 0.5 * len * height / (spacing * spacing);
+    if (grid as f64) * (grid as f64 + 1.0) / 2.0 <= 4.0 * area_worth + 8.0 {
+        // The corners in their given order (the grid's layout depends on it).
+        let [a, b, c] = corners;
+        for i in 0..grid {
+            for j in 0..(grid - i) {
+                let s = (i as f64 + 1.0 / 3.0) / grid as f64;
+                let t = (j as f64 + 1.0 / 3.0) / grid as f64;
+                out.push(a + (b - a) * s + (c - a) * t);
+            }
+        }
+        return;
+    }
+    let v = across / height;
+    // The apex's position along the base.
+    let apex = (c - a).dot(&u);
+    let rows = ((height / spacing).ceil() as usize).max(1);
+    let start = out.len();
+    for r in 0..rows {
+        // Height of this row, and the triangle's span along it.
+        let y = (r as f64 + 0.5) * height / rows as f64;
+        let f = y / height;
+        let (x0, x1) = (apex * f, len + (apex - len) * f);
+        let span = x1 - x0;
+        if !(span > 0.0) {
+            continue;
+        }
+        let n = ((span / spacing).ceil() as usize).max(1);
+        for m in 0..n {
+            let x = x0 + (m as f64 + 0.5) * span / n as f64;
+            out.push(a + u * x + v * y);
+        }
+    }
+    if out.len() == start {
+        out.push(centroid);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,11 +241,49 @@ mod tests {
     #[test]
     fn samples_cover_the_surface() {
         let s = quad().sample_surface(0.05);
-        // ~ area / spacing² samples, all on the quad.
-        assert!(s.len() > 600, "{}", s.len());
-        assert!(
-            s.iter()
-                .all(|p| p.z == 0.0 && (0.0..=1.0).contains(&p.x) && (0.0..=2.0).contains(&p.y))
-        );
+        // One to a few per spacing² (area 2 m²: 800 at one each; the grid of these two
+        // right triangles, hypotenuse √5, gives 2070), all on the quad.
+        assert!((800..=2_100).contains(&s.len()), "{}", s.len());
+        assert!(s.iter().all(|p| p.z.abs() < 1e-12
+            && (0.0..=1.0).contains(&p.x)
+            && (0.0..=2.0).contains(&p.y)));
+        // Every point of the quad has a sample within the spacing.
+        for i in 0..=20 {
+            for j in 0..=40 {
+                let q = Vector3::new(f64::from(i) * 0.05, f64::from(j) * 0.05, 0.0);
+                let d = s.iter().map(|p| (p - q).norm()).fold(f64::INFINITY, f64::min);
+                assert!(d < 0.05, "({i}, {j}): nearest sample {d}");
+            }
+        }
+    }
+
+    /// A 40 m sliver 1 cm wide gets samples in proportion to its area (~ 0.2 m²), not to
+    /// its length squared (the barycentric grid's 3.6 million at 1.5 cm), and they lie on it.
+    #[test]
+    fn a_long_sliver_gets_samples_in_proportion_to_its_area() {
+        let m = TriangleMesh {
+            vertices: vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(40.0, 0.0, 0.0),
+                Point3::new(20.0, 0.01, 0.0),
+            ],
+            faces: vec![[0, 1, 2]],
+        };
+        let s = m.sample_surface(0.015);
+        assert!((1_300..=3_000).contains(&s.len()), "{}", s.len());
+        assert!(s.iter().all(|p| {
+            let half = if p.x <= 20.0 { p.x / 20.0 } else { (40.0 - p.x) / 20.0 } * 0.01;
+            p.y >= 0.0 && p.y <= half + 1e-12
+        }));
+        // A triangle smaller than the spacing still has one sample, its centroid.
+        let tiny = TriangleMesh {
+            vertices: vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(0.001, 0.0, 0.0),
+                Point3::new(0.0, 0.001, 0.0),
+            ],
+            faces: vec![[0, 1, 2]],
+        };
+        assert_eq!(tiny.sample_surface(0.015).len(), 1);
     }
 }

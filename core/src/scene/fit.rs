@@ -28,7 +28,7 @@ use crate::geometry::PointIndex;
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 
 /// Settings of the primitive fit (lengths in voxels of the point cloud).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -193,46 +193,75 @@ pub fn segment_planes(cloud: &ScenePoints, opt: &FitOptions) -> Vec<Region> {
     merge_regions(cloud, regions, opt)
 }
 
-fn merge_regions(cloud: &ScenePoints, mut regions: Vec<Region>, opt: &FitOptions) -> Vec<Region> {
+/// Merges coplanar regions that touch, a pair at a time, rescanning from the first pair
+/// after each merge (the order decides which region absorbs which). A pair's answer only
+/// changes when one of its regions does, so each region's k-d tree is built once and a
+/// pair found apart is not asked again until one side is merged: on a real-motion clip
+/// with a shattered ground (42 ground regions) rebuilding the trees on every rescan was a
+/// fifth of the whole scene stage.
+fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) -> Vec<Region> {
     let cos_m = opt.merge_angle_deg.to_radians().cos();
     let off = opt.merge_offset_voxels * cloud.voxel;
     let touch = 3.0 * cloud.voxel;
+    // Each region with an id that changes when it absorbs another, and its tree.
+    let mut regions: Vec<(usize, Region, Option<PointIndex>)> = regions
+        .into_iter()
+        .enumerate()
+        .map(|(id, r)| (id, r, None))
+        .collect();
+    let mut next_id = regions.len();
+    let mut apart: HashSet<(usize, usize)> = HashSet::new();
     loop {
         let mut merged = false;
         'outer: for a in 0..regions.len() {
             for b in (a + 1)..regions.len() {
-                let (ra, rb) = (&regions[a], &regions[b]);
+                let ((ida, ra, _), (idb, rb, _)) = (&regions[a], &regions[b]);
+                let key = (*ida, *idb);
                 if ra.normal.dot(&rb.normal) < cos_m
                     || (rb.centroid - ra.centroid).dot(&ra.normal).abs() > off
                     || (ra.centroid - rb.centroid).dot(&rb.normal).abs() > off
+                    || apart.contains(&key)
                 {
                     continue;
                 }
-                let pa: Vec<Vector3<f64>> = ra.points.iter().map(|&i| cloud.points[i]).collect();
-                let ia = PointIndex::new(&pa);
+                if regions[a].2.is_none() {
+                    let pa: Vec<Vector3<f64>> =
+                        regions[a].1.points.iter().map(|&i| cloud.points[i]).collect();
+                    regions[a].2 = Some(PointIndex::new(&pa));
+                }
+                let (ra, rb) = (&regions[a], &regions[b].1);
+                let Some(ia) = ra.2.as_ref() else {
+                    continue;
+                };
                 let step = (rb.points.len() / 400).max(1);
                 let touches = rb.points.iter().step_by(step).any(|&i| {
                     ia.nearest(&cloud.points[i])
                         .is_some_and(|nb| nb.distance <= touch)
                 });
                 if !touches {
+                    apart.insert(key);
                     continue;
                 }
-                let mut pts = regions[a].points.clone();
-                pts.extend_from_slice(&regions[b].points);
+                let mut pts = regions[a].1.points.clone();
+                pts.extend_from_slice(&regions[b].1.points);
                 let (c, n) = fit_plane(&cloud.points, &pts, &cloud.normals);
-                regions[a] = Region {
-                    points: pts,
-                    centroid: c,
-                    normal: n,
-                };
+                regions[a] = (
+                    next_id,
+                    Region {
+                        points: pts,
+                        centroid: c,
+                        normal: n,
+                    },
+                    None,
+                );
+                next_id += 1;
                 regions.remove(b);
                 merged = true;
                 break 'outer;
             }
         }
         if !merged {
-            return regions;
+            return regions.into_iter().map(|(_, r, _)| r).collect();
         }
     }
 }
