@@ -13,8 +13,8 @@ use meshmimic_core::export::motion::{
 };
 use meshmimic_core::export::scene::write_scene_xml;
 use meshmimic_core::recon::pipeline::{
-    ExportSdf, FrameVertices, ReconEdits, Reconstruction, RunSettings, export_joints, export_vertices, human_quality,
-    reconstruct_observed, trim_clip,
+    ExportSdf, FrameVertices, ReconEdits, Reconstruction, RunSettings, export_joints,
+    export_vertices, human_quality, reconstruct_observed, trim_clip,
 };
 use meshmimic_core::recon::solver::{Snapshot, Stage};
 use meshmimic_core::retarget::FrameResult;

@@ -506,7 +506,8 @@ mod tests {
         let short = |t: usize| vertex(t)[..if t == 2 { 3 } else { 4 }].to_vec();
         let e = human().write(&path, &short).unwrap_err().to_string();
         assert!(
-            e.contains("key \"vertices\"") && e.contains("expected 4 vertices (V) at frame 2, found 3"),
+            e.contains("key \"vertices\"")
+                && e.contains("expected 4 vertices (V) at frame 2, found 3"),
             "{e}"
         );
         let mut h = human();

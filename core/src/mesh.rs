@@ -52,7 +52,11 @@ impl TriangleMesh {
     pub fn sample_surface(&self, spacing_m: f64) -> Vec<Vector3<f64>> {
         let mut out = Vec::new();
         for f in &self.faces {
-            sample_triangle(f.map(|i| self.vertices[i as usize].coords), spacing_m, &mut out);
+            sample_triangle(
+                f.map(|i| self.vertices[i as usize].coords),
+                spacing_m,
+                &mut out,
+            );
         }
         out
     }
@@ -251,7 +255,10 @@ mod tests {
         for i in 0..=20 {
             for j in 0..=40 {
                 let q = Vector3::new(f64::from(i) * 0.05, f64::from(j) * 0.05, 0.0);
-                let d = s.iter().map(|p| (p - q).norm()).fold(f64::INFINITY, f64::min);
+                let d = s
+                    .iter()
+                    .map(|p| (p - q).norm())
+                    .fold(f64::INFINITY, f64::min);
                 assert!(d < 0.05, "({i}, {j}): nearest sample {d}");
             }
         }
@@ -272,7 +279,11 @@ mod tests {
         let s = m.sample_surface(0.015);
         assert!((1_300..=3_000).contains(&s.len()), "{}", s.len());
         assert!(s.iter().all(|p| {
-            let half = if p.x <= 20.0 { p.x / 20.0 } else { (40.0 - p.x) / 20.0 } * 0.01;
+            let half = if p.x <= 20.0 {
+                p.x / 20.0
+            } else {
+                (40.0 - p.x) / 20.0
+            } * 0.01;
             p.y >= 0.0 && p.y <= half + 1e-12
         }));
         // A triangle smaller than the spacing still has one sample, its centroid.

@@ -1114,7 +1114,10 @@ impl NpzWriter {
     /// Completes the archive and moves it to its final path.
     pub fn finish(mut self) -> Result<(), NpzError> {
         if let Some(key) = self.poisoned.clone() {
-            return Err(self.invalid(&key, "this entry's write failed: the archive is not finished"));
+            return Err(self.invalid(
+                &key,
+                "this entry's write failed: the archive is not finished",
+            ));
         }
         let Some(mut zip) = self.zip.take() else {
             return Ok(());
@@ -1241,7 +1244,8 @@ mod tests {
         let data: Vec<f32> = (0..(3 * 70_001)).map(|i| (i as f32).sin()).collect();
         let whole = dir.path().join("whole.npz");
         let mut w = NpzWriter::create(&whole).unwrap();
-        w.write("v", &[3, 70_001], &data, Compression::Deflate(1)).unwrap();
+        w.write("v", &[3, 70_001], &data, Compression::Deflate(1))
+            .unwrap();
         w.finish().unwrap();
         let pieces = dir.path().join("pieces.npz");
         let mut w = NpzWriter::create(&pieces).unwrap();
@@ -1254,12 +1258,19 @@ mod tests {
         )
         .unwrap();
         w.finish().unwrap();
-        assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&pieces).unwrap());
+        assert_eq!(
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&pieces).unwrap()
+        );
 
         let bad = dir.path().join("bad.npz");
         for (case, pieces, want) in [
             ("short", vec![Ok(vec![1.0f32; 5])], "the pieces gave 5"),
-            ("long", vec![Ok(vec![1.0; 4]), Ok(vec![1.0; 4])], "more than 6"),
+            (
+                "long",
+                vec![Ok(vec![1.0; 4]), Ok(vec![1.0; 4])],
+                "more than 6",
+            ),
             (
                 "failed",
                 vec![

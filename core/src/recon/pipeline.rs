@@ -470,15 +470,13 @@ pub fn human_quality_detail(
             (deepest, feet, touching)
         })
         .collect();
-    let pen = quality::PenetrationStats::from_per_frame(
-        per_frame.iter().map(|(d, _, _)| *d).collect(),
-    );
+    let pen =
+        quality::PenetrationStats::from_per_frame(per_frame.iter().map(|(d, _, _)| *d).collect());
     let tracks: Vec<Vec<Vector3<f64>>> = (0..feet.len())
         .map(|k| per_frame.iter().map(|(_, feet, _)| feet[k]).collect())
         .collect();
     let skate = quality::foot_skate(&tracks, sdf);
-    let contact =
-        quality::contact_distance_m(per_frame.iter().flat_map(|(_, _, c)| c.iter()), sdf);
+    let contact = quality::contact_distance_m(per_frame.iter().flat_map(|(_, _, c)| c.iter()), sdf);
     let jframes: Vec<Vec<Vector3<f64>>> = (0..t)
         .map(|f| {
             joints[f * nj..(f + 1) * nj]

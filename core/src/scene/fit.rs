@@ -129,11 +129,16 @@ pub fn segment_planes(cloud: &ScenePoints, opt: &FitOptions) -> Vec<Region> {
     if n == 0 {
         return Vec::new();
     }
-    let index = PointIndex::new(pts);
-    let graph: Vec<Vec<usize>> = pts
-        .par_iter()
-        .map(|p| index.nearest_n(p, opt.neighbours + 1))
-        .collect();
+    // The normals' neighbours when the cloud kept them (the k nearest, nearest first: the
+    // first k + 1 of them are the k + 1 nearest), else a k-d tree of its own.
+    let graph: Vec<Vec<usize>> = cloud
+        .neighbour_graph(opt.neighbours + 1)
+        .unwrap_or_else(|| {
+            let index = PointIndex::new(pts);
+            pts.par_iter()
+                .map(|p| index.nearest_n(p, opt.neighbours + 1))
+                .collect()
+        });
     let coherence: Vec<f64> = (0..n)
         .map(|i| {
             graph[i]
@@ -225,8 +230,12 @@ fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) ->
                     continue;
                 }
                 if regions[a].2.is_none() {
-                    let pa: Vec<Vector3<f64>> =
-                        regions[a].1.points.iter().map(|&i| cloud.points[i]).collect();
+                    let pa: Vec<Vector3<f64>> = regions[a]
+                        .1
+                        .points
+                        .iter()
+                        .map(|&i| cloud.points[i])
+                        .collect();
                     regions[a].2 = Some(PointIndex::new(&pa));
                 }
                 let (ra, rb) = (&regions[a], &regions[b].1);

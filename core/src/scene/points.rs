@@ -6,8 +6,8 @@ use crate::bundle::{ClipMeta, MaskArrays, SceneArrays};
 use crate::geometry::PointIndex;
 use nalgebra::{Matrix3, Matrix4, SymmetricEigen, Vector3};
 use rayon::prelude::*;
+use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 
 /// Where a point came from: the frame and pixel of a representative sample of its voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -65,12 +65,108 @@ pub struct ScenePoints {
     pub median_depth: f64,
     /// Voxel size used, π³ units.
     pub voxel: f64,
+    /// The `neighbour_k` nearest points of each point, nearest first (itself included),
+    /// flat (`points.len() × neighbour_k`) as the normals were estimated from them; the
+    /// plane segmentation takes its neighbour graph from here instead of querying a second
+    /// k-d tree. Empty when not kept (fewer points than k, or points edited since).
+    pub neighbours: Vec<u32>,
+    pub neighbour_k: usize,
+}
+
+impl ScenePoints {
+    /// The first `k` neighbours of every point (nearest first) from [`Self::neighbours`],
+    /// when it holds at least `k` of each and matches the points.
+    pub fn neighbour_graph(&self, k: usize) -> Option<Vec<Vec<usize>>> {
+        let n = self.points.len();
+        if k == 0 || k > self.neighbour_k || self.neighbours.len() != n * self.neighbour_k {
+            return None;
+        }
+        Some(
+            self.neighbours
+                .chunks_exact(self.neighbour_k)
+                .map(|c| c[..k].iter().map(|&j| j as usize).collect())
+                .collect(),
+        )
+    }
 }
 
 /// A kept pixel: world point, the camera centre that saw it, the pixel.
 type Sample = (Vector3<f64>, Vector3<f64>, PixelRef);
 /// A voxel: sum of its points, their count, the first sample's camera and pixel.
 type Cell = (Vector3<f64>, usize, Vector3<f64>, PixelRef);
+
+/// Packed voxel keys: 21 bits an axis (2 million voxels, kilometres at any clip's voxel).
+const KEY_BITS: u32 = 21;
+
+/// Voxel downsample: per voxel of side `voxel`, the sum of its samples' points (added in
+/// sample order: frames in order, each frame's samples in order), their count and the
+/// first sample's camera and pixel; the voxels in (x, y, z) key order. The keys are made
+/// and sorted in parallel (packed into a u64 with the sample's index, so the sort is
+/// total and equal keys stay in sample order), then each voxel's run is summed in order:
+/// the same sums as one hash map filled sample by sample, which was a third of the
+/// back-projection (4 million samples on a 300-frame clip). Keys spanning more than
+/// [`KEY_BITS`] an axis fall back to that map.
+fn voxel_cells(per_frame: &[Vec<Sample>], voxel: f64) -> Vec<Cell> {
+    let key = |p: &Vector3<f64>| {
+        [
+            (p.x / voxel).floor() as i64,
+            (p.y / voxel).floor() as i64,
+            (p.z / voxel).floor() as i64,
+        ]
+    };
+    let flat: Vec<&Sample> = per_frame.iter().flatten().collect();
+    let (lo, hi) = flat
+        .par_iter()
+        .map(|(p, _, _)| {
+            let k = key(p);
+            (k, k)
+        })
+        .reduce(
+            || ([i64::MAX; 3], [i64::MIN; 3]),
+            |(a, b), (c, d)| {
+                (
+                    [0, 1, 2].map(|i| a[i].min(c[i])),
+                    [0, 1, 2].map(|i| b[i].max(d[i])),
+                )
+            },
+        );
+    let fits = flat.is_empty()
+        || (0..3).all(|i| hi[i].checked_sub(lo[i]).is_some_and(|s| s < 1 << KEY_BITS));
+    if !fits {
+        let mut cells: FxHashMap<[i64; 3], Cell> = FxHashMap::default();
+        for (p, c, src) in flat {
+            let e = cells
+                .entry(key(p))
+                .or_insert((Vector3::zeros(), 0, *c, *src));
+            e.0 += p;
+            e.1 += 1;
+        }
+        let mut keyed: Vec<_> = cells.into_iter().collect();
+        keyed.sort_by_key(|(k, _)| *k);
+        return keyed.into_iter().map(|(_, cell)| cell).collect();
+    }
+    let mut order: Vec<(u64, usize)> = flat
+        .par_iter()
+        .enumerate()
+        .map(|(i, (p, _, _))| {
+            let k = key(p);
+            let packed = (0..3).fold(0u64, |acc, a| (acc << KEY_BITS) | (k[a] - lo[a]) as u64);
+            (packed, i)
+        })
+        .collect();
+    order.par_sort_unstable();
+    order
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|run| {
+            let (_, c, src) = flat[run[0].1];
+            let mut sum = Vector3::zeros();
+            for &(_, i) in run {
+                sum += flat[i].0;
+            }
+            (sum, run.len(), *c, *src)
+        })
+        .collect()
+}
 
 pub(crate) fn mat4(m: &[[f64; 4]; 4]) -> Matrix4<f64> {
     Matrix4::from_fn(|r, c| m[r][c])
@@ -315,26 +411,11 @@ impl<'a> BackProjection<'a> {
     /// Voxel-downsampled, oriented points of the samples.
     fn finish(&self, per_frame: &[Vec<Sample>]) -> ScenePoints {
         let (voxel, median_depth, opt) = (self.voxel, self.median_depth, self.opt);
-        // Voxel downsample: centroid per voxel; its first sample is the source pixel.
-        let mut cells: HashMap<(i64, i64, i64), Cell> = HashMap::new();
-        for frame in per_frame {
-            for (p, c, src) in frame {
-                let key = (
-                    (p.x / voxel).floor() as i64,
-                    (p.y / voxel).floor() as i64,
-                    (p.z / voxel).floor() as i64,
-                );
-                let e = cells.entry(key).or_insert((Vector3::zeros(), 0, *c, *src));
-                e.0 += p;
-                e.1 += 1;
-            }
-        }
-        let mut keyed: Vec<_> = cells.into_iter().collect();
-        keyed.sort_by_key(|(k, _)| *k);
+        let keyed = voxel_cells(per_frame, voxel);
         let mut points = Vec::with_capacity(keyed.len());
         let mut cams = Vec::with_capacity(keyed.len());
         let mut source = Vec::with_capacity(keyed.len());
-        for (_, (sum, n, c, src)) in keyed {
+        for (sum, n, c, src) in keyed {
             // A voxel seen by a single sample is most likely a floater.
             if n < 2 {
                 continue;
@@ -343,8 +424,16 @@ impl<'a> BackProjection<'a> {
             cams.push(c);
             source.push(src);
         }
-        let normals = estimate_normals(&points, &cams, opt.normal_neighbours);
+        let (normals, neighbours) = normals_and_neighbours(&points, &cams, opt.normal_neighbours);
+        let k = opt.normal_neighbours.max(3);
+        let keep = neighbours.iter().all(|nb| nb.len() == k) && u32::try_from(points.len()).is_ok();
         ScenePoints {
+            neighbours: if keep {
+                neighbours.iter().flatten().map(|&j| j as u32).collect()
+            } else {
+                Vec::new()
+            },
+            neighbour_k: if keep { k } else { 0 },
             points,
             normals,
             source,
@@ -360,6 +449,15 @@ pub fn estimate_normals(
     towards: &[Vector3<f64>],
     k: usize,
 ) -> Vec<Vector3<f64>> {
+    normals_and_neighbours(points, towards, k).0
+}
+
+/// [`estimate_normals`] and the neighbours each normal was estimated from (nearest first).
+fn normals_and_neighbours(
+    points: &[Vector3<f64>],
+    towards: &[Vector3<f64>],
+    k: usize,
+) -> (Vec<Vector3<f64>>, Vec<Vec<usize>>) {
     let index = PointIndex::new(points);
     points
         .par_iter()
@@ -384,7 +482,78 @@ pub fn estimate_normals(
             if n.dot(&(towards[i] - p)) < 0.0 {
                 n = -n;
             }
-            n
+            (n, nb)
         })
-        .collect()
+        .unzip()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The reference: one hash map filled sample by sample, then sorted by key.
+    fn cells_by_map(per_frame: &[Vec<Sample>], voxel: f64) -> Vec<Cell> {
+        let mut cells: std::collections::HashMap<(i64, i64, i64), Cell> = Default::default();
+        for (p, c, src) in per_frame.iter().flatten() {
+            let k = (
+                (p.x / voxel).floor() as i64,
+                (p.y / voxel).floor() as i64,
+                (p.z / voxel).floor() as i64,
+            );
+            let e = cells.entry(k).or_insert((Vector3::zeros(), 0, *c, *src));
+            e.0 += p;
+            e.1 += 1;
+        }
+        let mut keyed: Vec<_> = cells.into_iter().collect();
+        keyed.sort_by_key(|(k, _)| *k);
+        keyed.into_iter().map(|(_, c)| c).collect()
+    }
+
+    fn frames(spread: f64, seed: u64) -> Vec<Vec<Sample>> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..7)
+            .map(|t| {
+                (0..3000)
+                    .map(|i| {
+                        let p = Vector3::new(
+                            rng.random_range(-1.0..1.0),
+                            rng.random_range(-1.0..1.0),
+                            rng.random_range(-0.2..0.2),
+                        ) * spread;
+                        let c = Vector3::new(f64::from(t), 0.0, 2.0);
+                        (
+                            p,
+                            c,
+                            PixelRef {
+                                frame: t,
+                                u: i as u16,
+                                v: 0,
+                            },
+                        )
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The sorted, packed-key voxel downsample gives bit for bit the cells (sums, counts,
+    /// first camera and pixel, order) of the hash map it replaced, and so does its
+    /// fallback for keys too far apart to pack.
+    #[test]
+    fn voxel_cells_equal_the_hash_map_bit_for_bit() {
+        for (spread, voxel) in [(1.0, 0.05), (3.0, 0.01), (1e7, 0.5)] {
+            let f = frames(spread, 7);
+            let got = voxel_cells(&f, voxel);
+            let want = cells_by_map(&f, voxel);
+            assert_eq!(got.len(), want.len(), "spread {spread}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.0.map(f64::to_bits), w.0.map(f64::to_bits));
+                assert_eq!((g.1, g.2, g.3), (w.1, w.2, w.3));
+            }
+            assert!(got.iter().any(|c| c.1 > 1) || spread > 1e6);
+        }
+        assert!(voxel_cells(&[], 0.1).is_empty());
+    }
 }
