@@ -437,6 +437,44 @@ pub fn contact_band(
     else {
         return vec![false; n];
     };
+    let mut band = vec![false; n];
+    // Only the person's neighbourhood can be in the band: the silhouette boundary lies
+    // within one pixel of the person, the edges that exclude it within `edge_dilate_px`
+    // of that, the band within `band_dilate_px`, and a pixel's edge test reads its 3×3
+    // neighbours. So the maps are made on a crop of the frame around the person, with a
+    // margin that keeps every pixel that matters two pixels clear of a cut the image does
+    // not have: the same band, bit for bit, as over the whole frame (a test), at a
+    // fraction of the pixels (the whole frame was most of the contact stage).
+    if let Some([x0, y0, x1, y1]) = person_bounds(mask, w, h) {
+        let margin = 1 + settings.edge_dilate_px + settings.band_dilate_px + 3;
+        let (cx0, cy0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+        let (cx1, cy1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+        let (cw, ch) = (cx1 - cx0 + 1, cy1 - cy0 + 1);
+        let window = [cx0, cy0, cx1, cy1];
+        let crop_band = frame_band(
+            &crop(depth, w, window),
+            &crop(mask, w, window),
+            cw,
+            ch,
+            settings,
+        );
+        for (r, y) in (cy0..=cy1).enumerate() {
+            band[y * w + cx0..=y * w + cx1].copy_from_slice(&crop_band[r * cw..(r + 1) * cw]);
+        }
+    }
+    apply_strokes(&mut band, w, h, edits.strokes(frame));
+    band
+}
+
+/// The band of a whole (or cropped) frame before strokes:
+/// `(E_human ∧ ¬dilate(E_depth)) ⊕ band_dilate_px`.
+fn frame_band(
+    depth: &[f32],
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    settings: &ContactSettings,
+) -> Vec<bool> {
     let boundary = silhouette_boundary(mask, w, h);
     let edges = depth_edge_map(depth, w, h, settings.edge_relative_jump);
     let excluded = dilate(&edges, w, h, settings.edge_dilate_px);
@@ -445,9 +483,35 @@ pub fn contact_band(
         .zip(&excluded)
         .map(|(&b, &e)| b && !e)
         .collect();
-    let mut band = dilate(&core, w, h, settings.band_dilate_px);
-    apply_strokes(&mut band, w, h, edits.strokes(frame));
-    band
+    dilate(&core, w, h, settings.band_dilate_px)
+}
+
+/// The pixels of a row-major image (`w` wide) within the inclusive window
+/// `[x0, y0, x1, y1]`, row-major.
+fn crop<T: Copy>(image: &[T], w: usize, [x0, y0, x1, y1]: [usize; 4]) -> Vec<T> {
+    (y0..=y1)
+        .flat_map(|y| image[y * w + x0..=y * w + x1].iter().copied())
+        .collect()
+}
+
+/// The inclusive pixel bounds `[x0, y0, x1, y1]` of a mask's non-zero pixels (`None`
+/// when it has none).
+fn person_bounds(mask: &[u8], w: usize, h: usize) -> Option<[usize; 4]> {
+    let mut b: Option<[usize; 4]> = None;
+    for y in 0..h {
+        let row = &mask[y * w..(y + 1) * w];
+        let (Some(first), Some(last)) = (
+            row.iter().position(|&m| m != 0),
+            row.iter().rposition(|&m| m != 0),
+        ) else {
+            continue;
+        };
+        b = Some(match b {
+            None => [first, y, last, y],
+            Some([x0, y0, x1, _]) => [x0.min(first), y0, x1.max(last), y],
+        });
+    }
+    b
 }
 
 // ---------------------------------------------------------------------------------------
@@ -922,6 +986,77 @@ mod tests {
         assert!(!band[3 * W + 30] && !band[4 * W + 30]);
         // Far from the person: nothing.
         assert!(!band[35 * W + 5]);
+    }
+
+    /// The band made on a crop around the person equals the band made over the whole
+    /// frame, bit for bit: a person in the middle, touching each border, absent, and two
+    /// people, on noisy depth with holes (edges everywhere), with wide dilations.
+    #[test]
+    fn band_of_the_crop_equals_the_band_of_the_whole_frame() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut banded = 0;
+        let rects: [&[[usize; 4]]; 7] = [
+            &[[20, 4, 43, 20]],
+            &[[0, 10, 12, 30]],
+            &[[50, 0, 63, 15]],
+            &[[5, 30, 30, 39]],
+            &[[0, 0, 63, 39]],
+            &[],
+            &[[3, 3, 8, 9], [40, 25, 60, 36]],
+        ];
+        for (case, rects) in rects.iter().enumerate() {
+            for settings in [
+                ContactSettings::default(),
+                ContactSettings {
+                    edge_dilate_px: 4,
+                    band_dilate_px: 3,
+                    ..ContactSettings::default()
+                },
+            ] {
+                let mut clip = toy_clip(1, identity());
+                for v in 0..H {
+                    for u in 0..W {
+                        let i = v * W + u;
+                        // A person stands on the floor at their rectangle's bottom row.
+                        let person = rects
+                            .iter()
+                            .find(|r| (r[0]..=r[2]).contains(&u) && (r[1]..=r[3]).contains(&v));
+                        clip.masks.person[i] = u8::from(person.is_some());
+                        let d = person.map_or(floor_depth(v), |r| floor_depth(r[3]));
+                        clip.scene.depth[i] = if rng.random_range(0.0..1.0) < 0.01 {
+                            0.0
+                        } else {
+                            (d * (1.0 + 0.002 * rng.random_range(-1.0..1.0))) as f32
+                        };
+                    }
+                }
+                let got = contact_band(
+                    &clip.meta,
+                    &clip.scene,
+                    &clip.masks,
+                    0,
+                    &settings,
+                    &BandEdits::default(),
+                );
+                let want = frame_band(&clip.scene.depth, &clip.masks.person, W, H, &settings);
+                let differ: Vec<(usize, usize)> = (0..W * H)
+                    .filter(|&i| got[i] != want[i])
+                    .map(|i| (i % W, i / W))
+                    .collect();
+                assert!(
+                    differ.is_empty(),
+                    "case {case}, {settings:?}: pixels {differ:?}"
+                );
+                if rects.is_empty() {
+                    assert!(!got.iter().any(|&b| b));
+                } else {
+                    banded += usize::from(got.iter().any(|&b| b));
+                }
+            }
+        }
+        // Not a comparison of empty bands: most cases have one.
+        assert!(banded >= 8, "{banded} of 12 cases have a band");
     }
 
     #[test]
