@@ -199,7 +199,8 @@ fn sample_triangle(corners: [Vector3<f64>; 3], spacing: f64, out: &mut Vec<Vecto
         let f = y / height;
         let (x0, x1) = (apex * f, len + (apex - len) * f);
         let span = x1 - x0;
-        if !(span > 0.0) {
+        // NaN spans are skipped too.
+        if span.is_nan() || span <= 0.0 {
             continue;
         }
         let n = ((span / spacing).ceil() as usize).max(1);

@@ -456,7 +456,9 @@ pub fn human_quality_detail(
         .map(|(i, _)| i)
         .step_by(4)
         .collect();
-    let per_frame: Vec<(f64, Vec<Vector3<f64>>, Vec<Vector3<f64>>)> = (0..t)
+    // Per frame: the deepest penetration, the foot-sole points, the contact vertices.
+    type FrameParts = (f64, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+    let per_frame: Vec<FrameParts> = (0..t)
         .into_par_iter()
         .map(|f| {
             let v = vertices(f);
