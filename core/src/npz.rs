@@ -986,6 +986,11 @@ impl NpzWriter {
         compression: Compression,
     ) -> Result<(), NpzError> {
         self.begin(key, T::DTYPE, shape, data.len(), compression)?;
+        self.put_elements(data)
+    }
+
+    /// Appends elements to the current entry, little-endian, [`WRITE_CHUNK`] at a time.
+    fn put_elements<T: Element>(&mut self, data: &[T]) -> Result<(), NpzError> {
         for chunk in data.chunks(WRITE_CHUNK) {
             self.buf.clear();
             for &x in chunk {
@@ -1030,15 +1035,9 @@ impl NpzWriter {
             if written > len {
                 break;
             }
-            for chunk in piece.chunks(WRITE_CHUNK) {
-                self.buf.clear();
-                for &x in chunk {
-                    x.put_le(&mut self.buf);
-                }
-                if let Err(e) = self.flush_buf() {
-                    self.poisoned = Some(key.to_string());
-                    return Err(e);
-                }
+            if let Err(e) = self.put_elements(&piece) {
+                self.poisoned = Some(key.to_string());
+                return Err(e);
             }
         }
         if written != len {

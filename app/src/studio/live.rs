@@ -244,5 +244,5 @@ pub fn pi3_to_export(frame: &ExportFrame, p: &Vector3<f64>) -> Vector3<f64> {
 
 /// A metric point in π³ axes (the solver's world: `world_vertices`) in the export frame.
 pub fn metric_to_export(frame: &ExportFrame, p: &Vector3<f64>) -> Vector3<f64> {
-    frame.rotation * p + frame.translation * frame.scale
+    frame.metric_point(&Point3::from(*p)).coords
 }

@@ -364,19 +364,13 @@ pub fn problem_tsdf(scene: &SceneStage, settings: &RunSettings) -> Arc<Tsdf> {
     })
 }
 
-/// A metric point in π³ axes (the solver's world) in the export frame:
-/// `v_export = R v_w + α t`.
-fn to_export(frame: &ExportFrame, p: &Point3<f64>) -> Point3<f64> {
-    Point3::from(frame.rotation * p.coords + frame.translation * frame.scale)
-}
-
 /// The joints of a state in the export frame, every frame (T·J, frame-major).
 pub fn export_joints(clip: &Clip, state: &State, frame: &ExportFrame) -> Vec<Point3<f64>> {
     (0..clip.meta.frames)
         .flat_map(|t| {
             world_joints(clip, t, state)
                 .iter()
-                .map(|p| to_export(frame, p))
+                .map(|p| frame.metric_point(p))
                 .collect::<Vec<_>>()
         })
         .collect()
@@ -393,7 +387,7 @@ pub fn export_vertices(
 ) -> Vec<Point3<f64>> {
     world_vertices(clip, t, state)
         .iter()
-        .map(|p| to_export(frame, p))
+        .map(|p| frame.metric_point(p))
         .collect()
 }
 

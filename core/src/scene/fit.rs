@@ -541,6 +541,12 @@ impl ExportFrame {
         Point3::from((self.rotation * p.coords + self.translation) * self.scale)
     }
 
+    /// A point already metric in π³ axes (the solver's world, `v_w`: scaled by α about
+    /// the π³ origin) in the export frame: `R v_w + α t`.
+    pub fn metric_point(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::from(self.rotation * p.coords + self.translation * self.scale)
+    }
+
     pub fn vector(&self, v: &Vector3<f64>) -> Vector3<f64> {
         self.rotation * v
     }
