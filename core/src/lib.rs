@@ -6,6 +6,7 @@ pub mod bundle;
 pub mod eval;
 pub mod export;
 pub mod geometry;
+pub mod import;
 pub mod mesh;
 pub mod metrics;
 pub mod mocap;

@@ -30,6 +30,9 @@ pub enum Dtype {
     U8,
     I32,
     U32,
+    /// `<i8`: index arrays as NumPy writes them by default (e.g. MHR's mapping's
+    /// `triangle_ids`).
+    I64,
     /// NumPy unicode string `<U{n}`: `n` UTF-32 code units per element, NUL-padded.
     Unicode(usize),
 }
@@ -43,6 +46,7 @@ impl Dtype {
             Dtype::U8 => "|u1".into(),
             Dtype::I32 => "<i4".into(),
             Dtype::U32 => "<u4".into(),
+            Dtype::I64 => "<i8".into(),
             Dtype::Unicode(n) => format!("<U{n}"),
         }
     }
@@ -51,7 +55,7 @@ impl Dtype {
     pub fn item_size(self) -> Option<usize> {
         match self {
             Dtype::F32 | Dtype::I32 | Dtype::U32 => Some(4),
-            Dtype::F64 => Some(8),
+            Dtype::F64 | Dtype::I64 => Some(8),
             Dtype::U8 => Some(1),
             Dtype::Unicode(n) => n.checked_mul(4),
         }
@@ -66,6 +70,7 @@ impl Dtype {
             "|u1" | "<u1" | ">u1" | "=u1" => Dtype::U8,
             "<i4" => Dtype::I32,
             "<u4" => Dtype::U32,
+            "<i8" => Dtype::I64,
             _ => {
                 let n = descr
                     .strip_prefix("<U")
@@ -76,7 +81,7 @@ impl Dtype {
     }
 }
 
-/// Numeric element types (sealed): `f32`, `f64`, `u8`, `i32`, `u32`.
+/// Numeric element types (sealed): `f32`, `f64`, `u8`, `i32`, `u32`, `i64`.
 pub trait Element: Copy + sealed::Sealed + 'static {
     /// The stored dtype.
     const DTYPE: Dtype;
@@ -129,6 +134,7 @@ element!(f64, F64, 8);
 element!(u8, U8, 1);
 element!(i32, I32, 4);
 element!(u32, U32, 4);
+element!(i64, I64, 8);
 
 /// The data of an array of any supported dtype, flat, C order.
 #[derive(Clone, Debug, PartialEq)]
@@ -138,6 +144,7 @@ pub enum ArrayData {
     U8(Vec<u8>),
     I32(Vec<i32>),
     U32(Vec<u32>),
+    I64(Vec<i64>),
     Str(Vec<String>),
 }
 
@@ -150,6 +157,7 @@ impl ArrayData {
             ArrayData::U8(v) => v.len(),
             ArrayData::I32(v) => v.len(),
             ArrayData::U32(v) => v.len(),
+            ArrayData::I64(v) => v.len(),
             ArrayData::Str(v) => v.len(),
         }
     }
@@ -346,10 +354,16 @@ struct RawArray {
 trait ReadSeek: Read + io::Seek + Send {}
 impl<T: Read + io::Seek + Send> ReadSeek for T {}
 
-/// An open npz archive.
+/// Where a reader's arrays are: a zip archive, or one `.npy` file ([`NpzReader::open_npy`]).
+enum Source {
+    Zip(ZipArchive<Box<dyn ReadSeek>>),
+    Npy(Vec<u8>),
+}
+
+/// An open npz archive (or one `.npy` file read through the same checks).
 pub struct NpzReader {
     path: PathBuf,
-    zip: ZipArchive<Box<dyn ReadSeek>>,
+    source: Source,
     keys: Vec<String>,
 }
 
@@ -433,13 +447,34 @@ impl NpzReader {
             Ok((zip, keys))
         });
         match opened {
-            Ok((zip, keys)) => Ok(NpzReader { path, zip, keys }),
+            Ok((zip, keys)) => Ok(NpzReader {
+                path,
+                source: Source::Zip(zip),
+                keys,
+            }),
             Err(message) => Err(NpzError::Corrupt {
                 path,
                 key: None,
                 message,
             }),
         }
+    }
+
+    /// Reads a single `.npy` file as a reader holding one array named `key`, with the same
+    /// header, dtype and shape checks as an archive's entries (front-end tools save lone
+    /// arrays this way, e.g. a mesh's faces).
+    pub fn open_npy(path: impl AsRef<Path>, key: &str) -> Result<Self, NpzError> {
+        let path = path.as_ref().to_path_buf();
+        let bytes = std::fs::read(&path).map_err(|source| NpzError::Io {
+            op: "read",
+            path: path.clone(),
+            source,
+        })?;
+        Ok(NpzReader {
+            path,
+            source: Source::Npy(bytes),
+            keys: vec![key.to_string()],
+        })
     }
 
     /// The file this archive was opened from.
@@ -475,7 +510,13 @@ impl NpzReader {
             });
         }
         let name = npyz::npz::file_name_from_array_name(key);
-        let zip = &mut self.zip;
+        let zip = match &mut self.source {
+            Source::Zip(zip) => zip,
+            Source::Npy(bytes) => {
+                let bytes = bytes.clone();
+                return self.parse_npy(key, bytes);
+            }
+        };
         let bytes = guarded(|| {
             let mut entry = zip.by_name(&name).map_err(|e| e.to_string())?;
             let declared = entry.size();
@@ -660,6 +701,7 @@ impl NpzReader {
             Dtype::U8 => ArrayData::U8(body.to_vec()),
             Dtype::I32 => ArrayData::I32(decode_le(body)),
             Dtype::U32 => ArrayData::U32(decode_le(body)),
+            Dtype::I64 => ArrayData::I64(decode_le(body)),
             Dtype::Unicode(chars) => {
                 let mut out = Vec::with_capacity(n);
                 if item > 0 {
@@ -776,6 +818,27 @@ impl NpzReader {
         let data = match a.data {
             ArrayData::I32(v) => v.into_iter().map(i64::from).collect(),
             ArrayData::U32(v) => v.into_iter().map(i64::from).collect(),
+            _ => return Err(self.corrupt(key, "dtype changed on decode")),
+        };
+        Ok(Array {
+            shape: a.shape,
+            data,
+        })
+    }
+
+    /// `<i4`, `<u4` or `<i8`, as i64: index arrays from other tools (NumPy's default
+    /// integer is `<i8`).
+    pub fn read_indices(&mut self, key: &str, dims: &[Dim]) -> Result<Array<i64>, NpzError> {
+        let a = self.read_accepting(
+            key,
+            "<i4, <u4 or <i8",
+            |d| matches!(d, Dtype::I32 | Dtype::U32 | Dtype::I64),
+            Some(dims),
+        )?;
+        let data = match a.data {
+            ArrayData::I32(v) => v.into_iter().map(i64::from).collect(),
+            ArrayData::U32(v) => v.into_iter().map(i64::from).collect(),
+            ArrayData::I64(v) => v,
             _ => return Err(self.corrupt(key, "dtype changed on decode")),
         };
         Ok(Array {
@@ -1106,6 +1169,7 @@ impl NpzWriter {
             ArrayData::U8(v) => self.write(key, s, v, compression),
             ArrayData::I32(v) => self.write(key, s, v, compression),
             ArrayData::U32(v) => self.write(key, s, v, compression),
+            ArrayData::I64(v) => self.write(key, s, v, compression),
             ArrayData::Str(v) => self.write_strings(key, s, v, compression),
         }
     }

@@ -1,0 +1,862 @@
+//! `meshmimic import`: a clip bundle v1 from a video and the front-end tools' own outputs —
+//! π³'s arrays ([`pi3`]), SAM2's mask PNGs ([`sam2`]) and SAM 3D Body's per-person dicts
+//! ([`sam3d`]) — taken as those tools write them.
+//!
+//! The bundle is assembled in a temporary folder beside `out` and renamed into place at the
+//! end, so a failed import leaves nothing half-written. Every problem is an [`ImportError`]
+//! naming the file, the key and what was expected, or a warning naming the frames affected.
+//!
+//! # How the parts are put together
+//! * **Frames**: the video decoded at `--fps` (or its own rate) to `frames/000000.png …`, or
+//!   a folder's images copied in their natural order. Image size = the frames' size.
+//! * **Depth, poses, intrinsics**: π³'s `local_points[..., 2]`, `camera_poses`, `conf`, at the
+//!   model's resolution (the bundle's depth size); K from the rays ([`pi3`]).
+//! * **Mask**: the person's SAM2 object, resampled to the depth size (nearest pixel centre).
+//!   Without masks, the person's mesh silhouette, rasterised with π³'s K.
+//! * **Human**: the SAM 3D Body detection that is the person in each frame (the one whose box
+//!   overlaps the person's mask box most, or that follows the previous frame's box); its mesh
+//!   and the joints derived from its MHR70 keypoints ([`sam3d`]) in the camera frame. SAM 3D
+//!   Body places the person with its own focal length `f_S`; π³'s camera has `f_π`. The person
+//!   is moved along its pelvis's pixel ray to depth `z · f_π / f_S`, which keeps the pelvis's
+//!   pixel and the body's apparent size under π³'s camera. Frames where nobody is the person
+//!   are interpolated between their neighbours (a warning names them; their 2D keypoints get
+//!   confidence 0).
+
+pub mod pi3;
+pub mod ply;
+pub mod sam2;
+pub mod sam3d;
+pub mod video;
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use crate::bundle::{
+    BundleError, Clip, ClipMeta, FORMAT_V1, HumanArrays, MaskArrays, SceneArrays, write_bundle,
+};
+use crate::npz::NpzError;
+use crate::skeleton::NUM_BODY_JOINTS;
+use sam3d::Sam3dPerson;
+
+/// Why an import failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("cannot {op}: {source}: {}", .path.display())]
+    Io {
+        op: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Npz(#[from] NpzError),
+    #[error("{message}: {}", .path.display())]
+    Invalid { path: PathBuf, message: String },
+    #[error("{what}: not found: {}", .path.display())]
+    Missing { what: String, path: PathBuf },
+    #[error("frame counts disagree: {message}")]
+    FrameCount { message: String },
+    #[error("{tool}: {message}")]
+    Tool { tool: String, message: String },
+    #[error("{}: already exists; remove it or choose another --out", .path.display())]
+    Exists { path: PathBuf },
+    #[error("the assembled bundle is invalid: {0}")]
+    Bundle(#[from] BundleError),
+}
+
+/// Which person to take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PersonChoice {
+    /// The only SAM2 object, or the one SAM 3D Body's detections overlap best; without
+    /// masks, the largest detection of the first frame.
+    #[default]
+    Auto,
+    /// The SAM2 object id (the masks' pixel value); without masks, the detection index in
+    /// the first frame with detections.
+    Id(u32),
+}
+
+impl std::str::FromStr for PersonChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "auto" {
+            return Ok(PersonChoice::Auto);
+        }
+        s.parse()
+            .map(PersonChoice::Id)
+            .map_err(|_| format!("expected \"auto\" or an object id (a number), found \"{s}\""))
+    }
+}
+
+/// SMPL-X topology through MHR's barycentric mapping.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SmplxTopology {
+    /// `mhr2smplx_mapping.npz` (`triangle_ids`, `baryc_coords`).
+    pub mapping: PathBuf,
+    /// SMPL-X faces: an `.npy` (F,3), an `.npz` with `f` (SMPL-X's model file) or a `.ply`.
+    pub faces: PathBuf,
+}
+
+/// What to import.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImportOptions {
+    /// A video file, or a folder of images.
+    pub video: PathBuf,
+    /// Frames per second of the bundle (default: the video's own rate; 30 for a folder).
+    pub fps: Option<f64>,
+    /// π³'s output npz.
+    pub pi3: PathBuf,
+    /// SAM2's mask folder (optional).
+    pub masks: Option<PathBuf>,
+    /// SAM 3D Body's output folder.
+    pub sam3d: PathBuf,
+    /// The MHR faces (default: `faces.npy` in the SAM 3D Body folder).
+    pub faces: Option<PathBuf>,
+    pub person: PersonChoice,
+    /// SMPL-X topology instead of the MHR mesh.
+    pub smplx: Option<SmplxTopology>,
+    /// The clip's name (default: the output folder's name).
+    pub name: Option<String>,
+}
+
+/// What an import did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ImportReport {
+    pub frames: usize,
+    pub fps: f64,
+    pub depth_size: [usize; 2],
+    pub image_size: [usize; 2],
+    pub vertices: usize,
+    /// The SAM2 object taken as the person, when there were masks.
+    pub person_object: Option<u8>,
+    /// Frames where no detection was the person (interpolated).
+    pub frames_without_person: Vec<usize>,
+    /// π³'s focal length at image resolution (pixels, mean of f_x and f_y).
+    pub focal_pi3_px: f64,
+    /// SAM 3D Body's focal length (median over the person's frames), pixels.
+    pub focal_sam3d_px: f64,
+    /// Largest RMS between the person's projected 3D keypoints and its 2D keypoints, pixels.
+    pub keypoint_rms_px: f64,
+    pub warnings: Vec<String>,
+}
+
+/// Progress: (stage, fraction of it done).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
+
+/// Frame ranges as text, "3–5, 9".
+pub fn frame_ranges(frames: &[usize]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < frames.len() {
+        let mut j = i;
+        while j + 1 < frames.len() && frames[j + 1] == frames[j] + 1 {
+            j += 1;
+        }
+        out.push(if i == j {
+            frames[i].to_string()
+        } else {
+            format!("{}–{}", frames[i], frames[j])
+        });
+        i = j + 1;
+    }
+    out.join(", ")
+}
+
+/// Imports into `out` (which must not exist, or be an empty folder).
+pub fn import_clip(
+    opts: &ImportOptions,
+    out: &Path,
+    progress: Progress<'_>,
+) -> Result<ImportReport, ImportError> {
+    let occupied = out.exists() && std::fs::read_dir(out).map_or(true, |mut d| d.next().is_some());
+    if occupied {
+        return Err(ImportError::Exists {
+            path: out.to_path_buf(),
+        });
+    }
+    let leaf = out
+        .file_name()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "clip".into());
+    let tmp = out.with_file_name(format!(".{leaf}.import-{}", std::process::id()));
+    if tmp.exists() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    std::fs::create_dir_all(&tmp).map_err(|source| ImportError::Io {
+        op: "create",
+        path: tmp.clone(),
+        source,
+    })?;
+    let result = assemble(opts, &tmp, &leaf, progress).and_then(|report| {
+        if out.exists() {
+            std::fs::remove_dir(out).map_err(|source| ImportError::Io {
+                op: "replace the empty folder",
+                path: out.to_path_buf(),
+                source,
+            })?;
+        }
+        std::fs::rename(&tmp, out).map_err(|source| ImportError::Io {
+            op: "move the finished bundle into place",
+            path: out.to_path_buf(),
+            source,
+        })?;
+        Ok(report)
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result
+}
+
+/// The frames into `dir/frames`, their rate and size.
+fn import_frames(
+    opts: &ImportOptions,
+    dir: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<(usize, f64, [usize; 2]), ImportError> {
+    let frames_dir = dir.join("frames");
+    let (files, fps) = if opts.video.is_dir() {
+        let files = video::image_files(&opts.video)?;
+        if files.is_empty() {
+            return Err(ImportError::Invalid {
+                path: opts.video.clone(),
+                message: "no images (.png, .jpg) in this folder".into(),
+            });
+        }
+        std::fs::create_dir_all(&frames_dir).map_err(|source| ImportError::Io {
+            op: "create",
+            path: frames_dir.clone(),
+            source,
+        })?;
+        let copied = files
+            .par_iter()
+            .enumerate()
+            .map(|(i, src)| {
+                let ext = src
+                    .extension()
+                    .map(|e| e.to_string_lossy().to_ascii_lowercase())
+                    .unwrap_or_default();
+                let dst = frames_dir.join(format!("{i:06}.{ext}"));
+                std::fs::copy(src, &dst).map_err(|source| ImportError::Io {
+                    op: "copy a frame",
+                    path: src.clone(),
+                    source,
+                })?;
+                Ok(dst)
+            })
+            .collect::<Result<Vec<_>, ImportError>>()?;
+        let fps = opts.fps.unwrap_or_else(|| {
+            warnings.push("a folder of images has no frame rate: 30 fps assumed (--fps)".into());
+            30.0
+        });
+        (copied, fps)
+    } else {
+        video::decode_video(&opts.video, opts.fps, &frames_dir)?
+    };
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(ImportError::Invalid {
+            path: opts.video.clone(),
+            message: format!("frame rate {fps}: expected a positive number"),
+        });
+    }
+    let size = video::image_size(&files[0])?;
+    let sizes: Vec<[usize; 2]> = files
+        .par_iter()
+        .map(|f| video::image_size(f))
+        .collect::<Result<_, _>>()?;
+    if let Some(i) = sizes.iter().position(|s| *s != size) {
+        return Err(ImportError::Invalid {
+            path: files[i].clone(),
+            message: format!(
+                "frame {i} is {}×{}, frame 0 is {}×{}: every frame must have one size",
+                sizes[i][0], sizes[i][1], size[0], size[1]
+            ),
+        });
+    }
+    Ok((files.len(), fps, size))
+}
+
+/// Which SAM2 object is the person.
+fn choose_object(
+    masks: &sam2::Sam2Masks,
+    people: &[Vec<Sam3dPerson>],
+    to_image: [f64; 2],
+    choice: PersonChoice,
+    path: &Path,
+) -> Result<u8, ImportError> {
+    let ids: Vec<u8> = masks.objects.keys().copied().collect();
+    match choice {
+        PersonChoice::Id(id) => u8::try_from(id)
+            .ok()
+            .filter(|id| ids.contains(id))
+            .ok_or_else(|| ImportError::Invalid {
+                path: path.to_path_buf(),
+                message: format!(
+                    "--person {id}: no mask has object id {id} (ids found: {})",
+                    ids.iter().map(u8::to_string).collect::<Vec<_>>().join(", ")
+                ),
+            }),
+        PersonChoice::Auto => {
+            if ids.is_empty() {
+                return Err(ImportError::Invalid {
+                    path: path.to_path_buf(),
+                    message: "every mask is empty: no object to take as the person".into(),
+                });
+            }
+            if ids.len() == 1 {
+                return Ok(ids[0]);
+            }
+            // The object SAM 3D Body's detections overlap best, summed over frames.
+            let score = |id: &u8| -> f64 {
+                masks.objects[id]
+                    .iter()
+                    .zip(people)
+                    .filter_map(|(m, dets)| {
+                        let (b, _) = (*m)?;
+                        let b = scale_box(b, to_image);
+                        dets.iter()
+                            .map(|d| sam3d::box_iou(d.bbox, b))
+                            .max_by(f64::total_cmp)
+                    })
+                    .sum()
+            };
+            Ok(ids
+                .iter()
+                .copied()
+                .max_by(|a, b| score(a).total_cmp(&score(b)))
+                .unwrap_or(ids[0]))
+        }
+    }
+}
+
+fn scale_box(b: [f64; 4], s: [f64; 2]) -> [f64; 4] {
+    [b[0] * s[0], b[1] * s[1], b[2] * s[0], b[3] * s[1]]
+}
+
+/// The person's mesh rasterised into a depth-resolution mask with K (pixel centres).
+fn silhouette(
+    vertices: &[[f32; 3]],
+    faces: &[[u32; 3]],
+    k: &[[f64; 3]; 3],
+    [w, h]: [usize; 2],
+) -> Vec<u8> {
+    let mut mask = vec![0u8; w * h];
+    let proj: Vec<Option<[f64; 2]>> = vertices
+        .iter()
+        .map(|v| {
+            let (x, y, z) = (f64::from(v[0]), f64::from(v[1]), f64::from(v[2]));
+            (z > 1e-6).then(|| [k[0][0] * x / z + k[0][2], k[1][1] * y / z + k[1][2]])
+        })
+        .collect();
+    for f in faces {
+        let (Some(a), Some(b), Some(c)) = (
+            proj[f[0] as usize],
+            proj[f[1] as usize],
+            proj[f[2] as usize],
+        ) else {
+            continue;
+        };
+        let x0 = a[0].min(b[0]).min(c[0]).ceil().max(0.0) as usize;
+        let y0 = a[1].min(b[1]).min(c[1]).ceil().max(0.0) as usize;
+        let x1 = a[0].max(b[0]).max(c[0]).floor().min(w as f64 - 1.0);
+        let y1 = a[1].max(b[1]).max(c[1]).floor().min(h as f64 - 1.0);
+        if x1 < 0.0 || y1 < 0.0 {
+            continue;
+        }
+        let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        for y in y0..=(y1 as usize) {
+            for x in x0..=(x1 as usize) {
+                let (px, py) = (x as f64, y as f64);
+                let e = |p: [f64; 2], q: [f64; 2]| {
+                    ((q[0] - p[0]) * (py - p[1]) - (q[1] - p[1]) * (px - p[0])) / area
+                };
+                if e(a, b) >= 0.0 && e(b, c) >= 0.0 && e(c, a) >= 0.0 {
+                    mask[y * w + x] = 1;
+                }
+            }
+        }
+    }
+    mask
+}
+
+/// One frame of the person, in π³'s camera frame.
+struct FramePerson {
+    vertices: Vec<[f32; 3]>,
+    joints: Vec<[f64; 3]>,
+    keypoints: Vec<[f32; 3]>,
+}
+
+#[allow(clippy::too_many_lines)]
+fn assemble(
+    opts: &ImportOptions,
+    dir: &Path,
+    leaf: &str,
+    progress: Progress<'_>,
+) -> Result<ImportReport, ImportError> {
+    let mut warnings = Vec::new();
+    progress("frames", 0.0);
+    let (t_count, fps, image_size) = import_frames(opts, dir, &mut warnings)?;
+    progress("π³", 0.0);
+    if !opts.pi3.is_file() {
+        return Err(ImportError::Missing {
+            what: "π³ output (--pi3)".into(),
+            path: opts.pi3.clone(),
+        });
+    }
+    let pi3 = pi3::read_pi3(&opts.pi3)?;
+    if pi3.frames != t_count {
+        return Err(ImportError::FrameCount {
+            message: format!(
+                "the video gives {t_count} frames{}, π³'s output has {} ({})",
+                opts.fps.map_or(String::new(), |f| format!(" at {f} fps")),
+                pi3.frames,
+                opts.pi3.display()
+            ),
+        });
+    }
+    let depth_size = pi3.size;
+    let expected = pi3::pi3_input_size(image_size[0], image_size[1]);
+    if expected != depth_size {
+        warnings.push(format!(
+            "π³ ran at {}×{}, its own image loader makes {}×{} from {}×{} frames: depth and \
+             image are matched by a plain resize",
+            depth_size[0], depth_size[1], expected[0], expected[1], image_size[0], image_size[1]
+        ));
+    }
+    let fx_spread = pi3
+        .per_frame
+        .iter()
+        .map(|k| (k[0] / pi3.intrinsics[0][0] - 1.0).abs())
+        .fold(0.0, f64::max);
+    if fx_spread > 0.05 {
+        warnings.push(format!(
+            "π³'s per-frame focal lengths differ by up to {:.0} % from their median: the clip \
+             takes the median",
+            fx_spread * 100.0
+        ));
+    }
+    let to_image = [
+        image_size[0] as f64 / depth_size[0] as f64,
+        image_size[1] as f64 / depth_size[1] as f64,
+    ];
+    let kd = pi3.intrinsics;
+    // K at image resolution (DESIGN.md: scale the rows).
+    let ki = [
+        [kd[0][0] * to_image[0], 0.0, kd[0][2] * to_image[0]],
+        [0.0, kd[1][1] * to_image[1], kd[1][2] * to_image[1]],
+        [0.0, 0.0, 1.0],
+    ];
+    let f_pi3 = 0.5 * (ki[0][0] + ki[1][1]);
+
+    progress("SAM 3D Body", 0.0);
+    if !opts.sam3d.is_dir() {
+        return Err(ImportError::Missing {
+            what: "SAM 3D Body output folder (--sam3d)".into(),
+            path: opts.sam3d.clone(),
+        });
+    }
+    let listing = sam3d::list_dir(&opts.sam3d)?;
+    if let Some((&f, paths)) = listing.frames.range(t_count..).next() {
+        return Err(ImportError::FrameCount {
+            message: format!(
+                "SAM 3D Body has output for frame {f} ({}), the clip has {t_count} frames",
+                paths[0].display()
+            ),
+        });
+    }
+    let files: Vec<(usize, PathBuf)> = listing
+        .frames
+        .iter()
+        .flat_map(|(&f, ps)| ps.iter().map(move |p| (f, p.clone())))
+        .collect();
+    let read: Vec<(usize, Sam3dPerson)> = files
+        .par_iter()
+        .map(|(f, p)| Ok((*f, sam3d::read_person(p)?)))
+        .collect::<Result<_, ImportError>>()?;
+    let mut people: Vec<Vec<Sam3dPerson>> = vec![Vec::new(); t_count];
+    for (f, p) in read {
+        people[f].push(p);
+    }
+    let nv = people
+        .iter()
+        .flatten()
+        .next()
+        .map_or(0, |p| p.vertices.len());
+    if let Some(p) = people.iter().flatten().find(|p| p.vertices.len() != nv) {
+        return Err(ImportError::Invalid {
+            path: p.path.clone(),
+            message: format!(
+                "key \"pred_vertices\": {} vertices, other frames have {nv}",
+                p.vertices.len()
+            ),
+        });
+    }
+    let faces_path = opts
+        .faces
+        .clone()
+        .or(listing.faces.clone())
+        .ok_or_else(|| ImportError::Missing {
+            what: "the MHR mesh faces (faces.npy in the SAM 3D Body folder, or --faces \
+                   FILE.npy|FILE.ply)"
+                .into(),
+            path: opts.sam3d.join("faces.npy"),
+        })?;
+    let mhr_faces = sam3d::read_faces(&faces_path)?;
+    if let Some((i, f)) = mhr_faces
+        .iter()
+        .enumerate()
+        .find(|(_, f)| f.iter().any(|&v| v as usize >= nv))
+    {
+        return Err(ImportError::Invalid {
+            path: faces_path.clone(),
+            message: format!("face {i} {f:?} indexes past the {nv} vertices of pred_vertices"),
+        });
+    }
+
+    progress("masks", 0.0);
+    let masks = match &opts.masks {
+        Some(m) => {
+            if !m.is_dir() {
+                return Err(ImportError::Missing {
+                    what: "SAM2 mask folder (--masks)".into(),
+                    path: m.clone(),
+                });
+            }
+            Some(sam2::read_masks(m, t_count, depth_size)?)
+        }
+        None => {
+            warnings.push(
+                "no SAM2 masks (--masks): the person's mask is the SAM 3D Body mesh's silhouette"
+                    .into(),
+            );
+            None
+        }
+    };
+    let object = match (&masks, &opts.masks) {
+        (Some(m), Some(path)) => {
+            let mask_to_image = [
+                image_size[0] as f64 / m.size[0] as f64,
+                image_size[1] as f64 / m.size[1] as f64,
+            ];
+            Some((
+                choose_object(m, &people, mask_to_image, opts.person, path)?,
+                mask_to_image,
+            ))
+        }
+        _ => None,
+    };
+    let targets: Vec<Option<[f64; 4]>> = match (&masks, object) {
+        (Some(m), Some((id, s))) => m.objects[&id]
+            .iter()
+            .map(|o| o.map(|(b, _)| scale_box(b, s)))
+            .collect(),
+        _ => vec![None; t_count],
+    };
+    let first = match (object, opts.person) {
+        (None, PersonChoice::Id(i)) => Some(i as usize),
+        _ => None,
+    };
+    let boxes: Vec<Vec<[f64; 4]>> = people
+        .iter()
+        .map(|ps| ps.iter().map(|p| p.bbox).collect())
+        .collect();
+    let chosen = sam3d::track(&boxes, &targets, first);
+    let present: Vec<usize> = (0..t_count).filter(|&t| chosen[t].is_some()).collect();
+    if present.is_empty() {
+        return Err(ImportError::Invalid {
+            path: opts.sam3d.clone(),
+            message: "no frame has a SAM 3D Body detection of the person".into(),
+        });
+    }
+    let absent: Vec<usize> = (0..t_count).filter(|&t| chosen[t].is_none()).collect();
+    if !absent.is_empty() {
+        warnings.push(format!(
+            "no SAM 3D Body detection is the person in frames {} (left the frame or lost): \
+             the body there is interpolated from the neighbouring frames",
+            frame_ranges(&absent)
+        ));
+    }
+
+    // Focal lengths and keypoint agreement.
+    let centre = [image_size[0] as f64 / 2.0, image_size[1] as f64 / 2.0];
+    let mut focal = vec![f64::NAN; t_count];
+    let mut rms_max: f64 = 0.0;
+    for &t in &present {
+        let Some(i) = chosen[t] else { continue };
+        let p = &people[t][i];
+        let f = match p.focal {
+            Some(f) => f,
+            None => sam3d::fit_focal(p, centre).0,
+        };
+        rms_max = rms_max.max(sam3d::reprojection_rms(p, f, centre));
+        focal[t] = f;
+    }
+    if rms_max > 2.0 {
+        warnings.push(format!(
+            "SAM 3D Body's 2D keypoints are up to {rms_max:.1} px (RMS) from its 3D keypoints \
+             projected with its focal length and the image centre"
+        ));
+    }
+    let mut fs: Vec<f64> = present.iter().map(|&t| focal[t]).collect();
+    fs.sort_by(f64::total_cmp);
+    let f_sam = fs[fs.len() / 2];
+    if (f_sam / f_pi3 - 1.0).abs() > 0.1 {
+        warnings.push(format!(
+            "SAM 3D Body's focal length ({f_sam:.0} px) and π³'s ({f_pi3:.0} px) differ by {:.0} \
+             %: the person is placed at depth × {:.3} along its pelvis's pixel ray",
+            (f_sam / f_pi3 - 1.0).abs() * 100.0,
+            f_pi3 / f_sam
+        ));
+    }
+
+    // Topology.
+    let smplx = match &opts.smplx {
+        Some(s) => {
+            let mapping = sam3d::read_mapping(&s.mapping, mhr_faces.len())?;
+            let faces = sam3d::read_faces(&s.faces)?;
+            let n = mapping.triangles.len();
+            if let Some((i, f)) = faces
+                .iter()
+                .enumerate()
+                .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
+            {
+                return Err(ImportError::Invalid {
+                    path: s.faces.clone(),
+                    message: format!("face {i} {f:?} indexes past the {n} vertices of the mapping"),
+                });
+            }
+            Some((mapping, faces))
+        }
+        None => None,
+    };
+    let out_faces = smplx
+        .as_ref()
+        .map_or_else(|| mhr_faces.clone(), |(_, f)| f.clone());
+    let topology = |v: &[[f32; 3]]| -> Vec<[f32; 3]> {
+        match &smplx {
+            Some((m, _)) => m.apply(v, &mhr_faces),
+            None => v.to_vec(),
+        }
+    };
+
+    progress("human", 0.0);
+    let kmap = sam3d::keypoint_map();
+    let detected: Vec<(usize, FramePerson)> = present
+        .par_iter()
+        .map(|&t| {
+            let Some(i) = chosen[t] else {
+                unreachable!("present frames have a choice")
+            };
+            let p = &people[t][i];
+            let joints_sam: Vec<[f64; 3]> = sam3d::derive_joints(&p.keypoints_3d)
+                .into_iter()
+                .map(|j| p.to_camera(j))
+                .collect();
+            // Along the pelvis's pixel ray to π³'s depth for the same apparent size.
+            let pel = joints_sam[0];
+            let u0 = focal[t] * pel[0] / pel[2] + centre[0];
+            let v0 = focal[t] * pel[1] / pel[2] + centre[1];
+            let z = pel[2] * f_pi3 / focal[t];
+            let moved = [
+                z * (u0 - ki[0][2]) / ki[0][0],
+                z * (v0 - ki[1][2]) / ki[1][1],
+                z,
+            ];
+            let d = [moved[0] - pel[0], moved[1] - pel[1], moved[2] - pel[2]];
+            let shift = |q: [f64; 3]| [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
+            let verts: Vec<[f32; 3]> = p
+                .vertices
+                .iter()
+                .map(|v| {
+                    let c = shift(p.to_camera([f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]));
+                    [c[0] as f32, c[1] as f32, c[2] as f32]
+                })
+                .collect();
+            let keypoints = kmap
+                .iter()
+                .map(|&(k, _)| {
+                    let [u, v] = p.keypoints_2d[k];
+                    [u as f32, v as f32, 1.0]
+                })
+                .collect();
+            (
+                t,
+                FramePerson {
+                    vertices: topology(&verts),
+                    joints: joints_sam.into_iter().map(shift).collect(),
+                    keypoints,
+                },
+            )
+        })
+        .collect();
+    let mut frames: Vec<Option<FramePerson>> = (0..t_count).map(|_| None).collect();
+    for (t, fp) in detected {
+        frames[t] = Some(fp);
+    }
+    let v_out = frames
+        .iter()
+        .flatten()
+        .next()
+        .map_or(0, |f| f.vertices.len());
+    let nj = NUM_BODY_JOINTS + sam3d::EXTRA_JOINTS.len();
+    let mut vertices = Vec::with_capacity(t_count * v_out * 3);
+    let mut joints = Vec::with_capacity(t_count * nj * 3);
+    let mut keypoints = Vec::with_capacity(t_count * kmap.len() * 3);
+    for t in 0..t_count {
+        let (vs, js, kps) = match &frames[t] {
+            Some(f) => (f.vertices.clone(), f.joints.clone(), f.keypoints.clone()),
+            None => {
+                // Linear between the nearest frames with the person (held at the ends).
+                let before = present.iter().rev().find(|&&p| p < t).copied();
+                let after = present.iter().find(|&&p| p > t).copied();
+                let (a, b, w) = match (before, after) {
+                    (Some(a), Some(b)) => (a, b, (t - a) as f64 / (b - a) as f64),
+                    (Some(a), None) => (a, a, 0.0),
+                    (None, Some(b)) => (b, b, 0.0),
+                    (None, None) => unreachable!("some frame has the person"),
+                };
+                let (Some(fa), Some(fb)) = (frames[a].as_ref(), frames[b].as_ref()) else {
+                    unreachable!("present frames are filled")
+                };
+                let lerp32 = |x: f32, y: f32| x + (y - x) * w as f32;
+                let vs = fa
+                    .vertices
+                    .iter()
+                    .zip(&fb.vertices)
+                    .map(|(p, q)| [lerp32(p[0], q[0]), lerp32(p[1], q[1]), lerp32(p[2], q[2])])
+                    .collect();
+                let js = fa
+                    .joints
+                    .iter()
+                    .zip(&fb.joints)
+                    .map(|(p, q)| std::array::from_fn(|k| p[k] + (q[k] - p[k]) * w))
+                    .collect();
+                let kps = fa
+                    .keypoints
+                    .iter()
+                    .zip(&fb.keypoints)
+                    .map(|(p, q)| [lerp32(p[0], q[0]), lerp32(p[1], q[1]), 0.0])
+                    .collect();
+                (vs, js, kps)
+            }
+        };
+        vertices.extend(vs.iter().flatten());
+        joints.extend(js.iter().flatten().map(|&x| x as f32));
+        keypoints.extend(kps.iter().flatten());
+    }
+    let transl: Vec<[f32; 3]> = (0..t_count)
+        .map(|t| {
+            let j = &joints[t * nj * 3..t * nj * 3 + 3];
+            [j[0], j[1], j[2]]
+        })
+        .collect();
+
+    // Contact parts from the frame where the person is largest in the image.
+    let reference = present
+        .iter()
+        .copied()
+        .max_by(|&a, &b| {
+            let area = |t: usize| {
+                let Some(i) = chosen[t] else { return 0.0 };
+                let r = people[t][i].bbox;
+                (r[2] - r[0]) * (r[3] - r[1])
+            };
+            area(a).total_cmp(&area(b))
+        })
+        .unwrap_or(present[0]);
+    let vertex_part = {
+        let Some(i) = chosen[reference] else {
+            unreachable!("reference has the person")
+        };
+        let p = &people[reference][i];
+        sam3d::vertex_parts(&topology(&p.vertices), &out_faces, &p.keypoints_3d)
+    };
+
+    progress("mask", 0.0);
+    let [dw, dh] = depth_size;
+    let person = match (&masks, object) {
+        (Some(m), Some((id, _))) => m.person(id),
+        _ => {
+            let per: Vec<Vec<u8>> = (0..t_count)
+                .into_par_iter()
+                .map(|t| {
+                    let v = &vertices[t * v_out * 3..(t + 1) * v_out * 3];
+                    let pts: Vec<[f32; 3]> =
+                        v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                    silhouette(&pts, &out_faces, &kd, [dw, dh])
+                })
+                .collect();
+            per.concat()
+        }
+    };
+
+    let name = opts.name.clone().unwrap_or_else(|| leaf.to_string());
+    let kp_joints: Vec<usize> = kmap.iter().map(|&(_, j)| j).collect();
+    let clip = Clip {
+        meta: ClipMeta {
+            format: FORMAT_V1.to_string(),
+            name,
+            fps,
+            frames: t_count,
+            depth_size,
+            image_size,
+            joint_names: sam3d::joint_names(),
+            keypoint_joints: kp_joints,
+            frames_dir: Some("frames".into()),
+            video: None,
+        },
+        scene: SceneArrays {
+            depth: pi3.depth,
+            conf: pi3.conf,
+            world_from_camera: pi3.cam_to_world,
+            intrinsics: kd,
+        },
+        masks: MaskArrays { person },
+        human: HumanArrays {
+            num_vertices: v_out,
+            vertices,
+            faces: out_faces,
+            joints,
+            keypoints_2d: keypoints,
+            transl,
+            vertex_part: Some(vertex_part),
+            smplx_params: Vec::new(),
+        },
+        ground_truth: None,
+        frames: None,
+    };
+    progress("writing", 0.0);
+    write_bundle(dir, &clip, None)?;
+    // Frames where the mask lost the person: the bundle reader warns about them too.
+    let empty: Vec<usize> = (0..t_count)
+        .filter(|&t| !clip.masks.person[t * dw * dh..(t + 1) * dw * dh].contains(&1))
+        .collect();
+    if !empty.is_empty() {
+        warnings.push(format!(
+            "the person's mask is empty in frames {}",
+            frame_ranges(&empty)
+        ));
+    }
+    progress("done", 1.0);
+    Ok(ImportReport {
+        frames: t_count,
+        fps,
+        depth_size,
+        image_size,
+        vertices: v_out,
+        person_object: object.map(|(id, _)| id),
+        frames_without_person: absent,
+        focal_pi3_px: f_pi3,
+        focal_sam3d_px: f_sam,
+        keypoint_rms_px: rms_max,
+        warnings,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests;
