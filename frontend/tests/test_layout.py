@@ -65,6 +65,16 @@ SAM3D_SHAPES = {
 }
 
 
+def pinhole_points(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Camera-frame points of a pinhole camera (f = 40 px, centre in the middle) at random
+    depths 1-3 m, shape (1, n, H, W, 3): what π³'s local_points are, rays and depths."""
+    v, u = np.mgrid[0:PI3_H, 0:PI3_W].astype(np.float64)
+    z = 1.0 + 2.0 * rng.random((n, PI3_H, PI3_W))
+    x = (u - (PI3_W - 1) / 2) / 40.0 * z
+    y = (v - (PI3_H - 1) / 2) / 40.0 * z
+    return np.stack([x, y, z], axis=-1)[None].astype(np.float32)
+
+
 def fake_person(rng: np.random.Generator, bbox) -> dict:
     person = {}
     for key, shape in SAM3D_SHAPES.items():
@@ -124,7 +134,7 @@ class FakeInference:
         poses[..., :3, 3] = r.standard_normal((1, n, 3))
         self.pi3_out = {
             "points": r.standard_normal((1, n, PI3_H, PI3_W, 3)).astype(np.float32),
-            "local_points": r.standard_normal((1, n, PI3_H, PI3_W, 3)).astype(np.float32),
+            "local_points": pinhole_points(r, n),
             "conf": r.standard_normal((1, n, PI3_H, PI3_W, 1)).astype(np.float32),
             "camera_poses": poses,
         }

@@ -3,6 +3,7 @@
 mod bench;
 mod eval;
 mod export;
+mod import;
 mod project;
 mod run;
 mod scene;
@@ -32,6 +33,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The whole pipeline on one clip: scene → contacts → alignment → consistency → retarget.
     Run(run::RunArgs),
+    /// A clip bundle from a video and the front-end tools' own outputs (π³, SAM2, SAM 3D
+    /// Body).
+    Import(import::ImportArgs),
     /// Export every approved clip of a project to OUT/<clip name>/.
     Export(export::ExportArgs),
     /// Create a project from clip folders, or write the demo project.
@@ -151,6 +155,7 @@ pub fn run() -> anyhow::Result<()> {
         Some(Command::Eval(a)) => eval::run(&a),
         Some(Command::Run(a)) => run::run(&a),
         Some(Command::Export(a)) => export::run(&a),
+        Some(Command::Import(a)) => import::run(&a),
         Some(Command::Project(a)) => project::run(&a),
         Some(Command::Scene(a)) => scene::run(&a),
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),

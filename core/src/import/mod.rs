@@ -384,23 +384,28 @@ fn silhouette(
 }
 
 /// One frame of the person, in π³'s camera frame.
+#[derive(Clone)]
 struct FramePerson {
     vertices: Vec<[f32; 3]>,
     joints: Vec<[f64; 3]>,
     keypoints: Vec<[f32; 3]>,
 }
 
-#[allow(clippy::too_many_lines)]
-fn assemble(
+/// π³'s cameras as the clip sees them.
+struct Cameras {
+    pi3: pi3::Pi3Output,
+    /// K at image resolution (DESIGN.md: the depth K's rows scaled).
+    image_k: [[f64; 3]; 3],
+    /// Mean of f_x and f_y of `image_k`.
+    focal: f64,
+}
+
+fn read_cameras(
     opts: &ImportOptions,
-    dir: &Path,
-    leaf: &str,
-    progress: Progress<'_>,
-) -> Result<ImportReport, ImportError> {
-    let mut warnings = Vec::new();
-    progress("frames", 0.0);
-    let (t_count, fps, image_size) = import_frames(opts, dir, &mut warnings)?;
-    progress("π³", 0.0);
+    t_count: usize,
+    image_size: [usize; 2],
+    warnings: &mut Vec<String>,
+) -> Result<Cameras, ImportError> {
     if !opts.pi3.is_file() {
         return Err(ImportError::Missing {
             what: "π³ output (--pi3)".into(),
@@ -427,32 +432,41 @@ fn assemble(
             depth_size[0], depth_size[1], expected[0], expected[1], image_size[0], image_size[1]
         ));
     }
-    let fx_spread = pi3
+    let spread = pi3
         .per_frame
         .iter()
         .map(|k| (k[0] / pi3.intrinsics[0][0] - 1.0).abs())
         .fold(0.0, f64::max);
-    if fx_spread > 0.05 {
+    if spread > 0.05 {
         warnings.push(format!(
             "π³'s per-frame focal lengths differ by up to {:.0} % from their median: the clip \
              takes the median",
-            fx_spread * 100.0
+            spread * 100.0
         ));
     }
-    let to_image = [
-        image_size[0] as f64 / depth_size[0] as f64,
-        image_size[1] as f64 / depth_size[1] as f64,
-    ];
+    let sx = image_size[0] as f64 / depth_size[0] as f64;
+    let sy = image_size[1] as f64 / depth_size[1] as f64;
     let kd = pi3.intrinsics;
-    // K at image resolution (DESIGN.md: scale the rows).
-    let ki = [
-        [kd[0][0] * to_image[0], 0.0, kd[0][2] * to_image[0]],
-        [0.0, kd[1][1] * to_image[1], kd[1][2] * to_image[1]],
+    let image_k = [
+        [kd[0][0] * sx, 0.0, kd[0][2] * sx],
+        [0.0, kd[1][1] * sy, kd[1][2] * sy],
         [0.0, 0.0, 1.0],
     ];
-    let f_pi3 = 0.5 * (ki[0][0] + ki[1][1]);
+    Ok(Cameras {
+        pi3,
+        focal: 0.5 * (image_k[0][0] + image_k[1][1]),
+        image_k,
+    })
+}
 
-    progress("SAM 3D Body", 0.0);
+/// Per frame, SAM 3D Body's detections.
+type Detections = Vec<Vec<Sam3dPerson>>;
+
+/// SAM 3D Body's detections per frame and the MHR faces.
+fn read_people(
+    opts: &ImportOptions,
+    t_count: usize,
+) -> Result<(Detections, Vec<[u32; 3]>), ImportError> {
     if !opts.sam3d.is_dir() {
         return Err(ImportError::Missing {
             what: "SAM 3D Body output folder (--sam3d)".into(),
@@ -498,58 +512,60 @@ fn assemble(
     let faces_path = opts
         .faces
         .clone()
-        .or(listing.faces.clone())
+        .or(listing.faces)
         .ok_or_else(|| ImportError::Missing {
             what: "the MHR mesh faces (faces.npy in the SAM 3D Body folder, or --faces \
                    FILE.npy|FILE.ply)"
                 .into(),
             path: opts.sam3d.join("faces.npy"),
         })?;
-    let mhr_faces = sam3d::read_faces(&faces_path)?;
-    if let Some((i, f)) = mhr_faces
+    let faces = sam3d::read_faces(&faces_path)?;
+    check_faces(&faces, nv, &faces_path, "pred_vertices")?;
+    Ok((people, faces))
+}
+
+fn check_faces(faces: &[[u32; 3]], n: usize, path: &Path, of: &str) -> Result<(), ImportError> {
+    match faces
         .iter()
         .enumerate()
-        .find(|(_, f)| f.iter().any(|&v| v as usize >= nv))
+        .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
     {
-        return Err(ImportError::Invalid {
-            path: faces_path.clone(),
-            message: format!("face {i} {f:?} indexes past the {nv} vertices of pred_vertices"),
-        });
+        Some((i, f)) => Err(ImportError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("face {i} {f:?} indexes past the {n} vertices of {of}"),
+        }),
+        None => Ok(()),
     }
+}
 
-    progress("masks", 0.0);
-    let masks = match &opts.masks {
-        Some(m) => {
-            if !m.is_dir() {
-                return Err(ImportError::Missing {
-                    what: "SAM2 mask folder (--masks)".into(),
-                    path: m.clone(),
-                });
-            }
-            Some(sam2::read_masks(m, t_count, depth_size)?)
-        }
-        None => {
-            warnings.push(
-                "no SAM2 masks (--masks): the person's mask is the SAM 3D Body mesh's silhouette"
-                    .into(),
-            );
-            None
-        }
-    };
-    let object = match (&masks, &opts.masks) {
+/// Who the person is: the SAM2 object (with its mask-to-image scale) when there are masks,
+/// and the detection chosen in each frame.
+struct Person {
+    object: Option<(u8, [f64; 2])>,
+    chosen: Vec<Option<usize>>,
+    present: Vec<usize>,
+    absent: Vec<usize>,
+}
+
+fn follow_person(
+    opts: &ImportOptions,
+    masks: Option<&sam2::Sam2Masks>,
+    people: &[Vec<Sam3dPerson>],
+    image_size: [usize; 2],
+    warnings: &mut Vec<String>,
+) -> Result<Person, ImportError> {
+    let t_count = people.len();
+    let object = match (masks, &opts.masks) {
         (Some(m), Some(path)) => {
-            let mask_to_image = [
+            let s = [
                 image_size[0] as f64 / m.size[0] as f64,
                 image_size[1] as f64 / m.size[1] as f64,
             ];
-            Some((
-                choose_object(m, &people, mask_to_image, opts.person, path)?,
-                mask_to_image,
-            ))
+            Some((choose_object(m, people, s, opts.person, path)?, s))
         }
         _ => None,
     };
-    let targets: Vec<Option<[f64; 4]>> = match (&masks, object) {
+    let targets: Vec<Option<[f64; 4]>> = match (masks, object) {
         (Some(m), Some((id, s))) => m.objects[&id]
             .iter()
             .map(|o| o.map(|(b, _)| scale_box(b, s)))
@@ -580,260 +596,313 @@ fn assemble(
             frame_ranges(&absent)
         ));
     }
+    Ok(Person {
+        object,
+        chosen,
+        present,
+        absent,
+    })
+}
 
-    // Focal lengths and keypoint agreement.
-    let centre = [image_size[0] as f64 / 2.0, image_size[1] as f64 / 2.0];
-    let mut focal = vec![f64::NAN; t_count];
+impl Person {
+    fn at<'a>(&self, people: &'a [Vec<Sam3dPerson>], t: usize) -> Option<&'a Sam3dPerson> {
+        self.chosen[t].map(|i| &people[t][i])
+    }
+}
+
+/// SAM 3D Body's focal length per frame of the person (NaN elsewhere), their median, and
+/// the worst keypoint reprojection RMS.
+fn focal_lengths(
+    person: &Person,
+    people: &[Vec<Sam3dPerson>],
+    centre: [f64; 2],
+) -> (Vec<f64>, f64, f64) {
+    let mut focal = vec![f64::NAN; people.len()];
     let mut rms_max: f64 = 0.0;
-    for &t in &present {
-        let Some(i) = chosen[t] else { continue };
-        let p = &people[t][i];
-        let f = match p.focal {
-            Some(f) => f,
-            None => sam3d::fit_focal(p, centre).0,
+    for &t in &person.present {
+        let Some(p) = person.at(people, t) else {
+            continue;
         };
+        let f = p.focal.unwrap_or_else(|| sam3d::fit_focal(p, centre).0);
         rms_max = rms_max.max(sam3d::reprojection_rms(p, f, centre));
         focal[t] = f;
     }
+    let mut fs: Vec<f64> = person.present.iter().map(|&t| focal[t]).collect();
+    fs.sort_by(f64::total_cmp);
+    (focal, fs[fs.len() / 2], rms_max)
+}
+
+/// The output topology: SMPL-X through MHR's mapping, or the MHR mesh itself.
+struct Topology {
+    smplx: Option<sam3d::SmplxMapping>,
+    mhr_faces: Vec<[u32; 3]>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl Topology {
+    fn read(opts: &ImportOptions, mhr_faces: Vec<[u32; 3]>) -> Result<Self, ImportError> {
+        match &opts.smplx {
+            Some(s) => {
+                let mapping = sam3d::read_mapping(&s.mapping, mhr_faces.len())?;
+                let faces = sam3d::read_faces(&s.faces)?;
+                check_faces(&faces, mapping.triangles.len(), &s.faces, "the mapping")?;
+                Ok(Topology {
+                    smplx: Some(mapping),
+                    mhr_faces,
+                    faces,
+                })
+            }
+            None => Ok(Topology {
+                smplx: None,
+                faces: mhr_faces.clone(),
+                mhr_faces,
+            }),
+        }
+    }
+
+    fn vertices(&self, mhr: &[[f32; 3]]) -> Vec<[f32; 3]> {
+        match &self.smplx {
+            Some(m) => m.apply(mhr, &self.mhr_faces),
+            None => mhr.to_vec(),
+        }
+    }
+}
+
+/// One detection in π³'s camera: moved along its pelvis's pixel ray to depth `z · f_π/f_S`.
+fn frame_person(
+    p: &Sam3dPerson,
+    focal: f64,
+    centre: [f64; 2],
+    cams: &Cameras,
+    topology: &Topology,
+) -> FramePerson {
+    let ki = &cams.image_k;
+    let joints: Vec<[f64; 3]> = sam3d::derive_joints(&p.keypoints_3d)
+        .into_iter()
+        .map(|j| p.to_camera(j))
+        .collect();
+    let pel = joints[0];
+    let u0 = focal * pel[0] / pel[2] + centre[0];
+    let v0 = focal * pel[1] / pel[2] + centre[1];
+    let z = pel[2] * cams.focal / focal;
+    let moved = [
+        z * (u0 - ki[0][2]) / ki[0][0],
+        z * (v0 - ki[1][2]) / ki[1][1],
+        z,
+    ];
+    let d = [moved[0] - pel[0], moved[1] - pel[1], moved[2] - pel[2]];
+    let shift = |q: [f64; 3]| [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
+    let verts: Vec<[f32; 3]> = p
+        .vertices
+        .iter()
+        .map(|v| {
+            let c = shift(p.to_camera([f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]));
+            [c[0] as f32, c[1] as f32, c[2] as f32]
+        })
+        .collect();
+    FramePerson {
+        vertices: topology.vertices(&verts),
+        joints: joints.into_iter().map(shift).collect(),
+        keypoints: sam3d::keypoint_map()
+            .iter()
+            .map(|&(k, _)| {
+                let [u, v] = p.keypoints_2d[k];
+                [u as f32, v as f32, 1.0]
+            })
+            .collect(),
+    }
+}
+
+/// A frame without the person: linear between the nearest frames with it (held at the
+/// ends); its keypoints get confidence 0.
+fn interpolated(frames: &[Option<FramePerson>], present: &[usize], t: usize) -> FramePerson {
+    let before = present.iter().rev().find(|&&p| p < t).copied();
+    let after = present.iter().find(|&&p| p > t).copied();
+    let (a, b, w) = match (before, after) {
+        (Some(a), Some(b)) => (a, b, (t - a) as f64 / (b - a) as f64),
+        (Some(a), None) => (a, a, 0.0),
+        (None, Some(b)) => (b, b, 0.0),
+        (None, None) => unreachable!("some frame has the person"),
+    };
+    let (Some(fa), Some(fb)) = (frames[a].as_ref(), frames[b].as_ref()) else {
+        unreachable!("present frames are filled")
+    };
+    let lerp32 = |x: f32, y: f32| x + (y - x) * w as f32;
+    FramePerson {
+        vertices: fa
+            .vertices
+            .iter()
+            .zip(&fb.vertices)
+            .map(|(p, q)| std::array::from_fn(|k| lerp32(p[k], q[k])))
+            .collect(),
+        joints: fa
+            .joints
+            .iter()
+            .zip(&fb.joints)
+            .map(|(p, q)| std::array::from_fn(|k| p[k] + (q[k] - p[k]) * w))
+            .collect(),
+        keypoints: fa
+            .keypoints
+            .iter()
+            .zip(&fb.keypoints)
+            .map(|(p, q)| [lerp32(p[0], q[0]), lerp32(p[1], q[1]), 0.0])
+            .collect(),
+    }
+}
+
+/// The bundle's human from the followed detections.
+fn build_human(
+    person: &Person,
+    people: &[Vec<Sam3dPerson>],
+    focal: &[f64],
+    centre: [f64; 2],
+    cams: &Cameras,
+    topology: &Topology,
+) -> HumanArrays {
+    let t_count = people.len();
+    let detected: Vec<(usize, FramePerson)> = person
+        .present
+        .par_iter()
+        .filter_map(|&t| {
+            let p = person.at(people, t)?;
+            Some((t, frame_person(p, focal[t], centre, cams, topology)))
+        })
+        .collect();
+    let mut frames: Vec<Option<FramePerson>> = vec![None; t_count];
+    for (t, fp) in detected {
+        frames[t] = Some(fp);
+    }
+    let nv = frames
+        .iter()
+        .flatten()
+        .next()
+        .map_or(0, |f| f.vertices.len());
+    let nj = NUM_BODY_JOINTS + sam3d::EXTRA_JOINTS.len();
+    let nk = sam3d::keypoint_map().len();
+    let mut vertices = Vec::with_capacity(t_count * nv * 3);
+    let mut joints = Vec::with_capacity(t_count * nj * 3);
+    let mut keypoints = Vec::with_capacity(t_count * nk * 3);
+    let mut transl = Vec::with_capacity(t_count);
+    for t in 0..t_count {
+        let filled;
+        let f = match &frames[t] {
+            Some(f) => f,
+            None => {
+                filled = interpolated(&frames, &person.present, t);
+                &filled
+            }
+        };
+        vertices.extend(f.vertices.iter().flatten());
+        joints.extend(f.joints.iter().flatten().map(|&x| x as f32));
+        keypoints.extend(f.keypoints.iter().flatten());
+        let p = f.joints[0];
+        transl.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+    }
+    // Contact parts from the frame where the person is largest in the image.
+    let area = |t: &usize| {
+        person.at(people, *t).map_or(0.0, |p| {
+            let r = p.bbox;
+            (r[2] - r[0]) * (r[3] - r[1])
+        })
+    };
+    let reference = person
+        .present
+        .iter()
+        .max_by(|a, b| area(a).total_cmp(&area(b)))
+        .and_then(|&t| person.at(people, t));
+    let vertex_part = reference.map(|p| {
+        sam3d::vertex_parts(
+            &topology.vertices(&p.vertices),
+            &topology.faces,
+            &p.keypoints_3d,
+        )
+    });
+    HumanArrays {
+        num_vertices: nv,
+        vertices,
+        faces: topology.faces.clone(),
+        joints,
+        keypoints_2d: keypoints,
+        transl,
+        vertex_part,
+        smplx_params: Vec::new(),
+    }
+}
+
+fn assemble(
+    opts: &ImportOptions,
+    dir: &Path,
+    leaf: &str,
+    progress: Progress<'_>,
+) -> Result<ImportReport, ImportError> {
+    let mut warnings = Vec::new();
+    progress("frames", 0.0);
+    let (t_count, fps, image_size) = import_frames(opts, dir, &mut warnings)?;
+    progress("π³", 0.0);
+    let cams = read_cameras(opts, t_count, image_size, &mut warnings)?;
+    let depth_size = cams.pi3.size;
+    progress("SAM 3D Body", 0.0);
+    let (people, mhr_faces) = read_people(opts, t_count)?;
+    progress("masks", 0.0);
+    let masks = match &opts.masks {
+        Some(m) if !m.is_dir() => {
+            return Err(ImportError::Missing {
+                what: "SAM2 mask folder (--masks)".into(),
+                path: m.clone(),
+            });
+        }
+        Some(m) => Some(sam2::read_masks(m, t_count, depth_size)?),
+        None => {
+            warnings.push(
+                "no SAM2 masks (--masks): the person's mask is the SAM 3D Body mesh's silhouette"
+                    .into(),
+            );
+            None
+        }
+    };
+    let person = follow_person(opts, masks.as_ref(), &people, image_size, &mut warnings)?;
+    let centre = [image_size[0] as f64 / 2.0, image_size[1] as f64 / 2.0];
+    let (focal, f_sam, rms_max) = focal_lengths(&person, &people, centre);
     if rms_max > 2.0 {
         warnings.push(format!(
             "SAM 3D Body's 2D keypoints are up to {rms_max:.1} px (RMS) from its 3D keypoints \
              projected with its focal length and the image centre"
         ));
     }
-    let mut fs: Vec<f64> = present.iter().map(|&t| focal[t]).collect();
-    fs.sort_by(f64::total_cmp);
-    let f_sam = fs[fs.len() / 2];
-    if (f_sam / f_pi3 - 1.0).abs() > 0.1 {
+    if (f_sam / cams.focal - 1.0).abs() > 0.1 {
         warnings.push(format!(
-            "SAM 3D Body's focal length ({f_sam:.0} px) and π³'s ({f_pi3:.0} px) differ by {:.0} \
-             %: the person is placed at depth × {:.3} along its pelvis's pixel ray",
-            (f_sam / f_pi3 - 1.0).abs() * 100.0,
-            f_pi3 / f_sam
+            "SAM 3D Body's focal length ({f_sam:.0} px) and π³'s ({:.0} px) differ by {:.0} %: \
+             the person is placed at depth × {:.3} along its pelvis's pixel ray",
+            cams.focal,
+            (f_sam / cams.focal - 1.0).abs() * 100.0,
+            cams.focal / f_sam
         ));
     }
-
-    // Topology.
-    let smplx = match &opts.smplx {
-        Some(s) => {
-            let mapping = sam3d::read_mapping(&s.mapping, mhr_faces.len())?;
-            let faces = sam3d::read_faces(&s.faces)?;
-            let n = mapping.triangles.len();
-            if let Some((i, f)) = faces
-                .iter()
-                .enumerate()
-                .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
-            {
-                return Err(ImportError::Invalid {
-                    path: s.faces.clone(),
-                    message: format!("face {i} {f:?} indexes past the {n} vertices of the mapping"),
-                });
-            }
-            Some((mapping, faces))
-        }
-        None => None,
-    };
-    let out_faces = smplx
-        .as_ref()
-        .map_or_else(|| mhr_faces.clone(), |(_, f)| f.clone());
-    let topology = |v: &[[f32; 3]]| -> Vec<[f32; 3]> {
-        match &smplx {
-            Some((m, _)) => m.apply(v, &mhr_faces),
-            None => v.to_vec(),
-        }
-    };
-
+    let topology = Topology::read(opts, mhr_faces)?;
     progress("human", 0.0);
-    let kmap = sam3d::keypoint_map();
-    let detected: Vec<(usize, FramePerson)> = present
-        .par_iter()
-        .map(|&t| {
-            let Some(i) = chosen[t] else {
-                unreachable!("present frames have a choice")
-            };
-            let p = &people[t][i];
-            let joints_sam: Vec<[f64; 3]> = sam3d::derive_joints(&p.keypoints_3d)
-                .into_iter()
-                .map(|j| p.to_camera(j))
-                .collect();
-            // Along the pelvis's pixel ray to π³'s depth for the same apparent size.
-            let pel = joints_sam[0];
-            let u0 = focal[t] * pel[0] / pel[2] + centre[0];
-            let v0 = focal[t] * pel[1] / pel[2] + centre[1];
-            let z = pel[2] * f_pi3 / focal[t];
-            let moved = [
-                z * (u0 - ki[0][2]) / ki[0][0],
-                z * (v0 - ki[1][2]) / ki[1][1],
-                z,
-            ];
-            let d = [moved[0] - pel[0], moved[1] - pel[1], moved[2] - pel[2]];
-            let shift = |q: [f64; 3]| [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
-            let verts: Vec<[f32; 3]> = p
-                .vertices
-                .iter()
-                .map(|v| {
-                    let c = shift(p.to_camera([f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]));
-                    [c[0] as f32, c[1] as f32, c[2] as f32]
-                })
-                .collect();
-            let keypoints = kmap
-                .iter()
-                .map(|&(k, _)| {
-                    let [u, v] = p.keypoints_2d[k];
-                    [u as f32, v as f32, 1.0]
-                })
-                .collect();
-            (
-                t,
-                FramePerson {
-                    vertices: topology(&verts),
-                    joints: joints_sam.into_iter().map(shift).collect(),
-                    keypoints,
-                },
-            )
-        })
-        .collect();
-    let mut frames: Vec<Option<FramePerson>> = (0..t_count).map(|_| None).collect();
-    for (t, fp) in detected {
-        frames[t] = Some(fp);
-    }
-    let v_out = frames
-        .iter()
-        .flatten()
-        .next()
-        .map_or(0, |f| f.vertices.len());
-    let nj = NUM_BODY_JOINTS + sam3d::EXTRA_JOINTS.len();
-    let mut vertices = Vec::with_capacity(t_count * v_out * 3);
-    let mut joints = Vec::with_capacity(t_count * nj * 3);
-    let mut keypoints = Vec::with_capacity(t_count * kmap.len() * 3);
-    for t in 0..t_count {
-        let (vs, js, kps) = match &frames[t] {
-            Some(f) => (f.vertices.clone(), f.joints.clone(), f.keypoints.clone()),
-            None => {
-                // Linear between the nearest frames with the person (held at the ends).
-                let before = present.iter().rev().find(|&&p| p < t).copied();
-                let after = present.iter().find(|&&p| p > t).copied();
-                let (a, b, w) = match (before, after) {
-                    (Some(a), Some(b)) => (a, b, (t - a) as f64 / (b - a) as f64),
-                    (Some(a), None) => (a, a, 0.0),
-                    (None, Some(b)) => (b, b, 0.0),
-                    (None, None) => unreachable!("some frame has the person"),
-                };
-                let (Some(fa), Some(fb)) = (frames[a].as_ref(), frames[b].as_ref()) else {
-                    unreachable!("present frames are filled")
-                };
-                let lerp32 = |x: f32, y: f32| x + (y - x) * w as f32;
-                let vs = fa
-                    .vertices
-                    .iter()
-                    .zip(&fb.vertices)
-                    .map(|(p, q)| [lerp32(p[0], q[0]), lerp32(p[1], q[1]), lerp32(p[2], q[2])])
-                    .collect();
-                let js = fa
-                    .joints
-                    .iter()
-                    .zip(&fb.joints)
-                    .map(|(p, q)| std::array::from_fn(|k| p[k] + (q[k] - p[k]) * w))
-                    .collect();
-                let kps = fa
-                    .keypoints
-                    .iter()
-                    .zip(&fb.keypoints)
-                    .map(|(p, q)| [lerp32(p[0], q[0]), lerp32(p[1], q[1]), 0.0])
-                    .collect();
-                (vs, js, kps)
-            }
-        };
-        vertices.extend(vs.iter().flatten());
-        joints.extend(js.iter().flatten().map(|&x| x as f32));
-        keypoints.extend(kps.iter().flatten());
-    }
-    let transl: Vec<[f32; 3]> = (0..t_count)
-        .map(|t| {
-            let j = &joints[t * nj * 3..t * nj * 3 + 3];
-            [j[0], j[1], j[2]]
-        })
-        .collect();
+    let human = build_human(&person, &people, &focal, centre, &cams, &topology);
 
-    // Contact parts from the frame where the person is largest in the image.
-    let reference = present
-        .iter()
-        .copied()
-        .max_by(|&a, &b| {
-            let area = |t: usize| {
-                let Some(i) = chosen[t] else { return 0.0 };
-                let r = people[t][i].bbox;
-                (r[2] - r[0]) * (r[3] - r[1])
-            };
-            area(a).total_cmp(&area(b))
-        })
-        .unwrap_or(present[0]);
-    let vertex_part = {
-        let Some(i) = chosen[reference] else {
-            unreachable!("reference has the person")
-        };
-        let p = &people[reference][i];
-        sam3d::vertex_parts(&topology(&p.vertices), &out_faces, &p.keypoints_3d)
-    };
-
-    progress("mask", 0.0);
     let [dw, dh] = depth_size;
-    let person = match (&masks, object) {
+    let kd = cams.pi3.intrinsics;
+    let mask = match (&masks, person.object) {
         (Some(m), Some((id, _))) => m.person(id),
         _ => {
-            let per: Vec<Vec<u8>> = (0..t_count)
+            let nv = human.num_vertices;
+            (0..t_count)
                 .into_par_iter()
                 .map(|t| {
-                    let v = &vertices[t * v_out * 3..(t + 1) * v_out * 3];
-                    let pts: Vec<[f32; 3]> =
-                        v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-                    silhouette(&pts, &out_faces, &kd, [dw, dh])
+                    let pts: Vec<[f32; 3]> = human.vertices[t * nv * 3..(t + 1) * nv * 3]
+                        .chunks_exact(3)
+                        .map(|c| [c[0], c[1], c[2]])
+                        .collect();
+                    silhouette(&pts, &human.faces, &kd, [dw, dh])
                 })
-                .collect();
-            per.concat()
+                .collect::<Vec<_>>()
+                .concat()
         }
     };
-
-    let name = opts.name.clone().unwrap_or_else(|| leaf.to_string());
-    let kp_joints: Vec<usize> = kmap.iter().map(|&(_, j)| j).collect();
-    let clip = Clip {
-        meta: ClipMeta {
-            format: FORMAT_V1.to_string(),
-            name,
-            fps,
-            frames: t_count,
-            depth_size,
-            image_size,
-            joint_names: sam3d::joint_names(),
-            keypoint_joints: kp_joints,
-            frames_dir: Some("frames".into()),
-            video: None,
-        },
-        scene: SceneArrays {
-            depth: pi3.depth,
-            conf: pi3.conf,
-            world_from_camera: pi3.cam_to_world,
-            intrinsics: kd,
-        },
-        masks: MaskArrays { person },
-        human: HumanArrays {
-            num_vertices: v_out,
-            vertices,
-            faces: out_faces,
-            joints,
-            keypoints_2d: keypoints,
-            transl,
-            vertex_part: Some(vertex_part),
-            smplx_params: Vec::new(),
-        },
-        ground_truth: None,
-        frames: None,
-    };
-    progress("writing", 0.0);
-    write_bundle(dir, &clip, None)?;
-    // Frames where the mask lost the person: the bundle reader warns about them too.
     let empty: Vec<usize> = (0..t_count)
-        .filter(|&t| !clip.masks.person[t * dw * dh..(t + 1) * dw * dh].contains(&1))
+        .filter(|&t| !mask[t * dw * dh..(t + 1) * dw * dh].contains(&1))
         .collect();
     if !empty.is_empty() {
         warnings.push(format!(
@@ -841,16 +910,43 @@ fn assemble(
             frame_ranges(&empty)
         ));
     }
+    let vertices = human.num_vertices;
+    let clip = Clip {
+        meta: ClipMeta {
+            format: FORMAT_V1.to_string(),
+            name: opts.name.clone().unwrap_or_else(|| leaf.to_string()),
+            fps,
+            frames: t_count,
+            depth_size,
+            image_size,
+            joint_names: sam3d::joint_names(),
+            keypoint_joints: sam3d::keypoint_map().iter().map(|&(_, j)| j).collect(),
+            frames_dir: Some("frames".into()),
+            video: None,
+        },
+        scene: SceneArrays {
+            depth: cams.pi3.depth,
+            conf: cams.pi3.conf,
+            world_from_camera: cams.pi3.cam_to_world,
+            intrinsics: kd,
+        },
+        masks: MaskArrays { person: mask },
+        human,
+        ground_truth: None,
+        frames: None,
+    };
+    progress("writing", 0.0);
+    write_bundle(dir, &clip, None)?;
     progress("done", 1.0);
     Ok(ImportReport {
         frames: t_count,
         fps,
         depth_size,
         image_size,
-        vertices: v_out,
-        person_object: object.map(|(id, _)| id),
-        frames_without_person: absent,
-        focal_pi3_px: f_pi3,
+        vertices,
+        person_object: person.object.map(|(id, _)| id),
+        frames_without_person: person.absent,
+        focal_pi3_px: cams.focal,
         focal_sam3d_px: f_sam,
         keypoint_rms_px: rms_max,
         warnings,

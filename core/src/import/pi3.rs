@@ -175,6 +175,20 @@ pub fn read_pi3(path: &Path) -> Result<Pi3Output, ImportError> {
             ),
         });
     }
+    if let Some((t, k)) = per_frame
+        .iter()
+        .enumerate()
+        .find(|(_, k)| !(k[0] > 0.0 && k[1] > 0.0))
+    {
+        return Err(ImportError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "key \"local_points\": frame {t}'s rays fit no pinhole camera (f_x = {:.3}, f_y = \
+                 {:.3} px): expected π³'s camera-frame points (x right, y down, z forward)",
+                k[0], k[1]
+            ),
+        });
+    }
     let median = |i: usize| {
         let mut v: Vec<f64> = per_frame.iter().map(|k| k[i]).collect();
         v.sort_by(f64::total_cmp);
@@ -202,7 +216,7 @@ pub fn fit_intrinsics(points: &[f32], w: usize, h: usize) -> [f64; 4] {
         for u in 0..w {
             let p = &points[(v * w + u) * 3..(v * w + u) * 3 + 3];
             let z = f64::from(p[2]);
-            if !(z.is_finite() && z > 1e-9) || !p[0].is_finite() || !p[1].is_finite() {
+            if !(z.is_finite() && z > 1e-9 && p[0].is_finite() && p[1].is_finite()) {
                 continue;
             }
             let (x, y) = (f64::from(p[0]) / z, f64::from(p[1]) / z);

@@ -190,8 +190,8 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyMesh, String> {
                             ));
                         }
                         let len = len as usize;
-                        let mut idx = [0u32; 3];
-                        for k in 0..len {
+                        let mut idx = Vec::with_capacity(3);
+                        for _ in 0..len {
                             let v = reader.value(*t)?;
                             if is_face {
                                 if !(0.0..f64::from(u32::MAX)).contains(&v) || v.fract() != 0.0 {
@@ -199,11 +199,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PlyMesh, String> {
                                         "face {i}: index {v} is not a vertex index"
                                     ));
                                 }
-                                idx[k] = v as u32;
+                                idx.push(v as u32);
                             }
                         }
                         if is_face {
-                            mesh.faces.push(idx);
+                            mesh.faces.push([idx[0], idx[1], idx[2]]);
                         }
                     }
                 }

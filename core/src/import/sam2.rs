@@ -11,6 +11,13 @@ use rayon::prelude::*;
 
 use super::ImportError;
 
+/// Per frame, an object's box (xyxy, pixels of the PNGs) and pixel count (`None`: absent).
+pub type ObjectTrack = Vec<Option<([f64; 4], usize)>>;
+
+/// A mask source: the object id its PNGs are (per-object layout) or `None` (the PNG values
+/// are the ids), and its numbered PNG files.
+type MaskSource = (Option<u8>, Vec<(usize, PathBuf)>);
+
 /// Per-frame object labels resampled to the bundle's depth resolution, and per object and
 /// frame its box at the masks' own resolution.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,7 +29,7 @@ pub struct Sam2Masks {
     /// Object id per depth pixel, [T, H_d, W_d] (0 = none).
     pub labels: Vec<u8>,
     /// Per object id: per frame its box (xyxy, pixels of the PNGs) and pixel count.
-    pub objects: BTreeMap<u8, Vec<Option<([f64; 4], usize)>>>,
+    pub objects: BTreeMap<u8, ObjectTrack>,
 }
 
 impl Sam2Masks {
@@ -160,7 +167,7 @@ pub fn read_masks(
         }
     }
     object_dirs.sort();
-    let sources: Vec<(Option<u8>, Vec<(usize, PathBuf)>)> = if object_dirs.is_empty() {
+    let sources: Vec<MaskSource> = if object_dirs.is_empty() {
         vec![(None, numbered_pngs(dir)?)]
     } else {
         object_dirs
@@ -188,7 +195,7 @@ pub fn read_masks(
     }
     let [dw, dh] = depth_size;
     let mut labels = vec![0u8; frames * dw * dh];
-    let mut objects: BTreeMap<u8, Vec<Option<([f64; 4], usize)>>> = BTreeMap::new();
+    let mut objects: BTreeMap<u8, ObjectTrack> = BTreeMap::new();
     let mut size: Option<[usize; 2]> = None;
     for (id, files) in &sources {
         let decoded: Vec<(Vec<u8>, [usize; 2])> = files

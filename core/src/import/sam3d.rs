@@ -21,12 +21,16 @@
 //! | left/right hip, knee, ankle, shoulder, elbow | 9/10, 11/12, 13/14, 5/6, 7/8 |
 //! | left/right wrist | 62 / 41 |
 //! | neck | 69 |
-//! | pelvis | midpoint of the hips 9, 10 |
-//! | spine1, spine2, spine3 | 20 %, 45 %, 65 % of the way from the pelvis to the neck |
-//! | left/right collar | 40 % of the way from the neck to the shoulder |
+//! | pelvis, spine1, spine2, spine3 | 15 %, 33 %, 56 %, 65 % of the way from the hips' midpoint to the neck |
+//! | left/right collar | 45 % of the way from the neck to the shoulder, 10.5 % of the hips–neck distance lower |
 //! | head | midpoint of the ears 3, 4 (inside the skull) |
 //! | left/right foot | 60 % of the way from the ankle to the midpoint of the big and small toe tips |
 //! | extra: left/right big toe, small toe, heel, nose | 15/18, 16/19, 17/20, 0 |
+//!
+//! The fractions are where SMPL's joint regressor puts these joints on its template body
+//! (pelvis 9 cm above the hips' midpoint, spine1 20 cm, spine2 34 cm, spine3 39 cm, neck
+//! 60 cm; the collars 6 cm under the neck–shoulder line), so an SMPL-proportioned body gives
+//! its own joints back (the import test's synthetic body: within 1 cm).
 //!
 //! # Contact parts ([`vertex_parts`])
 //! Every vertex takes the label of its nearest bone segment between keypoints. Foot vertices
@@ -109,14 +113,15 @@ pub fn derive_joints(kp: &[[f64; 3]]) -> Vec<[f64; 3]> {
     for &(joint, k) in &DIRECT {
         j[joint] = p(k);
     }
-    let pelvis = lerp(p(9), p(10), 0.5);
+    let hips = lerp(p(9), p(10), 0.5);
     let neck = p(69);
-    j[joint::PELVIS] = pelvis;
-    j[joint::SPINE1] = lerp(pelvis, neck, 0.20);
-    j[joint::SPINE2] = lerp(pelvis, neck, 0.45);
-    j[joint::SPINE3] = lerp(pelvis, neck, 0.65);
-    j[joint::L_COLLAR] = lerp(neck, p(5), 0.4);
-    j[joint::R_COLLAR] = lerp(neck, p(6), 0.4);
+    j[joint::PELVIS] = lerp(hips, neck, 0.151);
+    j[joint::SPINE1] = lerp(hips, neck, 0.332);
+    j[joint::SPINE2] = lerp(hips, neck, 0.557);
+    j[joint::SPINE3] = lerp(hips, neck, 0.645);
+    let below = (neck - hips) * 0.105;
+    j[joint::L_COLLAR] = lerp(neck, p(5), 0.45) - below;
+    j[joint::R_COLLAR] = lerp(neck, p(6), 0.45) - below;
     j[joint::HEAD] = lerp(p(3), p(4), 0.5);
     j[joint::L_FOOT] = lerp(p(13), lerp(p(15), p(16), 0.5), 0.6);
     j[joint::R_FOOT] = lerp(p(14), lerp(p(18), p(19), 0.5), 0.6);

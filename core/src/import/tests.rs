@@ -303,7 +303,7 @@ fn pi3_shapes_that_disagree_are_named() {
     z.write(
         "camera_poses",
         &[3, 4, 4],
-        &vec![0.0f32; 48],
+        &[0.0f32; 48],
         Compression::Stored,
     )
     .unwrap();
