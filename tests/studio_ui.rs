@@ -22,6 +22,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+#[path = "support/frontend.rs"]
+mod frontend;
+
 fn synth(scene: &str, dir: &Path) {
     let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
         .args([
@@ -345,6 +348,86 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     let m = &h.state().metrics;
     assert!(m.first_frame_ms.is_some());
     assert!(!m.frame_ms.is_empty());
+}
+
+/// "Import video…": the dialog checks a front-end folder's files, imports it on a thread,
+/// and the clip joins the project, opened and solving.
+#[test]
+fn ui_import_video_adds_the_clip_to_the_project() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["walk1"]);
+    // A front-end folder in the tools' layouts, made from a generated clip.
+    let src = tmp.path().join("source");
+    synth("jb1", &src);
+    let clip = meshmimic_core::bundle::read_bundle(&src).unwrap();
+    let front = tmp.path().join("front");
+    frontend::write_front_end(&clip, &front);
+    std::fs::rename(src.join("frames"), front.join("frames")).unwrap();
+
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    h.get_by_label("Import video…").click();
+    h.run_steps(2);
+    assert!(h.state().import.open);
+    {
+        let d = &mut h.state_mut().import;
+        d.folder = front.display().to_string();
+        d.fill_from_folder();
+        d.name = "climb_from_video".into();
+        d.fps = "30".into();
+    }
+    h.run_steps(3);
+    let checks = h.state().import.checks(&h.state().clips_dir());
+    assert!(checks.iter().all(|c| c.ok), "{checks:?}");
+    let img = h.render().unwrap();
+    save_png(&img, "import_dialog.png");
+    // A missing input is marked and blocks the import.
+    let pi3 = h.state().import.pi3.clone();
+    h.state_mut().import.pi3 = "/nonexistent/pi3.npz".into();
+    let bad = h.state().import.checks(&h.state().clips_dir());
+    assert!(
+        bad.iter()
+            .any(|c| c.what == "π³" && !c.ok && c.text.contains("missing"))
+    );
+    h.state_mut().import.pi3 = pi3;
+    h.run_steps(2);
+
+    h.get_by_label("Import").click();
+    h.run_steps(1);
+    let t0 = std::time::Instant::now();
+    while h.state().project.clips.len() < 2 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the import did not finish: {:?}",
+            h.state().import.error
+        );
+        assert!(
+            h.state().import.error.is_none(),
+            "{:?}",
+            h.state().import.error
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        h.run_steps(1);
+    }
+    let st = h.state();
+    assert_eq!(st.project.clips[1].name, "climb_from_video");
+    assert_eq!(st.current, 1, "the imported clip is opened");
+    assert!(!st.import.open, "the dialog closes");
+    assert!(
+        st.status.contains("imported climb_from_video"),
+        "{}",
+        st.status
+    );
+    let dir = tmp.path().join("clips/climb_from_video");
+    assert!(dir.join("clip.toml").is_file() && dir.join("human.npz").is_file());
+    // The project refers to it (relative to the project folder) once saved.
+    h.get_by_label("Save").click();
+    h.run_steps(1);
+    let saved = Project::load(&path).unwrap();
+    assert_eq!(
+        saved.clips[1].source,
+        PathBuf::from("clips/climb_from_video")
+    );
+    solve(&mut h);
 }
 
 /// The UI figures the studio issue asks for, printed as JSON (run with

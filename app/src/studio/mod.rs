@@ -5,6 +5,7 @@
 
 pub mod commands;
 pub mod history;
+pub mod import;
 pub mod inspector;
 pub mod live;
 pub mod pipeline;
@@ -159,6 +160,8 @@ pub struct StudioApp {
     edits_version: u64,
     ctx: Option<egui::Context>,
     primitives_cache: Option<(u64, Arc<PrimitiveSet>)>,
+    /// "Import video…".
+    pub import: import::ImportDialog,
 }
 
 impl StudioApp {
@@ -230,6 +233,7 @@ impl StudioApp {
             edits_version: 0,
             ctx: Some(cc.egui_ctx.clone()),
             primitives_cache: None,
+            import: import::ImportDialog::default(),
         };
         let view = app
             .project_path
@@ -363,6 +367,32 @@ impl StudioApp {
     /// The open clip.
     pub fn clip(&self) -> Option<&Arc<Clip>> {
         self.clips.get(self.current)?.as_ref()
+    }
+
+    /// Where imported clips go by default: `clips/` beside the project file.
+    pub fn clips_dir(&self) -> PathBuf {
+        self.project_path
+            .as_ref()
+            .and_then(|p| p.parent())
+            .map_or_else(|| PathBuf::from("clips"), |d| d.join("clips"))
+    }
+
+    /// Adds a clip bundle to the project (one undo-less step: the bundle is on disk) and opens it.
+    pub fn add_clip(&mut self, name: &str, dir: &Path) -> usize {
+        let i = match &self.project_path {
+            Some(p) => self.project.add_clip(p, name, dir),
+            None => {
+                self.project.clips.push(ProjectClip::new(name, dir));
+                self.project.clips.len() - 1
+            }
+        };
+        self.full_clips.push(None);
+        self.clips.push(None);
+        self.load_errors.push(None);
+        self.summaries.push(None);
+        self.dirty = true;
+        self.open_clip(i);
+        i
     }
 
     /// Opens clip `i` and starts its pipeline.
@@ -887,7 +917,23 @@ impl StudioApp {
     }
 
     fn library(&mut self, ui: &mut egui::Ui) {
-        ui.heading("Clips");
+        ui.horizontal(|ui| {
+            ui.heading("Clips");
+            let label = if self.import.busy() {
+                "Importing…"
+            } else {
+                "Import video…"
+            };
+            if ui
+                .button(label)
+                .on_hover_text(
+                    "A clip from a video and the front-end tools' outputs (π³, SAM2, SAM 3D Body)",
+                )
+                .clicked()
+            {
+                self.import.open = true;
+            }
+        });
         let mut open = None;
         egui::ScrollArea::vertical().show(ui, |ui| {
             for (i, c) in self.project.clips.iter().enumerate() {
@@ -1754,6 +1800,18 @@ impl eframe::App for StudioApp {
                 self.viewport(ui)
             });
         });
+        let clips_dir = self.clips_dir();
+        if let Some(done) = self.import.show(&ctx, &clips_dir) {
+            self.add_clip(&done.name, &done.dir);
+            self.status = match done.warnings.first() {
+                None => format!("imported {} into {}", done.name, done.dir.display()),
+                Some(w) => format!(
+                    "imported {} ({} warning(s); first: {w})",
+                    done.name,
+                    done.warnings.len()
+                ),
+            };
+        }
         if self.show_help {
             self.help_window(&ctx);
         }
