@@ -386,3 +386,119 @@ fn frame_ranges_read_as_text() {
     assert_eq!(frame_ranges(&[1, 2, 3, 7, 9, 10]), "1–3, 7, 9–10");
     assert_eq!(frame_ranges(&[]), "");
 }
+
+/// Black RGB PNG frames of a size.
+fn blank_frames(dir: &Path, n: usize, [w, h]: [u32; 2]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let img = image::RgbImage::new(w, h);
+    for i in 0..n {
+        img.save(dir.join(format!("{i:05}.png"))).unwrap();
+    }
+}
+
+/// The π³ room's 8 frames as π³'s output npz.
+fn room_as_pi3(room: &Path, out: &Path) {
+    let mut r = crate::npz::NpzReader::open(room.join("condition.npz")).unwrap();
+    let dims = |a: usize, b: usize, c: usize| [crate::npz::Dim::Is(a), crate::npz::Dim::Is(b), crate::npz::Dim::Is(c)];
+    let k = r.read_f64("intrinsics", &dims(8, 3, 3)).unwrap().data;
+    let depth = r.read_f32("depths", &dims(8, 350, 434)).unwrap().data;
+    let poses = r.read_f32("poses", &dims(8, 4, 4)).unwrap().data;
+    let (n, h, w) = (8, 350, 434);
+    let mut local = Vec::with_capacity(n * h * w * 3);
+    for t in 0..n {
+        let kk = &k[t * 9..t * 9 + 9];
+        for v in 0..h {
+            for u in 0..w {
+                // π³ has no invalid pixels: holes get a far depth.
+                let z = match depth[(t * h + v) * w + u] {
+                    z if z > 0.0 => z,
+                    _ => 12.0,
+                };
+                let x = (u as f64 - kk[2]) / kk[0] * f64::from(z);
+                let y = (v as f64 - kk[5]) / kk[4] * f64::from(z);
+                local.extend([x as f32, y as f32, z]);
+            }
+        }
+    }
+    write_pi3(out, &local, &poses, n, h, w);
+}
+
+#[test]
+fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
+    let (Some((_, faces, sam_dir)), Some(room)) = (real_people(), reference("pi3_room")) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    // The 1920×890 image SAM 3D Body saw, the room's cameras, one real person per frame.
+    blank_frames(&tmp.path().join("frames"), 8, [1920, 890]);
+    room_as_pi3(&room, &tmp.path().join("pi3.npz"));
+    let sam = tmp.path().join("sam3d");
+    std::fs::create_dir_all(&sam).unwrap();
+    for t in 0..8 {
+        std::fs::copy(sam_dir.join("img_subj00.npz"), sam.join(format!("{t:06}_00.npz"))).unwrap();
+    }
+    let opts = ImportOptions {
+        video: tmp.path().join("frames"),
+        fps: Some(30.0),
+        pi3: tmp.path().join("pi3.npz"),
+        masks: None,
+        sam3d: sam.clone(),
+        faces: Some(sam_dir.join("mhr_lod1_topology.ply")),
+        ..Default::default()
+    };
+    let out = tmp.path().join("clip");
+    let report = import_clip(&opts, &out, &mut |_, _| {}).unwrap();
+    assert_eq!(report.frames, 8);
+    assert_eq!(report.vertices, sam3d::MHR_VERTICES);
+    assert!(report.keypoint_rms_px < 0.01, "{report:?}");
+    assert!((report.focal_sam3d_px - 2535.27).abs() < 0.05);
+    assert!(report.frames_without_person.is_empty());
+    let clip = crate::bundle::read_bundle(&out).unwrap();
+    assert_eq!(clip.meta.depth_size, [434, 350]);
+    assert_eq!(clip.meta.image_size, [1920, 890]);
+    assert_eq!(clip.human.faces.len(), faces.len());
+    // Without masks, the mask is the mesh's silhouette: inside the person's box (scaled to
+    // depth resolution) and not empty.
+    let [dw, dh] = clip.meta.depth_size;
+    let on: Vec<usize> = (0..dw * dh).filter(|&i| clip.masks.person[i] == 1).collect();
+    assert!(on.len() > 100, "{} mask pixels", on.len());
+    // The bundle's joints are the derived joints in the camera frame: the pelvis is inside
+    // the bundle's own mesh in every frame.
+    let nv = clip.human.num_vertices;
+    let nj = clip.meta.joint_names.len();
+    let pts: Vec<Point3<f64>> = clip.human.vertices[..nv * 3]
+        .chunks_exact(3)
+        .map(|c| Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
+        .collect();
+    let pelvis = &clip.human.joints[..3];
+    let p = Point3::new(f64::from(pelvis[0]), f64::from(pelvis[1]), f64::from(pelvis[2]));
+    assert!(sam3d::winding_number(&p, &pts, &clip.human.faces) > 0.5);
+    assert_eq!(nj, sam3d::joint_names().len());
+    let parts = clip.human.vertex_part.as_ref().unwrap();
+    assert!(parts.contains(&1) && parts.contains(&4));
+
+    // SMPL-X topology through the real mapping (faces from a stand-in: the SMPL-X model
+    // with its faces is licence-gated and not here).
+    let smplx_faces: Vec<i32> = (0..(sam3d::SMPLX_VERTICES - 2) as i32)
+        .flat_map(|i| [i, i + 1, i + 2])
+        .collect();
+    let faces_path = tmp.path().join("smplx_faces.npz");
+    let mut z = NpzWriter::create(&faces_path).unwrap();
+    z.write("f", &[sam3d::SMPLX_VERTICES - 2, 3], &smplx_faces, Compression::Stored)
+        .unwrap();
+    z.finish().unwrap();
+    let opts = ImportOptions {
+        smplx: Some(SmplxTopology {
+            mapping: sam_dir.join("mhr2smplx_mapping.npz"),
+            faces: faces_path,
+        }),
+        ..opts
+    };
+    let out2 = tmp.path().join("clip_smplx");
+    let report = import_clip(&opts, &out2, &mut |_, _| {}).unwrap();
+    assert_eq!(report.vertices, sam3d::SMPLX_VERTICES);
+    let clip2 = crate::bundle::read_bundle(&out2).unwrap();
+    assert_eq!(clip2.human.num_vertices, 10_475);
+    // Same joints either way: they come from the keypoints, not the topology.
+    assert_eq!(clip2.human.joints, clip.human.joints);
+}
