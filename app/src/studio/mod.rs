@@ -917,6 +917,9 @@ impl StudioApp {
     }
 
     fn library(&mut self, ui: &mut egui::Ui) {
+        // Importing reads local files: the native studio only (the browser's library is
+        // the served project's).
+        #[cfg(not(target_arch = "wasm32"))]
         ui.horizontal(|ui| {
             ui.heading("Clips");
             let label = if self.import.busy() {
@@ -934,6 +937,8 @@ impl StudioApp {
                 self.import.open = true;
             }
         });
+        #[cfg(target_arch = "wasm32")]
+        ui.heading("Clips");
         let mut open = None;
         egui::ScrollArea::vertical().show(ui, |ui| {
             for (i, c) in self.project.clips.iter().enumerate() {

@@ -399,7 +399,13 @@ fn blank_frames(dir: &Path, n: usize, [w, h]: [u32; 2]) {
 /// The π³ room's 8 frames as π³'s output npz.
 fn room_as_pi3(room: &Path, out: &Path) {
     let mut r = crate::npz::NpzReader::open(room.join("condition.npz")).unwrap();
-    let dims = |a: usize, b: usize, c: usize| [crate::npz::Dim::Is(a), crate::npz::Dim::Is(b), crate::npz::Dim::Is(c)];
+    let dims = |a: usize, b: usize, c: usize| {
+        [
+            crate::npz::Dim::Is(a),
+            crate::npz::Dim::Is(b),
+            crate::npz::Dim::Is(c),
+        ]
+    };
     let k = r.read_f64("intrinsics", &dims(8, 3, 3)).unwrap().data;
     let depth = r.read_f32("depths", &dims(8, 350, 434)).unwrap().data;
     let poses = r.read_f32("poses", &dims(8, 4, 4)).unwrap().data;
@@ -435,7 +441,11 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
     let sam = tmp.path().join("sam3d");
     std::fs::create_dir_all(&sam).unwrap();
     for t in 0..8 {
-        std::fs::copy(sam_dir.join("img_subj00.npz"), sam.join(format!("{t:06}_00.npz"))).unwrap();
+        std::fs::copy(
+            sam_dir.join("img_subj00.npz"),
+            sam.join(format!("{t:06}_00.npz")),
+        )
+        .unwrap();
     }
     let opts = ImportOptions {
         video: tmp.path().join("frames"),
@@ -460,7 +470,9 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
     // Without masks, the mask is the mesh's silhouette: inside the person's box (scaled to
     // depth resolution) and not empty.
     let [dw, dh] = clip.meta.depth_size;
-    let on: Vec<usize> = (0..dw * dh).filter(|&i| clip.masks.person[i] == 1).collect();
+    let on: Vec<usize> = (0..dw * dh)
+        .filter(|&i| clip.masks.person[i] == 1)
+        .collect();
     assert!(on.len() > 100, "{} mask pixels", on.len());
     // The bundle's joints are the derived joints in the camera frame: the pelvis is inside
     // the bundle's own mesh in every frame.
@@ -471,7 +483,11 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
         .map(|c| Point3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
         .collect();
     let pelvis = &clip.human.joints[..3];
-    let p = Point3::new(f64::from(pelvis[0]), f64::from(pelvis[1]), f64::from(pelvis[2]));
+    let p = Point3::new(
+        f64::from(pelvis[0]),
+        f64::from(pelvis[1]),
+        f64::from(pelvis[2]),
+    );
     assert!(sam3d::winding_number(&p, &pts, &clip.human.faces) > 0.5);
     assert_eq!(nj, sam3d::joint_names().len());
     let parts = clip.human.vertex_part.as_ref().unwrap();
@@ -484,8 +500,13 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
         .collect();
     let faces_path = tmp.path().join("smplx_faces.npz");
     let mut z = NpzWriter::create(&faces_path).unwrap();
-    z.write("f", &[sam3d::SMPLX_VERTICES - 2, 3], &smplx_faces, Compression::Stored)
-        .unwrap();
+    z.write(
+        "f",
+        &[sam3d::SMPLX_VERTICES - 2, 3],
+        &smplx_faces,
+        Compression::Stored,
+    )
+    .unwrap();
     z.finish().unwrap();
     let opts = ImportOptions {
         smplx: Some(SmplxTopology {
