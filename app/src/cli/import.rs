@@ -31,10 +31,12 @@ pub struct ImportArgs {
     /// the first frame).
     #[arg(long, default_value = "auto")]
     person: PersonChoice,
-    /// SMPL-X topology instead of the MHR mesh: MHR's `mhr2smplx_mapping.npz` …
-    #[arg(long, requires = "smplx_faces")]
+    /// SMPL-X topology (10 475 vertices) instead of the MHR mesh, through MHR's
+    /// `mhr2smplx_mapping.npz`.
+    #[arg(long)]
     smplx_mapping: Option<PathBuf>,
-    /// … and the SMPL-X faces (.npy, or SMPL-X's model .npz with `f`).
+    /// SMPL-X's own faces for that topology (.npy, or SMPL-X's model .npz with `f`); without
+    /// them MHR's triangles are clustered onto the SMPL-X vertices.
     #[arg(long, requires = "smplx_mapping")]
     smplx_faces: Option<PathBuf>,
     /// The clip's name (default: the output folder's name).
@@ -57,13 +59,10 @@ pub fn run(a: &ImportArgs) -> anyhow::Result<()> {
         sam3d: a.sam3d.clone(),
         faces: a.faces.clone(),
         person: a.person,
-        smplx: match (&a.smplx_mapping, &a.smplx_faces) {
-            (Some(mapping), Some(faces)) => Some(SmplxTopology {
-                mapping: mapping.clone(),
-                faces: faces.clone(),
-            }),
-            _ => None,
-        },
+        smplx: a.smplx_mapping.as_ref().map(|mapping| SmplxTopology {
+            mapping: mapping.clone(),
+            faces: a.smplx_faces.clone(),
+        }),
         name: a.name.clone(),
     };
     let bar = ProgressBar::new_spinner();

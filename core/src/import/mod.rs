@@ -95,7 +95,9 @@ pub struct SmplxTopology {
     /// `mhr2smplx_mapping.npz` (`triangle_ids`, `baryc_coords`).
     pub mapping: PathBuf,
     /// SMPL-X faces: an `.npy` (F,3), an `.npz` with `f` (SMPL-X's model file) or a `.ply`.
-    pub faces: PathBuf,
+    /// Without them the faces are derived from MHR's by vertex clustering
+    /// ([`sam3d::SmplxMapping::derived_faces`]): no SMPL-X model file is needed.
+    pub faces: Option<PathBuf>,
 }
 
 /// What to import.
@@ -640,12 +642,31 @@ struct Topology {
 }
 
 impl Topology {
-    fn read(opts: &ImportOptions, mhr_faces: Vec<[u32; 3]>) -> Result<Self, ImportError> {
+    /// `reference`: an MHR mesh of the clip, for faces derived by clustering.
+    fn read(
+        opts: &ImportOptions,
+        mhr_faces: Vec<[u32; 3]>,
+        reference: &[[f32; 3]],
+        warnings: &mut Vec<String>,
+    ) -> Result<Self, ImportError> {
         match &opts.smplx {
             Some(s) => {
                 let mapping = sam3d::read_mapping(&s.mapping, mhr_faces.len())?;
-                let faces = sam3d::read_faces(&s.faces)?;
-                check_faces(&faces, mapping.triangles.len(), &s.faces, "the mapping")?;
+                let faces = match &s.faces {
+                    Some(path) => {
+                        let faces = sam3d::read_faces(path)?;
+                        check_faces(&faces, mapping.triangles.len(), path, "the mapping")?;
+                        faces
+                    }
+                    None => {
+                        warnings.push(
+                            "SMPL-X topology without SMPL-X's faces (--smplx-faces): the \
+                             triangles are MHR's, clustered onto the SMPL-X vertices"
+                                .into(),
+                        );
+                        mapping.derived_faces(reference, &mhr_faces)
+                    }
+                };
                 Ok(Topology {
                     smplx: Some(mapping),
                     mhr_faces,
@@ -878,7 +899,13 @@ fn assemble(
             cams.focal / f_sam
         ));
     }
-    let topology = Topology::read(opts, mhr_faces)?;
+    let reference = person
+        .present
+        .first()
+        .and_then(|&t| person.at(&people, t))
+        .map(|p| p.vertices.clone())
+        .unwrap_or_default();
+    let topology = Topology::read(opts, mhr_faces, &reference, &mut warnings)?;
     progress("human", 0.0);
     let human = build_human(&person, &people, &focal, centre, &cams, &topology);
 

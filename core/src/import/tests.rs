@@ -511,7 +511,7 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
     let opts = ImportOptions {
         smplx: Some(SmplxTopology {
             mapping: sam_dir.join("mhr2smplx_mapping.npz"),
-            faces: faces_path,
+            faces: Some(faces_path),
         }),
         ..opts
     };
@@ -522,4 +522,60 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
     assert_eq!(clip2.human.num_vertices, 10_475);
     // Same joints either way: they come from the keypoints, not the topology.
     assert_eq!(clip2.human.joints, clip.human.joints);
+
+    // Without SMPL-X's faces: MHR's clustered onto the SMPL-X vertices.
+    let opts = ImportOptions {
+        smplx: Some(SmplxTopology {
+            mapping: sam_dir.join("mhr2smplx_mapping.npz"),
+            faces: None,
+        }),
+        ..opts
+    };
+    let out3 = tmp.path().join("clip_smplx_derived");
+    let report = import_clip(&opts, &out3, &mut |_, _| {}).unwrap();
+    assert!(
+        report.warnings.iter().any(|w| w.contains("clustered")),
+        "{:?}",
+        report.warnings
+    );
+    let clip3 = crate::bundle::read_bundle(&out3).unwrap();
+    assert_eq!(clip3.human.num_vertices, 10_475);
+    assert!(
+        clip3.human.faces.len() > 15_000,
+        "{} faces",
+        clip3.human.faces.len()
+    );
+}
+
+#[test]
+fn smplx_faces_derived_from_mhr_make_a_closed_body() {
+    let Some((people, faces, dir)) = real_people() else {
+        return;
+    };
+    let mapping = sam3d::read_mapping(&dir.join("mhr2smplx_mapping.npz"), faces.len()).unwrap();
+    let p = &people[0];
+    let derived = mapping.derived_faces(&p.vertices, &faces);
+    let verts = mapping.apply(&p.vertices, &faces);
+    let pts: Vec<Point3<f64>> = verts
+        .iter()
+        .map(|v| Point3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])))
+        .collect();
+    let used: std::collections::HashSet<u32> = derived.iter().flatten().copied().collect();
+    println!(
+        "derived {} faces over {} of {} SMPL-X vertices",
+        derived.len(),
+        used.len(),
+        verts.len()
+    );
+    // Measured: 15 869 faces over 7 822 vertices; the others lie where SMPL-X is denser than
+    // MHR (face, hands): they keep their places but join no triangle.
+    assert!(used.len() as f64 > 0.7 * verts.len() as f64);
+    // The body's joints are inside the derived mesh as they are inside MHR's; outside is out.
+    let joints = sam3d::derive_joints(&p.keypoints_3d);
+    for j in [0, 4, 5, 12, 16, 18] {
+        let w = sam3d::winding_number(&Point3::from(joints[j]), &pts, &derived);
+        assert!(w > 0.9, "joint {j}: winding number {w:.3}");
+    }
+    let beside = Point3::from(joints[0]) + nalgebra::Vector3::new(1.0, 0.0, 0.0);
+    assert!(sam3d::winding_number(&beside, &pts, &derived).abs() < 0.1);
 }
