@@ -578,11 +578,18 @@ fn follow_person(
         (None, PersonChoice::Id(i)) => Some(i as usize),
         _ => None,
     };
-    let boxes: Vec<Vec<[f64; 4]>> = people
+    let seen: Vec<Vec<sam3d::Seen<'_>>> = people
         .iter()
-        .map(|ps| ps.iter().map(|p| p.bbox).collect())
+        .map(|ps| {
+            ps.iter()
+                .map(|p| sam3d::Seen {
+                    bbox: p.bbox,
+                    keypoints: &p.keypoints_2d,
+                })
+                .collect()
+        })
         .collect();
-    let chosen = sam3d::track(&boxes, &targets, first);
+    let chosen = sam3d::track(&seen, &targets, first);
     let present: Vec<usize> = (0..t_count).filter(|&t| chosen[t].is_some()).collect();
     if present.is_empty() {
         return Err(ImportError::Invalid {

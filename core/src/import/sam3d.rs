@@ -408,27 +408,59 @@ pub fn box_iou(a: [f64; 4], b: [f64; 4]) -> f64 {
     if union > 0.0 { inter / union } else { 0.0 }
 }
 
+/// One detection as tracking sees it: its box and 2D keypoints (original-image pixels).
+#[derive(Clone, Copy, Debug)]
+pub struct Seen<'a> {
+    pub bbox: [f64; 4],
+    pub keypoints: &'a [[f64; 2]],
+}
+
 /// Which detection is the person in each frame: `targets[t]` is the box the person should
 /// have there (the tracked mask's box), when known. Without a target the detection that
 /// overlaps the previous choice most is taken; in the first frame without a target, the
-/// detection `first` (an index) or else the largest. `None`: no detection is the person
-/// (IoU under 0.1 with the target or the previous box).
+/// detection `first` (an index) or else the largest. Among detections that overlap alike,
+/// the one whose 2D keypoints stay nearest the previous choice's wins (the score is the
+/// IoU less half the mean keypoint displacement over the box diagonal), so two people who
+/// cross are not swapped. `None`: no detection is the person (IoU under 0.1 with the
+/// target or the previous box).
 pub fn track(
-    boxes: &[Vec<[f64; 4]>],
+    frames: &[Vec<Seen<'_>>],
     targets: &[Option<[f64; 4]>],
     first: Option<usize>,
 ) -> Vec<Option<usize>> {
     const MIN_IOU: f64 = 0.1;
-    let mut out = Vec::with_capacity(boxes.len());
-    let mut previous: Option<[f64; 4]> = None;
-    for (t, cands) in boxes.iter().enumerate() {
-        let reference = targets.get(t).copied().flatten().or(previous);
+    let mut out = Vec::with_capacity(frames.len());
+    let mut previous: Option<Seen<'_>> = None;
+    for (t, cands) in frames.iter().enumerate() {
+        let reference = targets
+            .get(t)
+            .copied()
+            .flatten()
+            .or(previous.map(|p| p.bbox));
+        let drift = |s: &Seen<'_>| -> f64 {
+            let Some(p) = previous else { return 0.0 };
+            if p.keypoints.len() != s.keypoints.len() || s.keypoints.is_empty() {
+                return 0.0;
+            }
+            let diag = ((p.bbox[2] - p.bbox[0]).powi(2) + (p.bbox[3] - p.bbox[1]).powi(2))
+                .sqrt()
+                .max(1.0);
+            let mean = p
+                .keypoints
+                .iter()
+                .zip(s.keypoints)
+                .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
+                .sum::<f64>()
+                / s.keypoints.len() as f64;
+            mean / diag
+        };
         let pick = match reference {
             Some(r) => cands
                 .iter()
                 .enumerate()
-                .map(|(i, b)| (i, box_iou(*b, r)))
-                .filter(|&(_, iou)| iou >= MIN_IOU)
+                .map(|(i, s)| (i, box_iou(s.bbox, r), s))
+                .filter(|&(_, iou, _)| iou >= MIN_IOU)
+                .map(|(i, iou, s)| (i, iou - 0.5 * drift(s)))
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .map(|(i, _)| i),
             None => match first {
@@ -439,7 +471,7 @@ pub fn track(
                     .enumerate()
                     .max_by(|a, b| {
                         let area = |r: &[f64; 4]| (r[2] - r[0]) * (r[3] - r[1]);
-                        area(a.1).total_cmp(&area(b.1))
+                        area(&a.1.bbox).total_cmp(&area(&b.1.bbox))
                     })
                     .map(|(i, _)| i),
             },

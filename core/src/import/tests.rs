@@ -168,6 +168,42 @@ fn smplx_topology_through_the_real_mapping_has_10475_vertices() {
     assert!(e.to_string().contains("triangle_ids"), "{e}");
 }
 
+/// Detections from boxes (keypoints: the box's four corners).
+fn seen(boxes: &[Vec<[f64; 4]>]) -> Vec<Vec<([f64; 4], Vec<[f64; 2]>)>> {
+    boxes
+        .iter()
+        .map(|f| {
+            f.iter()
+                .map(|b| {
+                    (
+                        *b,
+                        vec![[b[0], b[1]], [b[2], b[1]], [b[0], b[3]], [b[2], b[3]]],
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn track_boxes(
+    dets: &[Vec<([f64; 4], Vec<[f64; 2]>)>],
+    targets: &[Option<[f64; 4]>],
+    first: Option<usize>,
+) -> Vec<Option<usize>> {
+    let frames: Vec<Vec<sam3d::Seen<'_>>> = dets
+        .iter()
+        .map(|f| {
+            f.iter()
+                .map(|(b, k)| sam3d::Seen {
+                    bbox: *b,
+                    keypoints: k,
+                })
+                .collect()
+        })
+        .collect();
+    sam3d::track(&frames, targets, first)
+}
+
 #[test]
 fn tracking_follows_the_target_box_and_reports_absence() {
     let a = [0.0, 0.0, 10.0, 10.0];
@@ -176,19 +212,37 @@ fn tracking_follows_the_target_box_and_reports_absence() {
     // Following person "a" by its mask box, then by the previous choice.
     let targets = vec![Some(a), None, None, None];
     assert_eq!(
-        sam3d::track(&boxes, &targets, None),
+        track_boxes(&seen(&boxes), &targets, None),
         vec![Some(1), Some(0), None, None]
     );
     // Without targets: the largest detection first.
     let big = [0.0, 0.0, 30.0, 30.0];
     let boxes = vec![vec![a, big], vec![[1.0, 1.0, 31.0, 31.0], a]];
     assert_eq!(
-        sam3d::track(&boxes, &[None, None], None),
+        track_boxes(&seen(&boxes), &[None, None], None),
         vec![Some(1), Some(0)]
     );
     assert_eq!(
-        sam3d::track(&boxes, &[None, None], Some(0)),
+        track_boxes(&seen(&boxes), &[None, None], Some(0)),
         vec![Some(0), Some(1)]
+    );
+}
+
+#[test]
+fn tracking_keeps_the_person_when_two_cross_by_their_keypoints() {
+    // Two people in one box (they cross): the same boxes, but person 1's keypoints stay
+    // where the tracked person's were; listed first, person 0's keypoints are elsewhere.
+    let b = [0.0, 0.0, 100.0, 200.0];
+    let here = vec![[10.0, 10.0], [20.0, 150.0]];
+    let there = vec![[80.0, 20.0], [90.0, 180.0]];
+    let dets = vec![
+        vec![(b, here.clone())],
+        vec![(b, there.clone()), (b, here.clone())],
+        vec![(b, here), (b, there)],
+    ];
+    assert_eq!(
+        track_boxes(&dets, &[None, None, None], None),
+        vec![Some(0), Some(1), Some(0)]
     );
 }
 
