@@ -168,8 +168,11 @@ fn smplx_topology_through_the_real_mapping_has_10475_vertices() {
     assert!(e.to_string().contains("triangle_ids"), "{e}");
 }
 
+/// One frame's detections for the tracking tests: (box, 2D keypoints).
+type Dets = Vec<([f64; 4], Vec<[f64; 2]>)>;
+
 /// Detections from boxes (keypoints: the box's four corners).
-fn seen(boxes: &[Vec<[f64; 4]>]) -> Vec<Vec<([f64; 4], Vec<[f64; 2]>)>> {
+fn seen(boxes: &[Vec<[f64; 4]>]) -> Vec<Dets> {
     boxes
         .iter()
         .map(|f| {
@@ -186,7 +189,7 @@ fn seen(boxes: &[Vec<[f64; 4]>]) -> Vec<Vec<([f64; 4], Vec<[f64; 2]>)>> {
 }
 
 fn track_boxes(
-    dets: &[Vec<([f64; 4], Vec<[f64; 2]>)>],
+    dets: &[Dets],
     targets: &[Option<[f64; 4]>],
     first: Option<usize>,
 ) -> Vec<Option<usize>> {
