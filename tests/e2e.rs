@@ -875,3 +875,212 @@ fn long_clip_runs_within_4_gb() {
     );
     assert!(peak_kb < 4_000_000, "peak {peak_kb} kB");
 }
+
+/// A batch: three clips, one of them broken, two at a time. The good ones export (the
+/// same bytes as one at a time), the broken one is named with its reason, the exit code
+/// says the batch failed; a re-run with --skip-existing leaves the finished ones alone.
+#[test]
+fn batch_run_goes_on_past_a_failing_clip_and_skips_finished_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("walk_a");
+    let b = tmp.path().join("jump_b");
+    synth_no_frames("walk1", &a, "96x72");
+    synth_no_frames("jb1", &b, "96x72");
+    let broken = tmp.path().join("broken_c");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("clip.toml"), "format = \"meshmimic-clip/1\"\n").unwrap();
+    let out = tmp.path().join("out");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let args = |extra: &[&str]| {
+        let mut v = vec![
+            "run".to_string(),
+            s(&a),
+            s(&broken),
+            s(&b),
+            "--out".into(),
+            s(&out),
+        ];
+        v.extend(extra.iter().map(|x| x.to_string()));
+        v
+    };
+    let run = |v: Vec<String>| {
+        let refs: Vec<&str> = v.iter().map(String::as_str).collect();
+        meshmimic(&refs)
+    };
+    let (ok, stdout, err) = run(args(&["--jobs", "2", "--json"]));
+    assert!(!ok, "a batch with a failing clip exits non-zero");
+    assert!(
+        err.contains("1 of 3 clips failed") && err.contains("broken_c"),
+        "{err}"
+    );
+    let summary = json(&stdout);
+    let clips = summary["clips"].as_array().unwrap();
+    let status: Vec<&str> = clips
+        .iter()
+        .map(|c| c["status"].as_str().unwrap())
+        .collect();
+    assert_eq!(status, ["exported", "failed", "exported"], "{summary}");
+    assert!(
+        clips[1]["error"].as_str().unwrap().contains("clip.toml"),
+        "{summary}"
+    );
+    for name in ["walk_a", "jump_b"] {
+        assert!(out.join(name).join("motion.csv").is_file(), "{name}");
+    }
+    assert!(!out.join("broken_c").exists());
+    // One at a time gives the same bytes.
+    let single = tmp.path().join("single");
+    let (ok, _, err) = meshmimic(&["run", &s(&b), "--out", &s(&single)]);
+    assert!(ok, "{err}");
+    for f in [
+        "motion.csv",
+        "motion.npz",
+        "human.npz",
+        "terrain.obj",
+        "scene.xml",
+    ] {
+        assert_eq!(
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(out.join("jump_b").join(f)).unwrap(),
+            "{f} differs between the batch and a single run"
+        );
+    }
+    // Again with --skip-existing: the finished ones are left alone.
+    let before = std::fs::metadata(out.join("walk_a/report.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let (ok, stdout, _) = run(args(&["--jobs", "2", "--json", "--skip-existing"]));
+    assert!(!ok);
+    let summary = json(&stdout);
+    let status: Vec<&str> = summary["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["status"].as_str().unwrap())
+        .collect();
+    assert_eq!(status, ["skipped", "failed", "skipped"], "{summary}");
+    let after = std::fs::metadata(out.join("walk_a/report.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after, "a finished export is not rewritten");
+}
+
+/// The cluster recipe (`tools/batch_cluster.py`): one `meshmimic run` per clip, idempotent,
+/// gathered into one table — run here task by task as a Slurm array would, and on Ray's
+/// local cluster when `ray` is installed (skipped otherwise).
+#[test]
+fn cluster_recipe_runs_one_task_per_clip_and_gathers_a_summary() {
+    let python = |args: &[&str]| {
+        Command::new("python3")
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/batch_cluster.py"))
+            .args(args)
+            .env("MESHMIMIC_BIN", env!("CARGO_BIN_EXE_meshmimic"))
+            .output()
+    };
+    if Command::new("python3").arg("--version").output().is_err() {
+        println!("skipped: no python3");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("walk_a");
+    synth_no_frames("walk1", &a, "96x72");
+    let broken = tmp.path().join("broken_b");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("clip.toml"), "format = \"meshmimic-clip/1\"\n").unwrap();
+    let out = tmp.path().join("out");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+
+    // The Slurm script: an array of two tasks over the listed clips.
+    let o = python(&["slurm", &s(&a), &s(&broken), "--out", &s(&out)]).unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let script = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(script.contains("#SBATCH --array=0-1"), "{script}");
+    assert!(
+        script.contains("--index \"$SLURM_ARRAY_TASK_ID\""),
+        "{script}"
+    );
+    // Each array task as Slurm would start it.
+    let list = out.join("clips.txt");
+    for (i, ok) in [(0, true), (1, false)] {
+        let o = python(&[
+            "task",
+            "--meshmimic",
+            env!("CARGO_BIN_EXE_meshmimic"),
+            "--list",
+            &s(&list),
+            "--out",
+            &s(&out),
+            "--index",
+            &i.to_string(),
+        ])
+        .unwrap();
+        assert_eq!(
+            o.status.success(),
+            ok,
+            "task {i}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    assert!(out.join("walk_a/motion.csv").is_file());
+    assert!(out.join("broken_b.error").is_file());
+    // Gather: one table, the failure with its reason; non-zero exit because one failed.
+    let o = python(&["gather", &s(&out)]).unwrap();
+    assert!(!o.status.success());
+    let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(table.contains("| walk_a | exported |"), "{table}");
+    assert!(
+        table.contains("| broken_b | failed |") && table.contains("clip.toml"),
+        "{table}"
+    );
+    // Submitting again redoes nothing that is finished.
+    let before = std::fs::metadata(out.join("walk_a/report.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let o = python(&["local", &s(&a), "--out", &s(&out)]).unwrap();
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("\"skipped\""),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let after = std::fs::metadata(out.join("walk_a/report.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after);
+
+    // Ray's local cluster, when ray is installed.
+    let has_ray = Command::new("python3")
+        .args(["-c", "import ray"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_ray {
+        println!("skipped the Ray part: `ray` is not installed");
+        return;
+    }
+    let ray_out = tmp.path().join("ray_out");
+    let o = python(&[
+        "ray",
+        &s(&a),
+        &s(&broken),
+        "--out",
+        &s(&ray_out),
+        "--cpus-per-clip",
+        "1",
+    ])
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "one clip failed: {stdout}");
+    assert!(
+        stdout.contains("1 exported, 1 failed"),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        std::fs::read(ray_out.join("walk_a/motion.csv")).unwrap(),
+        std::fs::read(out.join("walk_a/motion.csv")).unwrap(),
+        "Ray's task writes what the local task wrote"
+    );
+}

@@ -1,10 +1,8 @@
 //! `meshmimic export`: every approved clip of a project → `OUT/<clip name>/`.
 
-use crate::pipeline::export_clip_observed;
+use super::batch::{Job, Options, failures, jobs_or_cores, run_jobs, summarize};
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::project::{ClipStatus, Project};
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -23,6 +21,14 @@ pub struct ExportArgs {
     /// `meshmimic run --rerun`). No viewer there is a warning, not an error.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = super::run::DEFAULT_RERUN_URL)]
     rerun: Option<String>,
+    /// Clips exported at once (0: one per core); their stages share one thread pool. A
+    /// failing clip is reported and the others go on.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Leave a clip's finished export folder as it is (every file there): a re-run redoes
+    /// only what is missing.
+    #[arg(long)]
+    skip_existing: bool,
 }
 
 /// A clip name that is a plain folder name (no separators, not `.`/`..`, not empty).
@@ -62,63 +68,30 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
         }
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let bar = ProgressBar::new(approved.len() as u64 * 100);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{bar:30}] clip {prefix} {msg} ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let mut exported = Vec::new();
-    for (i, c) in approved.iter().enumerate() {
-        bar.set_prefix(format!("{}/{}", i + 1, approved.len()));
-        let source = c.source_path(&a.project);
-        let out = a.out.join(&c.name);
-        let result = (|| {
-            let clip = read_bundle(&source)?;
-            let mut observer =
-                bar.suspend(|| super::run::rerun_observer(a.rerun.as_deref(), &c.name))?;
-            export_clip_observed(
-                &source,
-                &clip,
-                &c.settings,
-                &c.edits,
-                &out,
-                &mut |stage, f| {
-                    bar.set_message(format!("{}: {stage}", c.name));
-                    bar.set_position(i as u64 * 100 + (f * 100.0) as u64);
-                },
-                observer.as_mut(),
-            )
-        })();
-        let report = match result {
-            Ok(r) => r,
-            Err(e) => {
-                bar.finish_and_clear();
-                return Err(e.context(format!(
-                    "clip \"{}\" ({}) → {}",
-                    c.name,
-                    source.display(),
-                    out.display()
-                )));
-            }
-        };
-        bar.set_position((i as u64 + 1) * 100);
-        if !a.json {
-            bar.println(super::run::summary_line(&report, &out));
-        }
-        exported.push(serde_json::json!({
-            "name": c.name,
-            "source": source.display().to_string(),
-            "out": out.display().to_string(),
-            "scale": report["scale"],
-            "frames": report["frames"],
-            "quality": report["quality"],
-            "metrics": report.get("metrics"),
-        }));
-    }
-    bar.finish_and_clear();
+    let jobs: Vec<Job> = approved
+        .iter()
+        .map(|c| Job {
+            name: c.name.clone(),
+            source: c.source_path(&a.project),
+            out: a.out.join(&c.name),
+            settings: c.settings.clone(),
+            edits: c.edits.clone(),
+        })
+        .collect();
+    let options = Options {
+        jobs: jobs_or_cores(a.jobs),
+        skip_existing: a.skip_existing,
+        rerun: a.rerun.clone(),
+        quiet: a.json,
+    };
+    let outcomes = run_jobs(&jobs, &options);
+    let (entries, [done, existing, failed]) = summarize(&jobs, &outcomes);
+    let exported: Vec<&serde_json::Value> = entries
+        .iter()
+        .filter(|e| e["status"] == "exported" || e["status"] == "skipped")
+        .collect();
+    let failed_entries: Vec<&serde_json::Value> =
+        entries.iter().filter(|e| e["status"] == "failed").collect();
     if a.json {
         println!(
             "{}",
@@ -126,16 +99,23 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
                 "project": a.project.display().to_string(),
                 "out": a.out.display().to_string(),
                 "exported": exported,
+                "failed": failed_entries,
                 "skipped": skipped,
             }))?
         );
     } else {
         println!(
-            "{} exported, {} skipped as not approved → {}",
-            exported.len(),
+            "{} exported{}, {} failed, {} skipped as not approved → {}",
+            done,
+            if existing > 0 {
+                format!(" ({existing} already finished, left as they were)")
+            } else {
+                String::new()
+            },
+            failed,
             skipped.len(),
             a.out.display()
         );
     }
-    Ok(())
+    failures(&jobs, &outcomes)
 }

@@ -1,5 +1,6 @@
 //! Command-line parsing and dispatch (DESIGN.md "◆ Headless command line").
 
+mod batch;
 mod bench;
 mod eval;
 mod export;

@@ -12,9 +12,10 @@ use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
-    /// The clip bundle.
-    clip: PathBuf,
-    /// The export folder to write.
+    /// The clip bundle; or several, for a batch (each exported to OUT/<its folder name>/).
+    #[arg(required = true, num_args = 1..)]
+    clips: Vec<PathBuf>,
+    /// The export folder to write (for several clips: their parent folder).
     #[arg(long)]
     out: PathBuf,
     /// Settings file (TOML: [recon], [contacts], [scene], [retarget] tables and
@@ -36,6 +37,14 @@ pub struct RunArgs {
     /// is a warning, not an error; a URL that is not a rerun proxy URL is an error.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_RERUN_URL)]
     rerun: Option<String>,
+    /// Several clips: how many run at once (0: one per core); their stages share one
+    /// thread pool. A failing clip is reported and the others go on.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Leave a finished export folder as it is (every file there): a re-run, or one task
+    /// per clip on a cluster, redoes only what is missing.
+    #[arg(long)]
+    skip_existing: bool,
 }
 
 /// The rerun viewer's default gRPC proxy URL (as `rerun` itself listens by default).
@@ -68,9 +77,13 @@ pub fn clip_bar(len: u64) -> ProgressBar {
     bar
 }
 
-pub fn run(a: &RunArgs) -> anyhow::Result<()> {
-    let clip = read_bundle(&a.clip)?;
-    let (settings, edits): (RunSettings, ReconEdits) = match &a.project {
+/// The settings and edits for one clip: from the project, or the files (or defaults).
+fn clip_settings(
+    a: &RunArgs,
+    clip_dir: &std::path::Path,
+    name: &str,
+) -> anyhow::Result<(RunSettings, ReconEdits)> {
+    match &a.project {
         Some(p) => {
             if a.settings.is_some() || a.edits.is_some() {
                 anyhow::bail!(
@@ -78,11 +91,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 );
             }
             let project = Project::load(p)?;
-            let i = project.find_clip(p, &a.clip, &clip.meta.name)?;
+            let i = project.find_clip(p, clip_dir, name)?;
             let c = &project.clips[i];
-            (c.settings.clone(), c.edits.clone())
+            Ok((c.settings.clone(), c.edits.clone()))
         }
-        None => (
+        None => Ok((
             a.settings
                 .as_deref()
                 .map(load_settings)
@@ -93,13 +106,30 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 .map(load_edits)
                 .transpose()?
                 .unwrap_or_default(),
-        ),
-    };
+        )),
+    }
+}
+
+pub fn run(a: &RunArgs) -> anyhow::Result<()> {
+    if a.clips.len() > 1 {
+        return run_batch(a);
+    }
+    let clip_dir = &a.clips[0];
+    let clip = read_bundle(clip_dir)?;
+    let (settings, edits) = clip_settings(a, clip_dir, &clip.meta.name)?;
+    if a.skip_existing && super::batch::is_finished_export(&a.out) {
+        println!(
+            "{}: skipped, a finished export is there → {}",
+            clip.meta.name,
+            a.out.display()
+        );
+        return Ok(());
+    }
     let name = clip.meta.name.clone();
     let mut observer = rerun_observer(a.rerun.as_deref(), &name)?;
     let bar = clip_bar(100);
     let report = export_clip_observed(
-        &a.clip,
+        clip_dir,
         &clip,
         &settings,
         &edits,
@@ -118,6 +148,65 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         println!("{}", summary_line(&report, &a.out));
     }
     Ok(())
+}
+
+/// Several clips: each to OUT/<its folder name>/, `--jobs` at a time.
+fn run_batch(a: &RunArgs) -> anyhow::Result<()> {
+    use super::batch::{Job, Options, failures, jobs_or_cores, run_jobs, summarize};
+    let mut jobs = Vec::with_capacity(a.clips.len());
+    let mut names = std::collections::HashSet::new();
+    for dir in &a.clips {
+        let folder = dir
+            .canonicalize()
+            .unwrap_or_else(|_| dir.clone())
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .ok_or_else(|| anyhow::anyhow!("{}: a clip folder has no name", dir.display()))?;
+        if !names.insert(folder.clone()) {
+            anyhow::bail!(
+                "two clips are in folders named \"{folder}\": they would export to the same {}",
+                a.out.join(&folder).display()
+            );
+        }
+        // Settings are checked for every clip before the long work starts.
+        let (settings, edits) = clip_settings(a, dir, &folder)?;
+        jobs.push(Job {
+            name: folder.clone(),
+            source: dir.clone(),
+            out: a.out.join(&folder),
+            settings,
+            edits,
+        });
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let options = Options {
+        jobs: jobs_or_cores(a.jobs),
+        skip_existing: a.skip_existing,
+        rerun: a.rerun.clone(),
+        quiet: a.json,
+    };
+    let t0 = std::time::Instant::now();
+    let outcomes = run_jobs(&jobs, &options);
+    let (entries, [done, existing, failed]) = summarize(&jobs, &outcomes);
+    let wall_s = t0.elapsed().as_secs_f64();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "out": a.out.display().to_string(),
+                "jobs": options.jobs,
+                "wall_s": wall_s,
+                "clips": entries,
+            }))?
+        );
+    } else {
+        println!(
+            "{done} exported, {existing} already finished, {failed} failed in {wall_s:.1} s ({} at a time) → {}",
+            options.jobs,
+            a.out.display()
+        );
+    }
+    failures(&jobs, &outcomes)
 }
 
 /// One line about an export: α, iterations, quality, metrics, folder.
