@@ -102,6 +102,11 @@ pub fn run(a: &SceneArgs) -> anyhow::Result<()> {
             "completeness_m": cd.as_ref().map(|c| c.completeness_m),
         })
     });
+    // π³ units: the corner of voxel (0, 0, 0) of the points' TSDF.
+    let tsdf_origin = {
+        let o = stage.tsdf_points.origin();
+        [o.x, o.y, o.z]
+    };
     let report = serde_json::json!({
         "clip": clip.meta.name,
         "scale": alpha,
@@ -117,6 +122,8 @@ pub fn run(a: &SceneArgs) -> anyhow::Result<()> {
         "top_heights": top_heights(&stage, &frame),
         "convex_pieces": pieces.len(),
         "tsdf_points_dims": stage.tsdf_points.dims(),
+        "tsdf_points_origin": tsdf_origin,
+        "tsdf_points_voxel": stage.tsdf_points.voxel_size(),
         "tsdf_mesh_dims": stage.tsdf_mesh.dims(),
         "timings_ms": stage.timings,
         "metrics": metrics,
