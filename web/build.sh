@@ -18,9 +18,19 @@ if [ "$have" != "$lock_version" ]; then
 fi
 
 cargo build --profile web --target wasm32-unknown-unknown -p meshmimic --bin meshmimic
+# Where cargo put it: CARGO_TARGET_DIR or build.target-dir, not always ./target.
+target_dir=$(cargo metadata --format-version 1 --no-deps \
+  | python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
+wasm="$target_dir/wasm32-unknown-unknown/web/meshmimic.wasm"
+if [ ! -f "$wasm" ]; then
+  echo "web/build.sh: the build left no $wasm" >&2
+  exit 1
+fi
+# Into a fresh folder first: a failing wasm-bindgen leaves the previous web/dist as it was.
+rm -rf web/dist.new
+mkdir -p web/dist.new
+wasm-bindgen --target web --no-typescript --out-dir web/dist.new "$wasm"
+cp web/index.html web/dist.new/index.html
 rm -rf web/dist
-mkdir -p web/dist
-wasm-bindgen --target web --no-typescript --out-dir web/dist \
-  target/wasm32-unknown-unknown/web/meshmimic.wasm
-cp web/index.html web/dist/index.html
+mv web/dist.new web/dist
 ls -l web/dist

@@ -95,6 +95,18 @@ impl ClipStatus {
     }
 }
 
+impl ClipStatus {
+    /// The status as a person reads it ("in review").
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::New => "new",
+            Self::InReview => "in review",
+            Self::Approved => "approved",
+            Self::Rejected => "rejected",
+        }
+    }
+}
+
 impl std::fmt::Display for ClipStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())

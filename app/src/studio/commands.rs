@@ -223,8 +223,49 @@ pub fn info(c: Command) -> &'static CommandInfo {
 pub fn label_with_shortcut(ctx: &eframe::egui::Context, c: Command) -> String {
     let i = info(c);
     match &i.shortcut {
-        Some(s) => format!("{} ({})", i.label, ctx.format_shortcut(s)),
+        Some(s) => format!("{} ({})", i.label, shortcut_text(ctx, s)),
         None => i.label.to_owned(),
+    }
+}
+
+/// A shortcut as it reads on the keyboard: "]" rather than egui's "CloseBracket", "?"
+/// rather than "Shift+Questionmark" (the shift is how the character is typed), arrows and
+/// modifiers by name.
+pub fn shortcut_text(ctx: &eframe::egui::Context, s: &KeyboardShortcut) -> String {
+    shortcut_text_for(s, ctx.os().is_mac())
+}
+
+/// [`shortcut_text`] for a platform.
+pub fn shortcut_text_for(s: &KeyboardShortcut, is_mac: bool) -> String {
+    let key = match s.logical_key {
+        Key::ArrowLeft => "Left",
+        Key::ArrowRight => "Right",
+        Key::ArrowUp => "Up",
+        Key::ArrowDown => "Down",
+        // Punctuation as its character (ASCII, which every font has).
+        k if k.symbol_or_name().len() == 1 => k.symbol_or_name(),
+        k => k.name(),
+    };
+    // Characters typed with Shift on common layouts: the character says it all.
+    let shifted_char = matches!(
+        s.logical_key,
+        Key::Questionmark
+            | Key::Exclamationmark
+            | Key::Colon
+            | Key::Plus
+            | Key::Pipe
+            | Key::OpenCurlyBracket
+            | Key::CloseCurlyBracket
+    );
+    let mut mods = s.modifiers;
+    if shifted_char {
+        mods.shift = false;
+    }
+    let prefix = eframe::egui::ModifierNames::NAMES.format(&mods, is_mac);
+    if prefix.is_empty() {
+        key.to_string()
+    } else {
+        format!("{prefix}+{key}")
     }
 }
 
@@ -275,6 +316,29 @@ pub fn pressed(ctx: &eframe::egui::Context, widget_focused: bool) -> Vec<Command
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shortcuts_read_as_the_keyboard_shows_them() {
+        let texts: Vec<String> = COMMANDS
+            .iter()
+            .filter_map(|c| c.shortcut.map(|s| shortcut_text_for(&s, false)))
+            .collect();
+        for t in &texts {
+            for raw in ["Bracket", "mark", "Arrow", "Questionmark"] {
+                assert!(!t.contains(raw), "shortcut text {t:?} has egui's key name");
+            }
+        }
+        assert!(texts.iter().any(|t| t == "]"), "{texts:?}");
+        assert!(texts.iter().any(|t| t == "?"), "{texts:?}");
+        assert!(texts.iter().any(|t| t == "Ctrl+Z"), "{texts:?}");
+        assert_eq!(
+            shortcut_text_for(
+                &KeyboardShortcut::new(Modifiers::SHIFT, Key::ArrowRight),
+                false
+            ),
+            "Shift+Right"
+        );
+    }
 
     #[test]
     fn no_two_commands_share_a_shortcut() {

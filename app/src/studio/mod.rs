@@ -942,11 +942,12 @@ impl StudioApp {
         let mut open = None;
         egui::ScrollArea::vertical().show(ui, |ui| {
             for (i, c) in self.project.clips.iter().enumerate() {
-                let (badge, color) = match c.status {
-                    ClipStatus::New => ("new", Color32::from_rgb(150, 150, 150)),
-                    ClipStatus::InReview => ("in review", Color32::from_rgb(230, 180, 60)),
-                    ClipStatus::Approved => ("approved", Color32::from_rgb(80, 200, 110)),
-                    ClipStatus::Rejected => ("rejected", Color32::from_rgb(230, 80, 80)),
+                let badge = c.status.label();
+                let color = match c.status {
+                    ClipStatus::New => Color32::from_rgb(150, 150, 150),
+                    ClipStatus::InReview => Color32::from_rgb(230, 180, 60),
+                    ClipStatus::Approved => Color32::from_rgb(80, 200, 110),
+                    ClipStatus::Rejected => Color32::from_rgb(230, 80, 80),
                 };
                 let sel = i == self.current;
                 ui.horizontal(|ui| {
@@ -1420,7 +1421,7 @@ impl StudioApp {
     fn clip_tab(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         let pc = self.project.clips[self.current].clone();
-        ui.label(format!("{} — {:?}", pc.name, pc.status));
+        ui.label(format!("{} — {}", pc.name, pc.status.label()));
         ui.horizontal(|ui| {
             for (c, name) in [
                 (Command::Approve, "Approve"),
@@ -1617,12 +1618,15 @@ impl StudioApp {
         egui::Window::new("Keyboard")
             .open(&mut open)
             .collapsible(false)
+            // Wide enough for the longest help text on first open (a window sizes itself
+            // from its first frame, when the grid's columns are not known yet).
+            .min_width(780.0)
             .show(ctx, |ui| {
                 egui::Grid::new("help").striped(true).show(ui, |ui| {
                     for c in commands::COMMANDS {
                         ui.label(
                             c.shortcut
-                                .map_or(String::new(), |s| ctx.format_shortcut(&s)),
+                                .map_or(String::new(), |s| commands::shortcut_text(ctx, &s)),
                         );
                         ui.label(c.label);
                         ui.label(RichText::new(c.help).weak());
