@@ -210,6 +210,17 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
     solve(&mut h);
 
+    // The quality strips say what red means: each strip's name carries its bound.
+    for label in [
+        "foot skate (red at 10.0 mm)",
+        "human pen. (red at 2.0 cm)",
+        "robot pen. (red at 1.0 cm)",
+        "robot feet (red at 15.0 cm)",
+        "joint limits (red at 3 joints)",
+    ] {
+        let _ = h.get_by_label(label);
+    }
+
     // Scrub: three frames forward with →, ten with Shift+→, back to the start with Home.
     for _ in 0..3 {
         h.key_press(egui::Key::ArrowRight);

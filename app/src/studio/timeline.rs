@@ -38,17 +38,110 @@ pub struct TimelineState {
 const LABEL_W: f32 = 92.0;
 const ROW_H: f32 = 16.0;
 
-/// Strip rows: label, values, the value that reads as fully bad (colour saturation).
-fn strip_rows(s: &Strips) -> Vec<(&'static str, &[f64], f64)> {
+/// One quality strip: its label, per-frame values, the value that reads as fully bad (red:
+/// the goal's bound), how a value is written, and what it measures.
+pub struct StripRow<'a> {
+    pub label: &'static str,
+    pub values: &'a [f64],
+    pub bad: f64,
+    pub unit: fn(f64) -> String,
+    pub what: &'static str,
+}
+
+fn cm(v: f64) -> String {
+    format!("{:.1} cm", v * 100.0)
+}
+fn mm(v: f64) -> String {
+    format!("{:.1} mm", v * 1000.0)
+}
+fn joints(v: f64) -> String {
+    format!("{v:.0} joints")
+}
+
+/// The strips, in drawing order.
+pub fn strip_rows(s: &Strips) -> Vec<StripRow<'_>> {
+    fn row<'a>(
+        label: &'static str,
+        values: &'a [f64],
+        bad: f64,
+        unit: fn(f64) -> String,
+        what: &'static str,
+    ) -> StripRow<'a> {
+        StripRow {
+            label,
+            values,
+            bad,
+            unit,
+            what,
+        }
+    }
     vec![
-        ("foot skate", &s.human_skate[..], 0.01),
-        ("human pen.", &s.human_penetration[..], 0.02),
-        ("floating feet", &s.floating_feet[..], 0.05),
-        ("robot pen.", &s.robot_penetration[..], 0.01),
-        ("robot skate", &s.robot_skate[..], 0.01),
-        ("robot feet", &s.robot_feet[..], 0.15),
-        ("joint limits", &s.joint_limit_hits[..], 3.0),
+        row(
+            "foot skate",
+            &s.human_skate,
+            0.01,
+            mm,
+            "the person's stance feet: mean slide since the previous frame",
+        ),
+        row(
+            "human pen.",
+            &s.human_penetration,
+            0.02,
+            cm,
+            "the person's deepest vertex inside the terrain",
+        ),
+        row(
+            "floating feet",
+            &s.floating_feet,
+            0.05,
+            cm,
+            "a foot in contact but more than 2 cm above the terrain: its gap",
+        ),
+        row(
+            "robot pen.",
+            &s.robot_penetration,
+            0.01,
+            cm,
+            "the robot's deepest collision sphere inside the terrain",
+        ),
+        row(
+            "robot skate",
+            &s.robot_skate,
+            0.01,
+            mm,
+            "the robot's stance feet: slide since the previous frame",
+        ),
+        row(
+            "robot feet",
+            &s.robot_feet,
+            0.15,
+            cm,
+            "the robot's ankles' horizontal distance from the person's",
+        ),
+        row(
+            "joint limits",
+            &s.joint_limit_hits,
+            3.0,
+            joints,
+            "the robot's joints at or past a limit",
+        ),
     ]
+}
+
+impl StripRow<'_> {
+    /// The strip's colour scale in words: "yellow from 5.0 mm, red at 2.0 cm".
+    pub fn scale_text(&self) -> String {
+        format!(
+            "yellow from {}, red at {}",
+            (self.unit)(self.bad * 0.25),
+            (self.unit)(self.bad)
+        )
+    }
+
+    /// The label as read by a screen reader and tests: "human pen. (red at 2.0 cm)".
+    pub fn accessible_label(&self) -> String {
+        format!("{} (red at {})", self.label, (self.unit)(self.bad))
+    }
 }
 
 /// Draws the timeline; returns what was done.
@@ -68,7 +161,8 @@ pub fn show(
 ) -> Vec<TimelineAction> {
     let mut out = Vec::new();
     let n_strips = strips.map_or(0, |s| strip_rows(s).len());
-    let rows = 1 + PARTS.len() + n_strips;
+    // With strips, one more row for their legend.
+    let rows = 1 + PARTS.len() + n_strips + usize::from(n_strips > 0);
     let height = rows as f32 * ROW_H + 8.0;
     let (rect, _) = ui.allocate_exact_size(vec2(ui.available_width(), height), Sense::hover());
     let painter = ui.painter_at(rect);
@@ -239,26 +333,44 @@ pub fn show(
             }
         }
     }
-    // Quality strips.
+    // Quality strips: each label explains its strip and its colour scale on hover.
     if let Some(s) = strips {
-        for (si, (name, values, bad)) in strip_rows(s).into_iter().enumerate() {
+        for (si, row) in strip_rows(s).into_iter().enumerate() {
             let r = row_rect(1 + PARTS.len() + si);
             painter.text(
                 pos2(rect.left() + 4.0, r.center().y),
                 egui::Align2::LEFT_CENTER,
-                name,
+                row.label,
                 font.clone(),
                 text,
             );
+            let label_rect =
+                Rect::from_min_max(pos2(rect.left(), r.top()), pos2(track.left(), r.bottom()));
+            let at = row.values.get(playhead).copied();
+            let hover = ui
+                .interact(
+                    label_rect,
+                    ui.scope_id().with(("strip", si)),
+                    Sense::hover(),
+                )
+                .on_hover_text(format!(
+                    "{}: {}\n{} (dark: below the yellow level)\nthis frame: {}",
+                    row.label,
+                    row.what,
+                    row.scale_text(),
+                    at.map_or("–".to_string(), row.unit)
+                ));
+            let accessible = row.accessible_label();
+            hover.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, &accessible));
             painter.rect_filled(r, 1.0, Color32::from_gray(30));
-            for (f, v) in values.iter().enumerate() {
+            for (f, v) in row.values.iter().enumerate() {
                 // Dark where fine; yellow from a quarter of the bad level, red at it.
-                let k = (v / bad).clamp(0.0, 1.0) as f32;
+                let k = (v / row.bad).clamp(0.0, 1.0) as f32;
                 if k < 0.25 {
                     continue;
                 }
                 let k = (k - 0.25) / 0.75;
-                let c = Color32::from_rgb(235, (210.0 * (1.0 - k)) as u8 + 20, 40);
+                let c = strip_colour(k);
                 painter.rect_filled(
                     Rect::from_min_max(
                         pos2(x_of(f as f64), r.top()),
@@ -269,14 +381,48 @@ pub fn show(
                 );
             }
         }
+        // The legend: the colour ramp and what it means.
+        let r = row_rect(1 + PARTS.len() + n_strips);
+        let ramp = Rect::from_min_size(pos2(r.left(), r.top() + 3.0), vec2(90.0, r.height() - 6.0));
+        painter.rect_filled(
+            ramp.with_max_x(ramp.left() + 18.0),
+            1.0,
+            Color32::from_gray(30),
+        );
+        for i in 0..24 {
+            let k = i as f32 / 23.0;
+            let x0 = ramp.left() + 18.0 + k * 72.0;
+            painter.rect_filled(
+                Rect::from_min_max(pos2(x0, ramp.top()), pos2(x0 + 3.5, ramp.bottom())),
+                0.0,
+                strip_colour(k),
+            );
+        }
+        painter.text(
+            pos2(ramp.right() + 8.0, r.center().y),
+            egui::Align2::LEFT_CENTER,
+            "dark: fine · yellow from 1/4 of the bound · red at it · hover a name",
+            font.clone(),
+            ui.visuals().weak_text_color(),
+        );
     }
-    // Playhead across all rows.
+    // Playhead across all rows (not the legend's).
     let x = x_of(playhead as f64 + 0.5);
+    let bottom = if n_strips > 0 {
+        row_rect(PARTS.len() + n_strips).bottom()
+    } else {
+        rect.bottom()
+    };
     painter.line_segment(
-        [pos2(x, rect.top()), pos2(x, rect.bottom())],
+        [pos2(x, rect.top()), pos2(x, bottom)],
         Stroke::new(2.0, Color32::from_rgb(255, 80, 80)),
     );
     out
+}
+
+/// A strip's colour at `k` ∈ [0, 1] of its ramp: yellow to red.
+fn strip_colour(k: f32) -> Color32 {
+    Color32::from_rgb(235, (210.0 * (1.0 - k)) as u8 + 20, 40)
 }
 
 /// Calls `f(start, end)` for each run of `true`.
