@@ -9,46 +9,14 @@
 use std::path::Path;
 use std::process::Command;
 
-fn meshmimic(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
-        .args(args)
-        .output()
-        .expect("run meshmimic");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn json(s: &str) -> serde_json::Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}): {s}"))
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::{json, meshmimic};
 
 /// `meshmimic synth --scene SCENE --out DIR --seed SEED` at `size` (depth and image, "WxH"),
 /// with frame images or without: its `--json` summary (one entry, with the true `scale`).
 fn synth(scene: &str, dir: &Path, seed: u64, size: &str, frames: bool) -> serde_json::Value {
-    let seed = seed.to_string();
-    let mut args = vec![
-        "synth",
-        "--scene",
-        scene,
-        "--out",
-        dir.to_str().unwrap(),
-        "--seed",
-        &seed,
-        "--depth-size",
-        size,
-        "--image-size",
-        size,
-        "--json",
-    ];
-    if !frames {
-        args.push("--no-frames");
-    }
-    let (ok, out, err) = meshmimic(&args);
-    assert!(ok, "synth {scene} failed: {err}");
-    json(&out)
+    cli::synth_scene(scene, dir, seed, size, size, frames)
 }
 
 /// A small clip with frame images (seed 3, 96×72).

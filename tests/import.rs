@@ -22,21 +22,9 @@ use meshmimic_core::skeleton::{NUM_BODY_JOINTS, joint};
 mod frontend;
 use frontend::{MISSED, PERSON_ID, SAM_FOCAL_FACTOR, write_masks, write_pi3, write_sam3d};
 
-fn meshmimic(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
-        .args(args)
-        .output()
-        .expect("run meshmimic");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn json(s: &str) -> serde_json::Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}): {s}"))
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::{json, meshmimic};
 
 fn have_ffmpeg() -> bool {
     Command::new("ffmpeg")
@@ -95,6 +83,12 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// `meshmimic synth --scene SCENE` into `dir` (with frames), read back.
+fn synth_clip(scene: &str, dir: &Path, seed: u64, depth: &str, image: &str) -> Clip {
+    cli::synth_scene(scene, dir, seed, depth, image, true);
+    read_bundle(dir).unwrap()
+}
+
 fn run_and_eval(clip: &Path, out: &Path) -> serde_json::Value {
     let (ok, _, err) = meshmimic(&[
         "run",
@@ -118,21 +112,7 @@ fn run_and_eval(clip: &Path, out: &Path) -> serde_json::Value {
 fn the_tools_own_layouts_import_and_come_back_with_the_truths_figures() {
     let tmp = tempfile::tempdir().unwrap();
     let synth = tmp.path().join("synth");
-    let (ok, _, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        "jb1",
-        "--out",
-        synth.to_str().unwrap(),
-        "--seed",
-        "5",
-        "--depth-size",
-        "96x72",
-        "--image-size",
-        "192x144",
-    ]);
-    assert!(ok, "synth: {err}");
-    let clip = read_bundle(&synth).unwrap();
+    let clip = synth_clip("jb1", &synth, 5, "96x72", "192x144");
     let t = clip.meta.frames;
 
     // The front end's files, in the tools' layouts.
@@ -329,21 +309,7 @@ fn the_tools_own_layouts_import_and_come_back_with_the_truths_figures() {
 fn bad_front_end_outputs_fail_with_specific_errors_and_leave_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let synth = tmp.path().join("synth");
-    let (ok, _, err) = meshmimic(&[
-        "synth",
-        "--scene",
-        "walk1",
-        "--out",
-        synth.to_str().unwrap(),
-        "--seed",
-        "2",
-        "--depth-size",
-        "64x48",
-        "--image-size",
-        "64x48",
-    ]);
-    assert!(ok, "synth: {err}");
-    let clip = read_bundle(&synth).unwrap();
+    let clip = synth_clip("walk1", &synth, 2, "64x48", "64x48");
     let front = tmp.path().join("front");
     std::fs::create_dir_all(&front).unwrap();
     write_pi3(&clip, &front.join("pi3.npz"));

@@ -12,6 +12,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[path = "support/cli.rs"]
+mod cli;
+use cli::meshmimic;
+
 fn motions() -> Option<PathBuf> {
     let r = std::env::var_os("MESHMIMIC_REFERENCE")
         .map(PathBuf::from)
@@ -23,18 +27,6 @@ fn motions() -> Option<PathBuf> {
         println!("skipped: no reference motions at {}", m.display());
         None
     }
-}
-
-fn meshmimic(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
-        .args(args)
-        .output()
-        .expect("run meshmimic");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// `synth --motion FILE` at 96×72 without frames; its `--json` summary.

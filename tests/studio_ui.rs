@@ -22,31 +22,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+#[path = "support/cli.rs"]
+mod cli;
 #[path = "support/frontend.rs"]
 mod frontend;
 
+/// A generated clip at 160×120 depth, 320×240 frames (seed 1).
 fn synth(scene: &str, dir: &Path) {
-    let out = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
-        .args([
-            "synth",
-            "--scene",
-            scene,
-            "--out",
-            dir.to_str().unwrap(),
-            "--seed",
-            "1",
-            "--depth-size",
-            "160x120",
-            "--image-size",
-            "320x240",
-        ])
-        .output()
-        .expect("run meshmimic synth");
-    assert!(
-        out.status.success(),
-        "synth {scene}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    cli::synth_scene(scene, dir, 1, "160x120", "320x240", true);
 }
 
 /// A project over freshly generated clips, saved in `dir`.

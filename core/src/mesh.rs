@@ -4,6 +4,25 @@ use nalgebra::{Point3, Vector3};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Area-weighted vertex normals of `verts` for `faces` whose indices start at `offset`; a
+/// vertex no triangle uses (or only degenerate ones) gets +z.
+pub fn vertex_normals(verts: &[Point3<f64>], faces: &[[u32; 3]], offset: u32) -> Vec<Vector3<f64>> {
+    let mut n = vec![Vector3::zeros(); verts.len()];
+    for f in faces {
+        let [a, b, c] = f.map(|i| (i - offset) as usize);
+        let fn_ = (verts[b] - verts[a]).cross(&(verts[c] - verts[a]));
+        n[a] += fn_;
+        n[b] += fn_;
+        n[c] += fn_;
+    }
+    n.into_iter()
+        .map(|v| {
+            let l = v.norm();
+            if l > 0.0 { v / l } else { Vector3::z() }
+        })
+        .collect()
+}
+
 /// An indexed triangle mesh, metres.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriangleMesh {

@@ -93,7 +93,6 @@ pub fn run_jobs(jobs: &[Job], o: &Options) -> Vec<Outcome> {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    bar.set_length(n as u64 * 100);
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let done_so_far = Mutex::new((vec![0.0f64; n], 0usize));
     let running: Mutex<Vec<String>> = Mutex::new(Vec::new());

@@ -113,17 +113,18 @@ impl ImportDialog {
     pub fn checks(&self, clips_dir: &Path) -> Vec<Check> {
         let mut out = Vec::new();
         let video = PathBuf::from(self.video.trim());
+        let images = if video.is_dir() {
+            count_files(&video, &["png", "jpg", "jpeg"])
+        } else {
+            0
+        };
         out.push(Check {
             what: "video",
-            ok: video.is_file()
-                || (video.is_dir() && count_files(&video, &["png", "jpg", "jpeg"]) > 0),
+            ok: video.is_file() || images > 0,
             text: if video.is_file() {
                 "a video file (decoded with ffmpeg)".into()
             } else if video.is_dir() {
-                format!(
-                    "{} frame images",
-                    count_files(&video, &["png", "jpg", "jpeg"])
-                )
+                format!("{images} frame images")
             } else {
                 "missing: a video file or a folder of frames".into()
             },

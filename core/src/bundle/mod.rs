@@ -26,7 +26,7 @@ pub use read::{
     slash_path,
 };
 pub use trim::{TrimError, check_trim, ping_pong_order};
-pub use validate::validate_clip;
+pub use validate::{frame_ranges, validate_clip};
 pub use write::write_bundle;
 
 use serde::{Deserialize, Serialize};

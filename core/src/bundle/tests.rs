@@ -2244,3 +2244,9 @@ fn slash_paths_are_the_normal_components_joined_by_slashes() {
     );
     assert_eq!(slash_path(Path::new("")), "");
 }
+
+#[test]
+fn frame_ranges_read_as_text() {
+    assert_eq!(super::frame_ranges(&[1, 2, 3, 7, 9, 10]), "1–3, 7, 9–10");
+    assert_eq!(super::frame_ranges(&[]), "");
+}

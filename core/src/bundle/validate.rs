@@ -650,8 +650,8 @@ fn validate_frames(clip: &Clip, dir: &Path, d: Dims, notes: &Notes) -> Result<()
     Ok(())
 }
 
-/// Frame numbers as ranges: `1, 3–5, 9`.
-fn frame_ranges(frames: &[usize]) -> String {
+/// Frame numbers as ranges: `1, 3–5, 9` (the frames sorted, each once).
+pub fn frame_ranges(frames: &[usize]) -> String {
     let mut out: Vec<String> = Vec::new();
     let mut i = 0;
     while i < frames.len() {

@@ -38,7 +38,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use serde::Serialize;
 
@@ -236,21 +236,11 @@ fn rgba(r: u8, g: u8, b: u8, a: u8) -> rerun::Rgba32 {
     rerun::Rgba32::from_unmultiplied_rgba(r, g, b, a)
 }
 
-/// Area-weighted vertex normals (zero for an unused vertex).
+/// The mesh's vertex normals as the SDK takes them.
 fn vertex_normals(mesh: &TriangleMesh) -> Vec<[f32; 3]> {
-    let mut n = vec![Vector3::<f64>::zeros(); mesh.vertices.len()];
-    for f in &mesh.faces {
-        let [a, b, c] = f.map(|i| mesh.vertices[i as usize]);
-        let fn_ = (b - a).cross(&(c - a));
-        for i in f {
-            n[*i as usize] += fn_;
-        }
-    }
-    n.iter()
-        .map(|v| {
-            let u = v.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-            [u.x as f32, u.y as f32, u.z as f32]
-        })
+    crate::mesh::vertex_normals(&mesh.vertices, &mesh.faces, 0)
+        .iter()
+        .map(|u| [u.x as f32, u.y as f32, u.z as f32])
         .collect()
 }
 

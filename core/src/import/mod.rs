@@ -33,7 +33,8 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use crate::bundle::{
-    BundleError, Clip, ClipMeta, FORMAT_V1, HumanArrays, MaskArrays, SceneArrays, write_bundle,
+    BundleError, Clip, ClipMeta, FORMAT_V1, HumanArrays, MaskArrays, SceneArrays, frame_ranges,
+    write_bundle,
 };
 use crate::npz::NpzError;
 use crate::skeleton::NUM_BODY_JOINTS;
@@ -146,23 +147,17 @@ pub struct ImportReport {
 /// Progress: (stage, fraction of it done).
 pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
 
-/// Frame ranges as text, "3–5, 9".
-pub fn frame_ranges(frames: &[usize]) -> String {
-    let mut out: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < frames.len() {
-        let mut j = i;
-        while j + 1 < frames.len() && frames[j + 1] == frames[j] + 1 {
-            j += 1;
-        }
-        out.push(if i == j {
-            frames[i].to_string()
-        } else {
-            format!("{}–{}", frames[i], frames[j])
-        });
-        i = j + 1;
-    }
-    out.join(", ")
+/// The entries of a folder (their paths, in no particular order); an error names the folder.
+pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
+    let io = |source| ImportError::Io {
+        op: "list",
+        path: dir.to_path_buf(),
+        source,
+    };
+    std::fs::read_dir(dir)
+        .map_err(io)?
+        .map(|e| e.map(|e| e.path()).map_err(io))
+        .collect()
 }
 
 /// Imports into `out` (which must not exist, or be an empty folder).
@@ -262,11 +257,11 @@ fn import_frames(
             message: format!("frame rate {fps}: expected a positive number"),
         });
     }
-    let size = video::image_size(&files[0])?;
     let sizes: Vec<[usize; 2]> = files
         .par_iter()
         .map(|f| video::image_size(f))
         .collect::<Result<_, _>>()?;
+    let size = sizes[0];
     if let Some(i) = sizes.iter().position(|s| *s != size) {
         return Err(ImportError::Invalid {
             path: files[i].clone(),
@@ -906,13 +901,12 @@ fn assemble(
             cams.focal / f_sam
         ));
     }
-    let reference = person
+    let reference: &[[f32; 3]] = person
         .present
         .first()
         .and_then(|&t| person.at(&people, t))
-        .map(|p| p.vertices.clone())
-        .unwrap_or_default();
-    let topology = Topology::read(opts, mhr_faces, &reference, &mut warnings)?;
+        .map_or(&[], |p| &p.vertices);
+    let topology = Topology::read(opts, mhr_faces, reference, &mut warnings)?;
     progress("human", 0.0);
     let human = build_human(&person, &people, &focal, centre, &cams, &topology);
 

@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use super::ImportError;
-use crate::npz::NpzReader;
+use crate::npz::{ArrayData, NpzReader};
 
 /// π³'s arrays for a clip, at the model's resolution.
 #[derive(Clone, Debug, PartialEq)]
@@ -65,6 +65,31 @@ fn unbatched(shape: &[usize], rank: usize) -> Option<Vec<usize>> {
     }
 }
 
+/// A float array's values as f32 (float64 narrowed); another dtype is an error naming `key`.
+fn floats32(path: &Path, key: &str, data: ArrayData) -> Result<Vec<f32>, ImportError> {
+    match data {
+        ArrayData::F32(v) => Ok(v),
+        ArrayData::F64(v) => Ok(v.into_iter().map(|x| x as f32).collect()),
+        _ => Err(not_float(path, key)),
+    }
+}
+
+/// A float array's values as f64 (float32 widened exactly).
+fn floats64(path: &Path, key: &str, data: ArrayData) -> Result<Vec<f64>, ImportError> {
+    match data {
+        ArrayData::F32(v) => Ok(v.into_iter().map(f64::from).collect()),
+        ArrayData::F64(v) => Ok(v),
+        _ => Err(not_float(path, key)),
+    }
+}
+
+fn not_float(path: &Path, key: &str) -> ImportError {
+    ImportError::Invalid {
+        path: path.to_path_buf(),
+        message: format!("key \"{key}\": expected float32 or float64"),
+    }
+}
+
 fn shape_error(path: &Path, key: &str, expected: &str, found: &[usize]) -> ImportError {
     ImportError::Invalid {
         path: path.to_path_buf(),
@@ -83,16 +108,7 @@ pub fn read_pi3(path: &Path) -> Result<Pi3Output, ImportError> {
         .filter(|s| s[3] == 3)
         .ok_or_else(|| shape_error(path, "local_points", "(N, H, W, 3)", &lp.shape))?;
     let (n, h, w) = (lp_shape[0], lp_shape[1], lp_shape[2]);
-    let local = match lp.data {
-        crate::npz::ArrayData::F32(v) => v,
-        crate::npz::ArrayData::F64(v) => v.into_iter().map(|x| x as f32).collect(),
-        _ => {
-            return Err(ImportError::Invalid {
-                path: path.to_path_buf(),
-                message: "key \"local_points\": expected float32 (or float64)".into(),
-            });
-        }
-    };
+    let local = floats32(path, "local_points", lp.data)?;
     if n == 0 || h < 2 || w < 2 {
         return Err(shape_error(
             path,
@@ -110,16 +126,7 @@ pub fn read_pi3(path: &Path) -> Result<Pi3Output, ImportError> {
             &poses.shape,
         ));
     }
-    let poses: Vec<f64> = match poses.data {
-        crate::npz::ArrayData::F32(v) => v.into_iter().map(f64::from).collect(),
-        crate::npz::ArrayData::F64(v) => v,
-        _ => {
-            return Err(ImportError::Invalid {
-                path: path.to_path_buf(),
-                message: "key \"camera_poses\": expected float32 or float64".into(),
-            });
-        }
-    };
+    let poses = floats64(path, "camera_poses", poses.data)?;
     let cam_to_world: Vec<[[f64; 4]; 4]> = poses
         .chunks_exact(16)
         .map(|m| std::array::from_fn(|i| std::array::from_fn(|j| m[i * 4 + j])))
@@ -146,16 +153,7 @@ pub fn read_pi3(path: &Path) -> Result<Pi3Output, ImportError> {
                 &c.shape,
             ));
         }
-        Some(match c.data {
-            crate::npz::ArrayData::F32(v) => v,
-            crate::npz::ArrayData::F64(v) => v.into_iter().map(|x| x as f32).collect(),
-            _ => {
-                return Err(ImportError::Invalid {
-                    path: path.to_path_buf(),
-                    message: "key \"conf\": expected float32 or float64".into(),
-                });
-            }
-        })
+        Some(floats32(path, "conf", c.data)?)
     } else {
         None
     };

@@ -22,8 +22,6 @@ type MaskSource = (Option<u8>, Vec<(usize, PathBuf)>);
 /// frame its box at the masks' own resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sam2Masks {
-    /// Frames `T`.
-    pub frames: usize,
     /// `[W, H]` of the PNGs.
     pub size: [usize; 2],
     /// Object id per depth pixel, [T, H_d, W_d] (0 = none).
@@ -40,21 +38,8 @@ impl Sam2Masks {
 }
 
 fn numbered_pngs(dir: &Path) -> Result<Vec<(usize, PathBuf)>, ImportError> {
-    let list = |d: &Path| {
-        std::fs::read_dir(d).map_err(|source| ImportError::Io {
-            op: "list",
-            path: d.to_path_buf(),
-            source,
-        })
-    };
     let mut out = Vec::new();
-    for e in list(dir)? {
-        let e = e.map_err(|source| ImportError::Io {
-            op: "list",
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        let path = e.path();
+    for path in super::list_dir(dir)? {
         let is_png = path
             .extension()
             .is_some_and(|x| x.eq_ignore_ascii_case("png"));
@@ -153,15 +138,12 @@ pub fn read_masks(
 ) -> Result<Sam2Masks, ImportError> {
     // Per-object folders (001/, 002/ …) or PNGs in the folder itself.
     let mut object_dirs: Vec<(u8, PathBuf)> = Vec::new();
-    for e in std::fs::read_dir(dir).map_err(|source| ImportError::Io {
-        op: "list",
-        path: dir.to_path_buf(),
-        source,
-    })? {
-        let Ok(e) = e else { continue };
-        let path = e.path();
-        if path.is_dir()
-            && let Ok(id) = e.file_name().to_string_lossy().parse::<u8>()
+    for path in super::list_dir(dir)? {
+        let id = path
+            .file_name()
+            .and_then(|n| n.to_string_lossy().parse::<u8>().ok());
+        if let Some(id) = id
+            && path.is_dir()
         {
             object_dirs.push((id, path));
         }
@@ -261,7 +243,6 @@ pub fn read_masks(
         }
     }
     Ok(Sam2Masks {
-        frames,
         size: size.unwrap_or([0, 0]),
         labels,
         objects,

@@ -258,21 +258,13 @@ pub struct Sam3dDir {
 
 /// Lists `dir`: `{frame}_{person}.npz` files (any zero padding) and `faces.npy`.
 pub fn list_dir(dir: &Path) -> Result<Sam3dDir, ImportError> {
-    let entries = std::fs::read_dir(dir).map_err(|source| ImportError::Io {
-        op: "list",
-        path: dir.to_path_buf(),
-        source,
-    })?;
     let mut out = Sam3dDir::default();
     let mut found: BTreeMap<usize, BTreeMap<usize, PathBuf>> = BTreeMap::new();
-    for e in entries {
-        let e = e.map_err(|source| ImportError::Io {
-            op: "list",
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        let path = e.path();
-        let name = e.file_name().to_string_lossy().to_string();
+    for path in super::list_dir(dir)? {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
         if name == "faces.npy" {
             out.faces = Some(path);
             continue;
@@ -640,7 +632,7 @@ pub fn vertex_parts(vertices: &[[f32; 3]], faces: &[[u32; 3]], kp: &[[f64; 3]]) 
         .map(|v| Point3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])))
         .collect();
     let mut labels: Vec<u8> = points.iter().map(|v| nearest(v) as u8).collect();
-    let normals = vertex_normals(&points, faces);
+    let normals = crate::mesh::vertex_normals(&points, faces, 0);
     // Feet: keep the sole.
     for (ankle, big, small, heel, part) in [
         (13, 15, 16, 17, VertexPart::LeftFoot),
@@ -680,36 +672,4 @@ fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
         0.0
     };
     (p - (a + ab * t)).norm()
-}
-
-/// Area-weighted vertex normals.
-pub fn vertex_normals(points: &[Point3<f64>], faces: &[[u32; 3]]) -> Vec<Vector3<f64>> {
-    let mut n = vec![Vector3::zeros(); points.len()];
-    for f in faces {
-        let [a, b, c] = f.map(|i| i as usize);
-        if a.max(b).max(c) >= points.len() {
-            continue;
-        }
-        let fnorm = (points[b] - points[a]).cross(&(points[c] - points[a]));
-        for i in [a, b, c] {
-            n[i] += fnorm;
-        }
-    }
-    n.into_iter()
-        .map(|v| v.try_normalize(1e-18).unwrap_or_else(Vector3::zeros))
-        .collect()
-}
-
-/// Generalised winding number of `p` with respect to a closed triangle mesh (1 inside, 0
-/// outside), by the solid-angle sum of Van Oosterom and Strackee.
-pub fn winding_number(p: &Point3<f64>, points: &[Point3<f64>], faces: &[[u32; 3]]) -> f64 {
-    let mut total = 0.0;
-    for f in faces {
-        let [a, b, c] = f.map(|i| points[i as usize] - p);
-        let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
-        let num = a.dot(&b.cross(&c));
-        let den = la * lb * lc + a.dot(&b) * lc + b.dot(&c) * la + c.dot(&a) * lb;
-        total += 2.0 * num.atan2(den);
-    }
-    total / (4.0 * std::f64::consts::PI)
 }

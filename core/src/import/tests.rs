@@ -71,7 +71,7 @@ fn derived_joints_lie_inside_the_real_meshes() {
         let joints = sam3d::derive_joints(&p.keypoints_3d);
         assert_eq!(joints.len(), sam3d::joint_names().len());
         for (j, name) in BODY_JOINT_NAMES.iter().enumerate() {
-            let w = sam3d::winding_number(&Point3::from(joints[j]), &pts, &faces);
+            let w = winding_number(&Point3::from(joints[j]), &pts, &faces);
             assert!(
                 w > 0.5,
                 "{}: joint {name} is outside the mesh (winding number {w:.2})",
@@ -80,7 +80,7 @@ fn derived_joints_lie_inside_the_real_meshes() {
         }
         // A point beside the body is outside: the test can fail.
         let beside = Point3::from(joints[0]) + nalgebra::Vector3::new(1.0, 0.0, 0.0);
-        assert!(sam3d::winding_number(&beside, &pts, &faces).abs() < 0.5);
+        assert!(winding_number(&beside, &pts, &faces).abs() < 0.5);
         // Adult proportions, whatever the pose: leg (hip–knee–ankle) 0.7–1.1 m, upper arm
         // 0.2–0.4 m.
         let d = |a: usize, b: usize| {
@@ -262,62 +262,71 @@ fn write_pi3(path: &Path, local: &[f32], poses: &[f32], n: usize, h: usize, w: u
     z.finish().unwrap();
 }
 
+/// The π³ room's 8 frames (434×350): per-frame K, metric depth (0 = invalid), poses.
+struct Room {
+    k: Vec<f64>,
+    depth: Vec<f32>,
+    poses: Vec<f32>,
+}
+
+impl Room {
+    const N: usize = 8;
+    const H: usize = 350;
+    const W: usize = 434;
+
+    fn read(dir: &Path) -> Room {
+        let mut r = crate::npz::NpzReader::open(dir.join("condition.npz")).unwrap();
+        let dims = |a: usize, b: usize, c: usize| {
+            [
+                crate::npz::Dim::Is(a),
+                crate::npz::Dim::Is(b),
+                crate::npz::Dim::Is(c),
+            ]
+        };
+        Room {
+            k: r.read_f64("intrinsics", &dims(Self::N, 3, 3)).unwrap().data,
+            depth: r
+                .read_f32("depths", &dims(Self::N, Self::H, Self::W))
+                .unwrap()
+                .data,
+            poses: r.read_f32("poses", &dims(Self::N, 4, 4)).unwrap().data,
+        }
+    }
+
+    /// As π³'s output npz: camera-frame points from depth and K; invalid pixels at depth
+    /// `holes` (π³ has no invalid pixels), or 0 when `None`.
+    fn write_as_pi3(&self, out: &Path, holes: Option<f32>) {
+        let (n, h, w) = (Self::N, Self::H, Self::W);
+        let mut local = Vec::with_capacity(n * h * w * 3);
+        for t in 0..n {
+            let kk = &self.k[t * 9..t * 9 + 9];
+            for v in 0..h {
+                for u in 0..w {
+                    let z = match (self.depth[(t * h + v) * w + u], holes) {
+                        (z, Some(far)) if z.is_nan() || z <= 0.0 => far,
+                        (z, _) => z,
+                    };
+                    let x = (u as f64 - kk[2]) / kk[0] * f64::from(z);
+                    let y = (v as f64 - kk[5]) / kk[4] * f64::from(z);
+                    local.extend([x as f32, y as f32, z]);
+                }
+            }
+        }
+        write_pi3(out, &local, &self.poses, n, h, w);
+    }
+}
+
 #[test]
 fn pi3_intrinsics_are_recovered_from_the_rays_of_the_real_room() {
     let Some(dir) = reference("pi3_room") else {
         return;
     };
     // The room's metric depth, K and poses, turned into π³'s output layout.
-    let mut r = crate::npz::NpzReader::open(dir.join("condition.npz")).unwrap();
-    let k = r
-        .read_f64(
-            "intrinsics",
-            &[
-                crate::npz::Dim::Is(8),
-                crate::npz::Dim::Is(3),
-                crate::npz::Dim::Is(3),
-            ],
-        )
-        .unwrap()
-        .data;
-    let depth = r
-        .read_f32(
-            "depths",
-            &[
-                crate::npz::Dim::Is(8),
-                crate::npz::Dim::Is(350),
-                crate::npz::Dim::Is(434),
-            ],
-        )
-        .unwrap()
-        .data;
-    let poses = r
-        .read_f32(
-            "poses",
-            &[
-                crate::npz::Dim::Is(8),
-                crate::npz::Dim::Is(4),
-                crate::npz::Dim::Is(4),
-            ],
-        )
-        .unwrap()
-        .data;
-    let (n, h, w) = (8, 350, 434);
-    let mut local = Vec::with_capacity(n * h * w * 3);
-    for t in 0..n {
-        let kk = &k[t * 9..t * 9 + 9];
-        for v in 0..h {
-            for u in 0..w {
-                let z = depth[(t * h + v) * w + u];
-                let x = (u as f64 - kk[2]) / kk[0] * f64::from(z);
-                let y = (v as f64 - kk[5]) / kk[4] * f64::from(z);
-                local.extend([x as f32, y as f32, z]);
-            }
-        }
-    }
+    let room = Room::read(&dir);
+    let (k, depth, poses) = (&room.k, &room.depth, &room.poses);
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("pi3.npz");
-    write_pi3(&path, &local, &poses, n, h, w);
+    room.write_as_pi3(&path, None);
     let out = pi3::read_pi3(&path).unwrap();
     assert_eq!(out.size, [434, 350]);
     assert_eq!(out.frames, 8);
@@ -438,12 +447,6 @@ fn sam2_palette_masks_give_object_ids_in_both_layouts() {
     assert!(e.contains("frame 1 missing"), "{e}");
 }
 
-#[test]
-fn frame_ranges_read_as_text() {
-    assert_eq!(frame_ranges(&[1, 2, 3, 7, 9, 10]), "1–3, 7, 9–10");
-    assert_eq!(frame_ranges(&[]), "");
-}
-
 /// Black RGB PNG frames of a size.
 fn blank_frames(dir: &Path, n: usize, [w, h]: [u32; 2]) {
     std::fs::create_dir_all(dir).unwrap();
@@ -451,39 +454,6 @@ fn blank_frames(dir: &Path, n: usize, [w, h]: [u32; 2]) {
     for i in 0..n {
         img.save(dir.join(format!("{i:05}.png"))).unwrap();
     }
-}
-
-/// The π³ room's 8 frames as π³'s output npz.
-fn room_as_pi3(room: &Path, out: &Path) {
-    let mut r = crate::npz::NpzReader::open(room.join("condition.npz")).unwrap();
-    let dims = |a: usize, b: usize, c: usize| {
-        [
-            crate::npz::Dim::Is(a),
-            crate::npz::Dim::Is(b),
-            crate::npz::Dim::Is(c),
-        ]
-    };
-    let k = r.read_f64("intrinsics", &dims(8, 3, 3)).unwrap().data;
-    let depth = r.read_f32("depths", &dims(8, 350, 434)).unwrap().data;
-    let poses = r.read_f32("poses", &dims(8, 4, 4)).unwrap().data;
-    let (n, h, w) = (8, 350, 434);
-    let mut local = Vec::with_capacity(n * h * w * 3);
-    for t in 0..n {
-        let kk = &k[t * 9..t * 9 + 9];
-        for v in 0..h {
-            for u in 0..w {
-                // π³ has no invalid pixels: holes get a far depth.
-                let z = match depth[(t * h + v) * w + u] {
-                    z if z > 0.0 => z,
-                    _ => 12.0,
-                };
-                let x = (u as f64 - kk[2]) / kk[0] * f64::from(z);
-                let y = (v as f64 - kk[5]) / kk[4] * f64::from(z);
-                local.extend([x as f32, y as f32, z]);
-            }
-        }
-    }
-    write_pi3(out, &local, &poses, n, h, w);
 }
 
 #[test]
@@ -494,7 +464,7 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
     let tmp = tempfile::tempdir().unwrap();
     // The 1920×890 image SAM 3D Body saw, the room's cameras, one real person per frame.
     blank_frames(&tmp.path().join("frames"), 8, [1920, 890]);
-    room_as_pi3(&room, &tmp.path().join("pi3.npz"));
+    Room::read(&room).write_as_pi3(&tmp.path().join("pi3.npz"), Some(12.0));
     let sam = tmp.path().join("sam3d");
     std::fs::create_dir_all(&sam).unwrap();
     for t in 0..8 {
@@ -545,7 +515,7 @@ fn real_outputs_import_as_a_clip_with_the_mhr_mesh_and_smplx_topology() {
         f64::from(pelvis[1]),
         f64::from(pelvis[2]),
     );
-    assert!(sam3d::winding_number(&p, &pts, &clip.human.faces) > 0.5);
+    assert!(winding_number(&p, &pts, &clip.human.faces) > 0.5);
     assert_eq!(nj, sam3d::joint_names().len());
     let parts = clip.human.vertex_part.as_ref().unwrap();
     assert!(parts.contains(&1) && parts.contains(&4));
@@ -630,9 +600,23 @@ fn smplx_faces_derived_from_mhr_make_a_closed_body() {
     // The body's joints are inside the derived mesh as they are inside MHR's; outside is out.
     let joints = sam3d::derive_joints(&p.keypoints_3d);
     for j in [0, 4, 5, 12, 16, 18] {
-        let w = sam3d::winding_number(&Point3::from(joints[j]), &pts, &derived);
+        let w = winding_number(&Point3::from(joints[j]), &pts, &derived);
         assert!(w > 0.9, "joint {j}: winding number {w:.3}");
     }
     let beside = Point3::from(joints[0]) + nalgebra::Vector3::new(1.0, 0.0, 0.0);
-    assert!(sam3d::winding_number(&beside, &pts, &derived).abs() < 0.1);
+    assert!(winding_number(&beside, &pts, &derived).abs() < 0.1);
+}
+
+/// Generalised winding number of `p` with respect to a closed triangle mesh (1 inside, 0
+/// outside), by the solid-angle sum of Van Oosterom and Strackee.
+fn winding_number(p: &Point3<f64>, points: &[Point3<f64>], faces: &[[u32; 3]]) -> f64 {
+    let mut total = 0.0;
+    for f in faces {
+        let [a, b, c] = f.map(|i| points[i as usize] - p);
+        let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
+        let num = a.dot(&b.cross(&c));
+        let den = la * lb * lc + a.dot(&b) * lc + b.dot(&c) * la + c.dot(&a) * lb;
+        total += 2.0 * num.atan2(den);
+    }
+    total / (4.0 * std::f64::consts::PI)
 }

@@ -148,25 +148,14 @@ pub fn decode_video(
 /// The image files of a folder (png, jpg, jpeg), in natural order of their names (numbers
 /// compared as numbers: `2.png` before `10.png`).
 pub fn image_files(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
-    let mut files = Vec::new();
-    for e in std::fs::read_dir(dir).map_err(|source| ImportError::Io {
-        op: "list",
-        path: dir.to_path_buf(),
-        source,
-    })? {
-        let e = e.map_err(|source| ImportError::Io {
-            op: "list",
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        let p = e.path();
-        let ok = p
-            .extension()
-            .is_some_and(|x| FRAME_EXTENSIONS.iter().any(|f| x.eq_ignore_ascii_case(f)));
-        if ok && p.is_file() {
-            files.push(p);
-        }
-    }
+    let mut files: Vec<PathBuf> = super::list_dir(dir)?
+        .into_iter()
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .is_some_and(|x| FRAME_EXTENSIONS.iter().any(|f| x.eq_ignore_ascii_case(f)))
+        })
+        .collect();
     files.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
     Ok(files)
 }

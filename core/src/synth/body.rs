@@ -10,6 +10,7 @@
 //! all rest joint rotations the identity. A [`Pose`] gives each joint's world rotation
 //! relative to that rest pose and its world position.
 
+use crate::mesh::vertex_normals;
 use crate::skeleton::{NUM_BODY_JOINTS, VertexPart, joint};
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -620,24 +621,6 @@ fn height_weights(knots: &[(f64, usize)], z: f64) -> [(u8, f32); 2] {
     }
     let last = knots[knots.len() - 1];
     [(last.1 as u8, 1.0), (last.1 as u8, 0.0)]
-}
-
-/// Area-weighted vertex normals for `faces` whose indices start at `offset`.
-pub fn vertex_normals(verts: &[Point3<f64>], faces: &[[u32; 3]], offset: u32) -> Vec<Vector3<f64>> {
-    let mut n = vec![Vector3::zeros(); verts.len()];
-    for f in faces {
-        let [a, b, c] = f.map(|i| (i - offset) as usize);
-        let fn_ = (verts[b] - verts[a]).cross(&(verts[c] - verts[a]));
-        n[a] += fn_;
-        n[b] += fn_;
-        n[c] += fn_;
-    }
-    n.into_iter()
-        .map(|v| {
-            let l = v.norm();
-            if l > 0.0 { v / l } else { Vector3::z() }
-        })
-        .collect()
 }
 
 #[cfg(test)]
