@@ -1,4 +1,5 @@
-//! Triangle meshes: the terrain surface as it is exported (`terrain.obj`) and evaluated.
+//! Triangle meshes: the terrain surface as it is exported (`terrain.obj`) and evaluated;
+//! robot meshes read from Wavefront OBJ and STL (binary and ASCII) files.
 
 use nalgebra::{Point3, Vector3};
 use std::fmt::Write as _;
@@ -45,6 +46,23 @@ pub enum ObjError {
         message: String,
     },
 }
+
+/// Errors reading an STL file.
+#[derive(Debug, thiserror::Error)]
+pub enum StlError {
+    #[error("cannot read: {source}: {}", .path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{message}: {}", .path.display())]
+    Parse { path: PathBuf, message: String },
+}
+
+/// Size of a binary STL's header (80 bytes) and triangle count (u32).
+const STL_HEADER: usize = 84;
+/// Size of one binary STL triangle: normal, 3 corners (12 f32) and a u16.
+const STL_TRIANGLE: usize = 50;
 
 impl TriangleMesh {
     /// Appends another mesh.
@@ -158,6 +176,134 @@ impl TriangleMesh {
         }
         Ok(mesh)
     }
+
+    /// Reads a binary or ASCII STL file (see [`TriangleMesh::parse_stl`]).
+    pub fn read_stl(path: &Path) -> Result<Self, StlError> {
+        let bytes = std::fs::read(path).map_err(|source| StlError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse_stl(&bytes, path)
+    }
+
+    /// An STL file's triangles, corners shared where they are bit-identical (STL repeats
+    /// them per triangle). Binary when the size is exactly 84 + 50 × the header's triangle
+    /// count (a binary header may itself start with `solid`), ASCII when the text starts with
+    /// `solid`; anything else is an error naming what was found. `path` names it in errors.
+    pub fn parse_stl(bytes: &[u8], path: &Path) -> Result<Self, StlError> {
+        let err = |message: String| StlError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        let mut builder = StlBuilder::default();
+        let count = bytes
+            .get(80..STL_HEADER)
+            .and_then(|b| <[u8; 4]>::try_from(b).ok())
+            .map(|b| u32::from_le_bytes(b) as usize);
+        let binary_len = count.and_then(|n| n.checked_mul(STL_TRIANGLE)?.checked_add(STL_HEADER));
+        if binary_len == Some(bytes.len()) {
+            for tri in bytes[STL_HEADER..].chunks_exact(STL_TRIANGLE) {
+                let f = |k: usize| {
+                    let o = 12 + 4 * k;
+                    f32::from_le_bytes([tri[o], tri[o + 1], tri[o + 2], tri[o + 3]])
+                };
+                let corners = [0, 1, 2].map(|c| [f(3 * c), f(3 * c + 1), f(3 * c + 2)]);
+                if corners.iter().flatten().any(|x| !x.is_finite()) {
+                    return Err(err(format!(
+                        "binary STL triangle {}: expected finite corners, found {corners:?}",
+                        builder.faces.len()
+                    )));
+                }
+                builder.triangle(corners);
+            }
+            return Ok(builder.finish());
+        }
+        let text = std::str::from_utf8(bytes)
+            .ok()
+            .filter(|t| t.trim_start().starts_with("solid"));
+        let Some(text) = text else {
+            return Err(err(match count {
+                Some(n) => format!(
+                    "expected a binary STL of 84 + 50 × {n} bytes (its header's triangle count) \
+                     or ASCII text starting with `solid`, found {} bytes",
+                    bytes.len()
+                ),
+                None => format!(
+                    "expected an STL file (binary: at least 84 bytes; ASCII: `solid …`), found {} bytes",
+                    bytes.len()
+                ),
+            }));
+        };
+        let mut loop_corners: Vec<[f32; 3]> = Vec::new();
+        for (ln, line) in text.lines().enumerate() {
+            let mut it = line.split_whitespace();
+            match it.next() {
+                Some("vertex") => {
+                    let xyz: Vec<f32> = it.filter_map(|t| t.parse::<f32>().ok()).collect();
+                    match xyz[..] {
+                        [x, y, z] if xyz.iter().all(|v| v.is_finite()) => {
+                            loop_corners.push([x, y, z]);
+                        }
+                        _ => {
+                            return Err(err(format!(
+                                "line {}: expected `vertex x y z` with finite numbers, found `{}`",
+                                ln + 1,
+                                line.trim()
+                            )));
+                        }
+                    }
+                }
+                Some("endloop") => {
+                    if loop_corners.len() < 3 {
+                        return Err(err(format!(
+                            "line {}: a facet needs 3 vertices, found {}",
+                            ln + 1,
+                            loop_corners.len()
+                        )));
+                    }
+                    for k in 1..loop_corners.len() - 1 {
+                        builder.triangle([loop_corners[0], loop_corners[k], loop_corners[k + 1]]);
+                    }
+                    loop_corners.clear();
+                }
+                _ => {}
+            }
+        }
+        Ok(builder.finish())
+    }
+}
+
+/// Indexes STL corners: bit-identical corners become one vertex.
+#[derive(Default)]
+struct StlBuilder {
+    index: std::collections::HashMap<[u32; 3], u32>,
+    vertices: Vec<Point3<f64>>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl StlBuilder {
+    fn triangle(&mut self, corners: [[f32; 3]; 3]) {
+        let face = corners.map(|c| {
+            // -0.0 and 0.0 are the same corner.
+            let key = c.map(|x| if x == 0.0 { 0 } else { x.to_bits() });
+            *self.index.entry(key).or_insert_with(|| {
+                self.vertices.push(Point3::new(
+                    f64::from(c[0]),
+                    f64::from(c[1]),
+                    f64::from(c[2]),
+                ));
+                (self.vertices.len() - 1) as u32
+            })
+        });
+        self.faces.push(face);
+    }
+
+    fn finish(self) -> TriangleMesh {
+        TriangleMesh {
+            vertices: self.vertices,
+            faces: self.faces,
+        }
+    }
 }
 
 /// Samples of one triangle about `spacing` apart. A well-shaped triangle gets the regular
@@ -260,6 +406,70 @@ mod tests {
         std::fs::write(&p, "v 0 0 0\nf 1 2 3\n").unwrap();
         let e = TriangleMesh::read_obj(&p).unwrap_err().to_string();
         assert!(e.contains("line 2") && e.contains("outside"), "{e}");
+    }
+
+    /// Binary STL bytes of `tris` (corners), with `header` at the start of the 80 bytes.
+    fn binary_stl(header: &[u8], tris: &[[[f32; 3]; 3]]) -> Vec<u8> {
+        let mut b = vec![0u8; 80];
+        b[..header.len()].copy_from_slice(header);
+        b.extend_from_slice(&(tris.len() as u32).to_le_bytes());
+        for t in tris {
+            b.extend_from_slice(&[0u8; 12]);
+            for c in t {
+                for x in c {
+                    b.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+            b.extend_from_slice(&[0u8; 2]);
+        }
+        b
+    }
+
+    #[test]
+    fn stl_binary_and_ascii_read_the_same_indexed_mesh() {
+        let tris = [
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]],
+            [[0.0, 0.0, 0.0], [1.0, 2.0, 0.0], [0.0, 2.0, 0.0]],
+        ];
+        let p = Path::new("quad.stl");
+        // A binary header may start with "solid" (some exporters write it there).
+        for header in [&b""[..], b"solid quad"] {
+            let m = TriangleMesh::parse_stl(&binary_stl(header, &tris), p).unwrap();
+            assert_eq!(m, quad());
+        }
+        let ascii = "solid quad\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   \
+                     vertex 1 2 0\n  endloop\n endfacet\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   \
+                     vertex 1 2 0\n   vertex -0 2 0\n  endloop\n endfacet\nendsolid quad\n";
+        assert_eq!(
+            TriangleMesh::parse_stl(ascii.as_bytes(), p).unwrap(),
+            quad()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("q.stl");
+        std::fs::write(&f, binary_stl(b"", &tris)).unwrap();
+        assert_eq!(TriangleMesh::read_stl(&f).unwrap(), quad());
+    }
+
+    #[test]
+    fn stl_errors_say_what_was_expected() {
+        let p = Path::new("bad.stl");
+        // A header claiming 10^9 triangles in a 134-byte file: no allocation, an error.
+        let mut b = binary_stl(b"", &[[[0.0; 3]; 3]]);
+        b[80..84].copy_from_slice(&1_000_000_000u32.to_le_bytes());
+        let e = TriangleMesh::parse_stl(&b, p).unwrap_err().to_string();
+        assert!(
+            e.contains("84 + 50 × 1000000000") && e.contains("134 bytes") && e.ends_with("bad.stl"),
+            "{e}"
+        );
+        let e = TriangleMesh::parse_stl(b"solid x\nvertex 1 2\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("vertex x y z"), "{e}");
+        let e = TriangleMesh::parse_stl(b"xyz", p).unwrap_err().to_string();
+        assert!(e.contains("found 3 bytes"), "{e}");
+        let nan = binary_stl(b"", &[[[f32::NAN, 0.0, 0.0], [0.0; 3], [0.0; 3]]]);
+        let e = TriangleMesh::parse_stl(&nan, p).unwrap_err().to_string();
+        assert!(e.contains("finite corners"), "{e}");
     }
 
     #[test]

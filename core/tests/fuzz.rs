@@ -856,6 +856,15 @@ fn targets() -> Vec<Target> {
             }),
         ),
         mem(
+            "stl",
+            seeds::stl(),
+            Box::new(|i| {
+                TriangleMesh::parse_stl(&i.files[0].bytes, Path::new("fuzz.stl"))
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }),
+        ),
+        mem(
             "bvh",
             seeds::bvh(),
             Box::new(move |i| {

@@ -555,6 +555,46 @@ pub fn obj() -> Vec<Seed> {
     seeds
 }
 
+/// STL seeds: a binary tetrahedron (its header starting with `solid`, as some exporters
+/// write), the same as ASCII text, and one real binary mesh from the reference robots.
+pub fn stl() -> Vec<Seed> {
+    let tris: [[[f32; 3]; 3]; 4] = [
+        [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+        [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]],
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    ];
+    let mut binary = vec![0u8; 80];
+    binary[..11].copy_from_slice(b"solid tetra");
+    binary.extend_from_slice(&(tris.len() as u32).to_le_bytes());
+    let mut ascii = String::from("solid tetra\n");
+    for t in &tris {
+        binary.extend_from_slice(&[0u8; 12]);
+        ascii.push_str(" facet normal 0 0 0\n  outer loop\n");
+        for c in t {
+            for x in c {
+                binary.extend_from_slice(&x.to_le_bytes());
+            }
+            ascii.push_str(&format!("   vertex {} {} {}\n", c[0], c[1], c[2]));
+        }
+        binary.extend_from_slice(&[0u8; 2]);
+        ascii.push_str("  endloop\n endfacet\n");
+    }
+    ascii.push_str("endsolid tetra\n");
+    let mut seeds = vec![
+        Seed::one("binary STL tetrahedron", "tetra.stl", binary),
+        Seed::one(
+            "ASCII STL tetrahedron",
+            "tetra_ascii.stl",
+            ascii.into_bytes(),
+        ),
+    ];
+    seeds.extend(reference_seeds(&[
+        "robots/booster_t1/meshes/Hip_Roll_Left.STL",
+    ]));
+    seeds
+}
+
 // ------------------------------------------------------------------------------ BVH
 
 /// A BVH of the rig `tree` ((name, parent index) in depth-first order; the leaves get an
