@@ -8,7 +8,10 @@
 //! `<inertial mass>`.
 //!
 //! Not colliders (skipped): mesh, box, plane, ellipsoid, hfield, sdf geoms and geoms with
-//! `contype="0" conaffinity="0"` (visual only). Only the first top-level body's tree is loaded
+//! `contype="0" conaffinity="0"` (visual only). With meshes ([`parse_with_meshes`]): mesh geoms
+//! (`type="mesh"`, or a `mesh` attribute without a type) with their pose, role and colour, their
+//! `<asset><mesh name file scale>` (defaults by `<default><mesh>`, the name defaulting to the
+//! file's stem), `<compiler meshdir assetdir strippath>` and `<asset><material name rgba>`. Only the first top-level body's tree is loaded
 //! (the robot); other top-level bodies and world geoms are ignored, as are unknown elements and
 //! attributes. Errors: ball joints, free joints below the root, more than one joint per body,
 //! joint `ref`, `<frame>`, `<include>`/`<replicate>`/`<attach>`, and malformed numbers (naming the
@@ -19,6 +22,7 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 use roxmltree::Node;
 
+use super::meshes::{MeshGeomRef, MeshRole};
 use super::{Body, Collider, Joint, JointKind, RobotError, RobotModel};
 
 type Attrs = HashMap<String, String>;
@@ -27,6 +31,13 @@ type Attrs = HashMap<String, String>;
 struct Class {
     joint: Attrs,
     geom: Attrs,
+    mesh: Attrs,
+}
+
+/// An `<asset><mesh>`: its file (as written, before meshdir) and scale.
+struct MeshAsset {
+    file: Option<String>,
+    scale: Vector3<f64>,
 }
 
 struct Ctx<'s> {
@@ -35,6 +46,13 @@ struct Ctx<'s> {
     eulerseq: [u8; 3],
     autolimits: bool,
     classes: HashMap<String, Class>,
+    /// Collect mesh geoms (and read `<asset>`), for [`parse_with_meshes`].
+    meshes: bool,
+    meshdir: Option<String>,
+    assetdir: Option<String>,
+    strippath: bool,
+    mesh_assets: HashMap<String, MeshAsset>,
+    materials: HashMap<String, [f32; 4]>,
 }
 
 /// An element's attributes merged over its default class, with a label for errors.
@@ -245,6 +263,21 @@ fn parse_compiler(node: Node, ctx: &mut Ctx) -> Result<(), RobotError> {
     if let Some(s) = e.get("autolimits") {
         autolimits = bool_attr(&e, "autolimits", s)?;
     }
+    let strippath = match e.get("strippath") {
+        Some(s) => Some(bool_attr(&e, "strippath", s)?),
+        None => None,
+    };
+    let meshdir = e.get("meshdir").map(str::to_owned);
+    let assetdir = e.get("assetdir").map(str::to_owned);
+    if let Some(s) = strippath {
+        ctx.strippath = s;
+    }
+    if meshdir.is_some() {
+        ctx.meshdir = meshdir;
+    }
+    if assetdir.is_some() {
+        ctx.assetdir = assetdir;
+    }
     ctx.degree = degree;
     ctx.eulerseq = seq;
     ctx.autolimits = autolimits;
@@ -271,11 +304,16 @@ fn parse_default(node: Node, parent: &Class, top: bool, ctx: &mut Ctx) -> Result
             });
         }
     };
-    let mut class = parent.clone();
+    // A second top-level <default> adds to "main" (MuJoCo reads them all into it).
+    let mut class = match ctx.classes.get(&name) {
+        Some(main) if top => main.clone(),
+        _ => parent.clone(),
+    };
     for child in node.children().filter(Node::is_element) {
         match child.tag_name().name() {
             "joint" => class.joint.extend(own_attrs(child)),
             "geom" => class.geom.extend(own_attrs(child)),
+            "mesh" => class.mesh.extend(own_attrs(child)),
             _ => {}
         }
     }
@@ -290,6 +328,7 @@ struct Builder {
     bodies: Vec<Body>,
     joints: Vec<Joint>,
     floating: bool,
+    meshes: Vec<MeshGeomRef>,
 }
 
 fn class_for<'a>(
@@ -367,6 +406,11 @@ fn parse_body(
                 let ge = Elem::new(child, class.map(|c| &c.geom), ctx);
                 if let Some(c) = parse_geom(&ge)? {
                     out.bodies[index].colliders.push(c);
+                }
+                if ctx.meshes
+                    && let Some(m) = mesh_geom(&ge, index, &out.bodies[index].name)?
+                {
+                    out.meshes.push(m);
                 }
             }
             "frame" => return Err(unsupported(source, child, "<frame>")),
@@ -546,6 +590,129 @@ fn parse_geom(e: &Elem) -> Result<Option<Collider>, RobotError> {
     }))
 }
 
+/// MuJoCo's default geom colour (a material's colour shows unless the geom sets another).
+const DEFAULT_GEOM_RGBA: [f32; 4] = [0.5, 0.5, 0.5, 1.0];
+
+/// A mesh geom of body `body` (None for other geoms): its pose in the body frame, role,
+/// colour and the mesh asset's file and scale. Visual when `contype="0" conaffinity="0"`, or
+/// when neither is given and `group` is 1 or 2 (MuJoCo's convention for visual groups);
+/// collision otherwise. A mesh name not in `<asset>` is an error.
+fn mesh_geom(e: &Elem, body: usize, body_name: &str) -> Result<Option<MeshGeomRef>, RobotError> {
+    let Some(mesh) = e.get("mesh") else {
+        return Ok(None);
+    };
+    if e.get("type").unwrap_or("mesh") != "mesh" {
+        return Ok(None);
+    }
+    let ctx = e.ctx;
+    let asset = ctx.mesh_assets.get(mesh).ok_or_else(|| {
+        let mut names: Vec<&str> = ctx.mesh_assets.keys().map(String::as_str).collect();
+        names.sort_unstable();
+        RobotError::Structure {
+            file: ctx.source.to_owned(),
+            message: format!(
+                "<{}> in body \"{body_name}\": mesh \"{mesh}\" is not an <asset><mesh> (assets: {})",
+                e.label,
+                if names.is_empty() { "none".to_owned() } else { names.join(", ") }
+            ),
+        }
+    })?;
+    let contype = e.get("contype").map(|_| e.int("contype", 1)).transpose()?;
+    let conaffinity = e
+        .get("conaffinity")
+        .map(|_| e.int("conaffinity", 1))
+        .transpose()?;
+    let group = e.int("group", 0)?;
+    let role = match (contype, conaffinity) {
+        (Some(0), Some(0)) => MeshRole::Visual,
+        (None, None) if matches!(group, 1 | 2) => MeshRole::Visual,
+        _ => MeshRole::Collision,
+    };
+    let rgba = e.vec::<4>("rgba")?.map(|c| c.map(|x| x as f32));
+    let material = e
+        .get("material")
+        .and_then(|m| ctx.materials.get(m))
+        .copied();
+    let rgba = match (rgba, material) {
+        (Some(c), _) if c != DEFAULT_GEOM_RGBA => Some(c),
+        (_, Some(m)) => Some(m),
+        (c, None) => c,
+    };
+    let pos = e.v3("pos")?.unwrap_or_else(Vector3::zeros);
+    let pose = nalgebra::Isometry3::from_parts(pos.into(), e.orientation()?);
+    let label = format!("<{}> in body \"{body_name}\" (mesh \"{mesh}\")", e.label);
+    let file = asset.file.as_deref().map(|f| {
+        let f = if ctx.strippath {
+            f.rsplit(['/', '\\']).next().unwrap_or(f)
+        } else {
+            f
+        };
+        let dir = ctx.meshdir.as_deref().or(ctx.assetdir.as_deref());
+        match dir {
+            Some(d) if !std::path::Path::new(f).is_absolute() => std::path::Path::new(d)
+                .join(f)
+                .to_string_lossy()
+                .into_owned(),
+            _ => f.to_owned(),
+        }
+    });
+    Ok(Some(MeshGeomRef {
+        body,
+        role,
+        pose,
+        file,
+        scale: asset.scale,
+        rgba,
+        label,
+    }))
+}
+
+/// `<asset>`'s meshes and materials (for [`parse_with_meshes`]).
+fn parse_asset(node: Node, ctx: &mut Ctx) -> Result<(), RobotError> {
+    for child in node.children().filter(Node::is_element) {
+        match child.tag_name().name() {
+            "mesh" => {
+                let class_name = child.attribute("class").unwrap_or("main");
+                let defaults = match ctx.classes.get(class_name) {
+                    Some(c) => Some(c.mesh.clone()),
+                    None if class_name == "main" => None,
+                    None => {
+                        return Err(RobotError::Structure {
+                            file: ctx.source.to_owned(),
+                            message: format!(
+                                "<{}>: unknown default class \"{class_name}\"",
+                                label(child)
+                            ),
+                        });
+                    }
+                };
+                let e = Elem::new(child, defaults.as_ref(), ctx);
+                let file = e.get("file").map(str::to_owned);
+                let scale = e.v3("scale")?.unwrap_or_else(|| Vector3::repeat(1.0));
+                // MuJoCo: the name defaults to the file name without its extension.
+                let name = match (e.get("name"), &file) {
+                    (Some(n), _) => n.to_owned(),
+                    (None, Some(f)) => std::path::Path::new(f)
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().into_owned())
+                        .unwrap_or_else(|| f.clone()),
+                    (None, None) => continue,
+                };
+                ctx.mesh_assets.insert(name, MeshAsset { file, scale });
+            }
+            "material" => {
+                let e = Elem::new(child, None, ctx);
+                let rgba = e.vec::<4>("rgba")?.unwrap_or([1.0; 4]).map(|x| x as f32);
+                if let Some(name) = child.attribute("name") {
+                    ctx.materials.insert(name.to_owned(), rgba);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// The deepest nesting of `<body>` (or `<default>`) elements read: the readers descend
 /// recursively, so a deeper file is an error rather than a stack overflow (real robots
 /// nest a few dozen bodies deep).
@@ -577,6 +744,23 @@ fn check_nesting(node: Node, tag: &str, source: &str) -> Result<(), RobotError> 
 }
 
 pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> {
+    parse_impl(text, source, false).map(|(model, _)| model)
+}
+
+/// [`parse`] with the model's mesh geoms (their files relative to meshdir/assetdir, not yet
+/// to the model file's folder).
+pub(super) fn parse_with_meshes(
+    text: &str,
+    source: &str,
+) -> Result<(RobotModel, Vec<MeshGeomRef>), RobotError> {
+    parse_impl(text, source, true)
+}
+
+fn parse_impl(
+    text: &str,
+    source: &str,
+    meshes: bool,
+) -> Result<(RobotModel, Vec<MeshGeomRef>), RobotError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| xml_error(source, e))?;
     let root = doc.root_element();
     if !root.has_tag_name("mujoco") {
@@ -594,6 +778,12 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         eulerseq: *b"xyz",
         autolimits: true,
         classes: HashMap::new(),
+        meshes,
+        meshdir: None,
+        assetdir: None,
+        strippath: false,
+        mesh_assets: HashMap::new(),
+        materials: HashMap::new(),
     };
     for child in root.children().filter(Node::is_element) {
         match child.tag_name().name() {
@@ -604,6 +794,11 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
             }
             "include" => return Err(unsupported(source, child, "<include>")),
             _ => {}
+        }
+    }
+    if meshes {
+        for asset in root.children().filter(|n| n.has_tag_name("asset")) {
+            parse_asset(asset, &mut ctx)?;
         }
     }
     let mut top = None;
@@ -627,15 +822,17 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         bodies: Vec::new(),
         joints: Vec::new(),
         floating: false,
+        meshes: Vec::new(),
     };
     check_nesting(top, "body", source)?;
     parse_body(top, None, "main", &ctx, &mut out)?;
-    Ok(RobotModel {
+    let model = RobotModel {
         name: root.attribute("model").unwrap_or("robot").to_owned(),
         bodies: out.bodies,
         joints: out.joints,
         floating: out.floating,
-    })
+    };
+    Ok((model, out.meshes))
 }
 
 #[cfg(test)]

@@ -5,9 +5,13 @@
 //! `xpos`/`xquat`, point Jacobians, world colliders, and an MJCF `<body>` tree writer.
 //!
 //! Colliders are spheres and capsules only (cylinders become capsules); mesh, box, plane and
-//! other geometry is not a retargeting collider and is skipped by the loaders.
+//! other geometry is not a retargeting collider and is skipped by [`RobotModel::load`].
+//! [`RobotModel::load_with_meshes`] also reads the model's mesh files (STL, OBJ) and adds
+//! colliders fitted to its collision meshes ([`fit`]).
 
 mod export;
+pub mod fit;
+mod meshes;
 mod mjcf;
 mod profile;
 mod urdf;
@@ -16,6 +20,8 @@ use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3xX, Translation3, Unit, UnitQuaternion, Vector3};
 
+pub use fit::{ColliderFit, fit_colliders};
+pub use meshes::{BodyMesh, LoadedRobot, MeshRole};
 pub use profile::RobotProfile;
 
 /// The built-in G1 description (our own MJCF, see the header comment of the file).
@@ -60,6 +66,12 @@ pub enum RobotError {
     Structure { file: String, message: String },
     #[error("{file}: profile: {message}")]
     Profile { file: String, message: String },
+    #[error("{file}: {geom}: {message}")]
+    Mesh {
+        file: String,
+        geom: String,
+        message: String,
+    },
 }
 
 /// A robot: a tree of bodies moved by 1-DoF joints, optionally on a floating base.

@@ -7,13 +7,17 @@
 //! floating/planar are errors. A root link named `world` is dropped (fixed base, its single child
 //! is the root); any other root link gives a floating base. Colliders: `<collision>` spheres,
 //! cylinders and capsules (→ capsule along the local z of the collision origin, half-length =
-//! length/2); mesh and box are skipped. Masses from `<inertial><mass value>`.
+//! length/2); mesh and box are skipped. Masses from `<inertial><mass value>`. With meshes
+//! ([`parse_with_meshes`]): `<visual>` and `<collision>` `<geometry><mesh filename scale>` with
+//! their `<origin>`, visuals' colour from `<material><color rgba>` (inline or a top-level
+//! `<material name>`).
 
 use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use roxmltree::Node;
 
+use super::meshes::{MeshGeomRef, MeshRole};
 use super::{Body, Collider, Joint, JointKind, RobotError, RobotModel};
 
 struct P<'s> {
@@ -103,6 +107,58 @@ impl P<'_> {
     }
 }
 
+impl P<'_> {
+    /// The mesh of a `<visual>` or `<collision>` element (None for other geometry).
+    fn mesh(
+        &self,
+        elem: Node,
+        role: MeshRole,
+        body: usize,
+        link: &str,
+        materials: &HashMap<String, [f32; 4]>,
+    ) -> Result<Option<MeshGeomRef>, RobotError> {
+        let Some(mesh) = elem
+            .children()
+            .find(|n| n.has_tag_name("geometry"))
+            .and_then(|g| g.children().find(|n| n.has_tag_name("mesh")))
+        else {
+            return Ok(None);
+        };
+        let file = mesh
+            .attribute("filename")
+            .ok_or_else(|| self.missing(mesh, "filename"))?;
+        let scale = match mesh.attribute("scale") {
+            None => Vector3::repeat(1.0),
+            Some(text) => match super::parse_upto::<3>(text) {
+                Some(([s, _, _], 1)) => Vector3::repeat(s),
+                Some((v, 3)) => Vector3::from(v),
+                _ => return Err(self.bad(mesh, "scale", "1 or 3 numbers", text)),
+            },
+        };
+        let rgba = match elem.children().find(|n| n.has_tag_name("material")) {
+            Some(m) => match m.children().find(|n| n.has_tag_name("color")) {
+                Some(c) => self.nums::<4>(c, "rgba")?.map(|v| v.map(|x| x as f32)),
+                None => m.attribute("name").and_then(|n| materials.get(n)).copied(),
+            },
+            None => None,
+        };
+        let tag = elem.tag_name().name();
+        let label = match elem.attribute("name") {
+            Some(n) => format!("<{tag} name=\"{n}\"> of link \"{link}\""),
+            None => format!("<{tag}> of link \"{link}\""),
+        };
+        Ok(Some(MeshGeomRef {
+            body,
+            role,
+            pose: self.origin(elem)?,
+            file: Some(file.to_owned()),
+            scale,
+            rgba,
+            label,
+        }))
+    }
+}
+
 /// URDF rpy: fixed-axis roll (x), pitch (y), yaw (z): R = Rz(y)·Ry(p)·Rx(r).
 pub fn rpy_quat(roll: f64, pitch: f64, yaw: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
@@ -117,6 +173,22 @@ struct UJoint<'a, 'i> {
 }
 
 pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> {
+    parse_impl(text, source, false).map(|(model, _)| model)
+}
+
+/// [`parse`] with the links' visual and collision meshes (file names as written).
+pub(super) fn parse_with_meshes(
+    text: &str,
+    source: &str,
+) -> Result<(RobotModel, Vec<MeshGeomRef>), RobotError> {
+    parse_impl(text, source, true)
+}
+
+fn parse_impl(
+    text: &str,
+    source: &str,
+    want_meshes: bool,
+) -> Result<(RobotModel, Vec<MeshGeomRef>), RobotError> {
     let p = P { source };
     let doc = roxmltree::Document::parse(text).map_err(|e| RobotError::Xml {
         file: source.to_owned(),
@@ -145,6 +217,20 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
         }
         link_order.push(name.to_owned());
     }
+    // Top-level <material name><color rgba/></material>, for visuals that name one.
+    let mut materials: HashMap<String, [f32; 4]> = HashMap::new();
+    if want_meshes {
+        for m in robot.children().filter(|n| n.has_tag_name("material")) {
+            if let (Some(name), Some(c)) = (
+                m.attribute("name"),
+                m.children().find(|n| n.has_tag_name("color")),
+            ) && let Some(rgba) = p.nums::<4>(c, "rgba")?
+            {
+                materials.insert(name.to_owned(), rgba.map(|x| x as f32));
+            }
+        }
+    }
+    let mut meshes = Vec::new();
     let mut joints = Vec::new();
     for j in robot.children().filter(|n| n.has_tag_name("joint")) {
         let link_of = |tag: &str| -> Result<String, RobotError> {
@@ -239,6 +325,18 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
                 body.colliders.push(c);
             }
         }
+        if want_meshes {
+            for elem in node.children().filter(Node::is_element) {
+                let role = match elem.tag_name().name() {
+                    "visual" => MeshRole::Visual,
+                    "collision" => MeshRole::Collision,
+                    _ => continue,
+                };
+                if let Some(m) = p.mesh(elem, role, index, &link, &materials)? {
+                    meshes.push(m);
+                }
+            }
+        }
         if let Some(k) = via {
             let jn = joints[k].node;
             let origin = p.origin(jn)?;
@@ -311,7 +409,7 @@ pub(super) fn parse(text: &str, source: &str) -> Result<RobotModel, RobotError> 
             stack.push((joints[k].child.clone(), Some(k), Some(index)));
         }
     }
-    Ok(model)
+    Ok((model, meshes))
 }
 
 #[cfg(test)]
