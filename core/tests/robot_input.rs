@@ -10,6 +10,9 @@ use std::path::{Path, PathBuf};
 
 use meshmimic_core::robot::{LoadedRobot, MeshRole, RobotModel, fit_colliders};
 
+#[path = "common/fk.rs"]
+mod fk;
+
 /// `reference/<sub>`: from `MESHMIMIC_REFERENCE` (the `reference` folder) or
 /// `../shared/reference` beside the workspace; `None` (with a line) when absent.
 fn reference(sub: &str) -> Option<PathBuf> {
@@ -30,6 +33,58 @@ const T1_MJCF: &str = "robots/booster_t1/t1_23dof.xml";
 const T1_URDF: &str = "robots/booster_t1/t1_23dof.urdf";
 const G1_MJCF: &str = "unitree_g1/g1_29dof_rev_1_0.xml";
 const G1_URDF: &str = "unitree_g1/g1_29dof_rev_1_0.urdf";
+
+#[test]
+fn t1_mjcf_fk_matches_mujoco() {
+    let fx = fk::fixture(include_str!("fixtures/t1_fk.json"));
+    assert_eq!(fx.configs.len(), 21);
+    let Some(path) = reference(T1_MJCF) else {
+        return;
+    };
+    let t1 = RobotModel::load(&path).unwrap();
+    assert!(t1.floating);
+    assert_eq!(t1.nq(), 23);
+    let names: Vec<&str> = t1.bodies.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(
+        names,
+        fx.bodies.iter().map(String::as_str).collect::<Vec<_>>()
+    );
+    let jn: Vec<&str> = t1.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(jn, fx.joints.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(
+        fk::compare_with_fixture(&t1, &fx, "T1 MJCF", 1e-9),
+        36 * fx.configs.len()
+    );
+    // the hand and foot contact spheres are the only primitive colliders of the file
+    let n: usize = t1.bodies.iter().map(|b| b.colliders.len()).sum();
+    assert_eq!(n, 12);
+}
+
+#[test]
+fn t1_urdf_matches_the_mjcf() {
+    let fx = fk::fixture(include_str!("fixtures/t1_fk.json"));
+    let (Some(_), Some(path)) = (reference(T1_MJCF), reference(T1_URDF)) else {
+        return;
+    };
+    let urdf = RobotModel::load(&path).unwrap();
+    assert!(urdf.floating);
+    assert_eq!(urdf.nq(), 23);
+    assert_eq!(urdf.bodies[0].name, "Trunk");
+    // every MJCF body is a link of the URDF, every hinge a joint
+    for b in &fx.bodies {
+        assert!(urdf.body_index(b).is_some(), "{b}");
+    }
+    for j in &fx.joints {
+        assert!(urdf.joint_index(j).is_some(), "{j}");
+    }
+    // the URDF writes the shoulders' tilt with fewer digits than the MJCF's quaternion
+    assert_eq!(
+        fk::compare_with_fixture(&urdf, &fx, "T1 URDF", 1e-5),
+        36 * fx.configs.len()
+    );
+    let v = urdf.joints[urdf.joint_index("AAHead_yaw").unwrap()].velocity_limit;
+    assert_eq!(v, 12.56);
+}
 
 /// Per body with collision meshes: every collision-mesh vertex within the body's colliders
 /// (1 mm), and the fitted colliders' volume over the meshes' hull volume (printed).
