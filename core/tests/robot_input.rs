@@ -8,7 +8,12 @@
 
 use std::path::{Path, PathBuf};
 
-use meshmimic_core::robot::{LoadedRobot, MeshRole, RobotModel, fit_colliders};
+use meshmimic_core::retarget::ProfileError;
+use meshmimic_core::retarget::RetargetProfile;
+use meshmimic_core::retarget::propose::propose_profile;
+use meshmimic_core::robot::{LoadedRobot, MeshRole, RobotModel, RobotProfile, fit_colliders};
+use meshmimic_core::skeleton::BODY_JOINT_NAMES;
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 #[path = "common/fk.rs"]
 mod fk;
@@ -33,6 +38,10 @@ const T1_MJCF: &str = "robots/booster_t1/t1_23dof.xml";
 const T1_URDF: &str = "robots/booster_t1/t1_23dof.urdf";
 const G1_MJCF: &str = "unitree_g1/g1_29dof_rev_1_0.xml";
 const G1_URDF: &str = "unitree_g1/g1_29dof_rev_1_0.urdf";
+
+fn joint_names() -> Vec<String> {
+    BODY_JOINT_NAMES.iter().map(|s| s.to_string()).collect()
+}
 
 #[test]
 fn t1_mjcf_fk_matches_mujoco() {
@@ -192,4 +201,314 @@ fn absent_mesh_files_are_warnings() {
     );
     // without meshes: the model `load` reads, nothing fitted
     assert_eq!(loaded.model, RobotModel::load(&copy).unwrap());
+}
+
+/// World (root) frame point of a profile point at q = 0.
+fn at_rest(model: &RobotModel, body: usize, offset: &Vector3<f64>) -> Vector3<f64> {
+    let poses = model.fk(&Vector3::zeros(), &UnitQuaternion::identity(), &[]);
+    (poses[0].inverse() * poses[body])
+        .transform_point(&Point3::from(*offset))
+        .coords
+}
+
+#[test]
+fn t1_proposal_resolves_and_is_anatomical() {
+    let Some(path) = reference(T1_MJCF) else {
+        return;
+    };
+    let loaded = RobotModel::load_with_meshes(&path).unwrap();
+    let proposed = propose_profile(&loaded.model, &loaded.meshes).unwrap();
+    println!("{}", proposed.toml);
+    println!("unmatched: {:#?}", proposed.unmatched);
+    let model = &loaded.model;
+    let profile =
+        RetargetProfile::from_toml_str(&proposed.toml, "proposed t1", model, &joint_names())
+            .unwrap();
+    assert_eq!(profile.keypoints.len(), 16);
+    let robot_profile = RobotProfile::from_toml_str(&proposed.toml, "proposed t1").unwrap();
+    assert_eq!(robot_profile.velocity_limits.len(), 23);
+    let mut m = model.clone();
+    robot_profile.apply(&mut m).unwrap();
+    let body_of = |human: &str| {
+        let k = profile
+            .keypoints
+            .iter()
+            .find(|k| k.human_name == human)
+            .unwrap();
+        (
+            model.bodies[k.robot.body].name.as_str(),
+            k.robot.body,
+            k.robot.offset,
+        )
+    };
+    for (human, body) in [
+        ("left_knee", "Shank_Left"),
+        ("right_knee", "Shank_Right"),
+        ("left_ankle", "left_foot_link"),
+        ("right_ankle", "right_foot_link"),
+        ("left_wrist", "left_hand_link"),
+        ("right_wrist", "right_hand_link"),
+        ("left_shoulder", "AL2"),
+        ("right_shoulder", "AR2"),
+        ("pelvis", "Waist"),
+        ("spine3", "Trunk"),
+    ] {
+        assert_eq!(body_of(human).0, body, "{human}");
+    }
+    for j in ["hip", "knee", "ankle", "foot", "shoulder", "elbow", "wrist"] {
+        let (_, bl, ol) = body_of(&format!("left_{j}"));
+        let (_, br, or) = body_of(&format!("right_{j}"));
+        let (pl, pr) = (at_rest(model, bl, &ol), at_rest(model, br, &or));
+        assert!(pl.y > 0.02 && pr.y < -0.02, "{j}: left {pl}, right {pr}");
+        assert!((pl.y + pr.y).abs() < 0.01, "{j}: mirror {pl} {pr}");
+    }
+    // sole points: within 2 cm above the foot's lowest collision vertex
+    for (side, points) in ["left", "right"].iter().zip(&profile.feet) {
+        let foot = model.body_index(&format!("{side}_foot_link")).unwrap();
+        assert!(points.iter().all(|p| p.body == foot));
+        let zmin = loaded
+            .meshes
+            .iter()
+            .filter(|m| m.body == foot && m.role == MeshRole::Collision)
+            .flat_map(|m| m.body_points())
+            .map(|p| at_rest(model, foot, &p).z)
+            .fold(f64::INFINITY, f64::min);
+        assert!(zmin.is_finite());
+        assert_eq!(points.len(), 4);
+        for p in points {
+            let z = at_rest(model, foot, &p.offset).z;
+            assert!(
+                (0.0..=0.02).contains(&(z - zmin)),
+                "{side}: sole {z} vs lowest {zmin}"
+            );
+        }
+    }
+    // the URDF's proposal carries its velocity limits
+    if let Some(urdf) = reference(T1_URDF) {
+        let loaded = RobotModel::load_with_meshes(&urdf).unwrap();
+        let p = propose_profile(&loaded.model, &loaded.meshes).unwrap();
+        let rp = RobotProfile::from_toml_str(&p.toml, "proposed t1 urdf").unwrap();
+        assert_eq!(rp.velocity_limits["AAHead_yaw"], 12.56);
+        assert!(
+            !p.toml
+                .contains("default: the model gives no velocity limit")
+        );
+        RetargetProfile::from_toml_str(&p.toml, "proposed t1 urdf", &loaded.model, &joint_names())
+            .unwrap();
+    }
+}
+
+#[test]
+fn g1_proposal_agrees_with_the_handwritten_profile() {
+    let Some(path) = reference(G1_MJCF) else {
+        return;
+    };
+    let loaded = RobotModel::load_with_meshes(&path).unwrap();
+    let proposed = propose_profile(&loaded.model, &loaded.meshes).unwrap();
+    println!("{}", proposed.toml);
+    println!("unmatched: {:#?}", proposed.unmatched);
+    let model = &loaded.model;
+    let names = joint_names();
+    let ours =
+        RetargetProfile::from_toml_str(&proposed.toml, "proposed g1", model, &names).unwrap();
+    let hand = RetargetProfile::g1(model, &names).unwrap();
+    let mut agree = 0;
+    for k in &hand.keypoints {
+        let p = ours
+            .keypoints
+            .iter()
+            .find(|p| p.human_name == k.human_name)
+            .unwrap();
+        let (a, b) = (
+            &model.bodies[k.robot.body].name,
+            &model.bodies[p.robot.body].name,
+        );
+        let (pa, pb) = (
+            at_rest(model, k.robot.body, &k.robot.offset),
+            at_rest(model, p.robot.body, &p.robot.offset),
+        );
+        if a == b {
+            agree += 1;
+            println!(
+                "  {:<15} {a}: points {:.3} m apart",
+                k.human_name,
+                (pa - pb).norm()
+            );
+        } else {
+            println!(
+                "  {:<15} DISAGREE: hand-written {a}, proposed {b}; points {:.3} m apart",
+                k.human_name,
+                (pa - pb).norm()
+            );
+        }
+    }
+    println!(
+        "G1: {agree} of {} keypoint bodies agree",
+        hand.keypoints.len()
+    );
+    assert!(agree >= 14, "{agree}");
+    for s in 0..2 {
+        assert_eq!(ours.feet[s][0].body, hand.feet[s][0].body);
+        assert_eq!(ours.hands[s][0].body, hand.hands[s][0].body);
+        let at =
+            |p: &meshmimic_core::retarget::profile::RobotPoint| at_rest(model, p.body, &p.offset);
+        let palm = (at(&ours.hands[s][0]) - at(&hand.hands[s][0])).norm();
+        // the hand-written sole points are the centres of the official foot spheres, ours
+        // the corners of their footprint (a sphere radius further out and down)
+        let sole = ours.feet[s]
+            .iter()
+            .map(|p| {
+                hand.feet[s]
+                    .iter()
+                    .map(|q| (at(p) - at(q)).norm())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        println!(
+            "G1 side {s}: palm {palm:.3} m from the hand-written one, sole corners within {sole:.3} m"
+        );
+        assert!(palm < 0.02 && sole < 0.015, "{palm} {sole}");
+    }
+}
+
+/// A stick figure with `l_`/`r_` names and primitive colliders only (no reference needed).
+fn stick_figure() -> String {
+    let side = |s: &str, y: f64| {
+        format!(
+            r#"<body name="{s}_thigh" pos="0 {y} -0.1"><joint name="{s}_hip_pitch" axis="0 1 0"/>
+              <body name="{s}_thigh_roll"><joint name="{s}_hip_roll" axis="1 0 0"/>
+                <geom type="capsule" size="0.05" fromto="0 0 0 0 0 -0.4"/>
+                <body name="{s}_shin" pos="0 0 -0.4"><joint name="{s}_knee" axis="0 1 0"/>
+                  <geom type="capsule" size="0.04" fromto="0 0 0 0 0 -0.4"/>
+                  <body name="{s}_foot" pos="0 0 -0.4"><joint name="{s}_ankle" axis="0 1 0"/>
+                    <geom type="sphere" size="0.02" pos="0.12 0 -0.04"/>
+                    <geom type="sphere" size="0.02" pos="-0.04 0 -0.04"/>
+                  </body></body></body></body>"#
+        )
+    };
+    let arm = |s: &str, y: f64| {
+        format!(
+            r#"<body name="{s}_upper_arm" pos="0 {y} 0.35"><joint name="{s}_shoulder_pitch" axis="0 1 0"/>
+              <geom type="capsule" size="0.04" fromto="0 0 0 0 0 -0.3"/>
+              <body name="{s}_forearm" pos="0 0 -0.3"><joint name="{s}_elbow" axis="0 1 0"/>
+                <geom type="capsule" size="0.03" fromto="0 0 0 0 0 -0.25"/>
+                <body name="{s}_hand" pos="0 0 -0.25"><joint name="{s}_wrist" axis="1 0 0"/>
+                  <geom type="sphere" size="0.04" pos="0 0 -0.06"/>
+                </body></body></body>"#
+        )
+    };
+    format!(
+        r#"<mujoco model="stick"><compiler angle="radian"/><worldbody>
+          <body name="base" pos="0 0 1"><freejoint/>
+            <geom type="capsule" size="0.1" fromto="0 0 0 0 0 0.3"/>
+            {}{}
+            <body name="chest" pos="0 0 0.1"><joint name="waist_yaw" axis="0 0 1"/>
+              {}{}
+              <body name="head" pos="0 0 0.45"><joint name="neck" axis="0 0 1"/></body>
+            </body>
+          </body></worldbody></mujoco>"#,
+        side("l", 0.1),
+        side("r", -0.1),
+        arm("l", 0.2),
+        arm("r", -0.2)
+    )
+}
+
+#[test]
+fn a_stick_figure_gets_a_profile_from_primitives() {
+    let model = RobotModel::from_mjcf_str(&stick_figure(), "stick.xml").unwrap();
+    let proposed = propose_profile(&model, &[]).unwrap();
+    println!("{}", proposed.toml);
+    let profile =
+        RetargetProfile::from_toml_str(&proposed.toml, "stick", &model, &joint_names()).unwrap();
+    let name = |human: &str| {
+        let k = profile
+            .keypoints
+            .iter()
+            .find(|k| k.human_name == human)
+            .unwrap();
+        model.bodies[k.robot.body].name.clone()
+    };
+    for (human, body) in [
+        ("pelvis", "base"),
+        ("left_hip", "l_thigh_roll"),
+        ("right_knee", "r_shin"),
+        ("left_ankle", "l_foot"),
+        ("spine3", "chest"),
+        ("right_shoulder", "r_upper_arm"),
+        ("left_elbow", "l_forearm"),
+        ("right_wrist", "r_hand"),
+    ] {
+        assert_eq!(name(human), body, "{human}");
+    }
+    // the sole: 4 corners 5 mm above the foot spheres' bottom (z = -0.96 in the root frame)
+    for side in &profile.feet {
+        for p in side {
+            let z = at_rest(&model, p.body, &p.offset).z;
+            assert!((z - (-0.96 + 0.005)).abs() < 1e-9, "{z}");
+        }
+    }
+    // every joint without a limit gets the stated default
+    assert!(
+        proposed
+            .unmatched
+            .iter()
+            .any(|u| u.contains("velocity_limits: 16 of 16"))
+    );
+    let rp = RobotProfile::from_toml_str(&proposed.toml, "stick").unwrap();
+    assert_eq!(rp.velocity_limits["l_knee"], 20.0);
+}
+
+#[test]
+fn a_robot_without_legs_is_a_specific_error() {
+    // an arm on a table: a chain along x, nothing on either side
+    let text = r#"<mujoco model="arm"><worldbody><body name="base">
+        <body name="link1" pos="0.1 0 0"><joint name="j1" axis="0 0 1"/>
+          <body name="link2" pos="0.3 0 0"><joint name="j2" axis="0 1 0"/>
+            <body name="link3" pos="0.3 0 0"><joint name="j3" axis="0 1 0"/></body>
+          </body></body></body></worldbody></mujoco>"#;
+    let model = RobotModel::from_mjcf_str(text, "arm.xml").unwrap();
+    let err = propose_profile(&model, &[]).unwrap_err();
+    let msg = err.to_string();
+    println!("{msg}");
+    assert!(
+        matches!(&err, ProfileError::Unmatched { joint, robot, .. } if joint == "left_ankle" && robot == "arm"),
+        "{err:?}"
+    );
+    assert!(msg.contains("a leg") && msg.contains("y > 0"), "{msg}");
+    // one leg only (every body on the left): the right one is missing
+    let one = text
+        .replace("pos=\"0.3 0 0\"", "pos=\"0 0.1 -0.3\"")
+        .replace("pos=\"0.1 0 0\"", "pos=\"0 0.1 -0.1\"");
+    let model = RobotModel::from_mjcf_str(&one, "arm.xml").unwrap();
+    let err = propose_profile(&model, &[]).unwrap_err();
+    assert!(
+        matches!(&err, ProfileError::Unmatched { joint, .. } if joint == "right_ankle"),
+        "{err:?}"
+    );
+}
+
+#[test]
+fn one_file_serves_both_profile_readers() {
+    // the G1's two built-in files concatenated: one profile file with both parts
+    let text = format!(
+        "{}\n{}",
+        meshmimic_core::retarget::profile::G1_PROFILE_TOML,
+        meshmimic_core::robot::G1_PROFILE
+    );
+    let g1 = RobotModel::g1();
+    let r = RetargetProfile::from_toml_str(&text, "both", &g1, &joint_names()).unwrap();
+    assert_eq!(r, RetargetProfile::g1(&g1, &joint_names()).unwrap());
+    let p = RobotProfile::from_toml_str(&text, "both").unwrap();
+    assert_eq!(p.velocity_limits["left_knee_joint"], 20.0);
+    // a velocity table of the wrong type is still an error of the retarget reader
+    let bad = format!(
+        "{}\n[velocity_limits]\nx = \"fast\"\n",
+        meshmimic_core::retarget::profile::G1_PROFILE_TOML
+    );
+    let e = RetargetProfile::from_toml_str(&bad, "bad", &g1, &joint_names()).unwrap_err();
+    assert!(
+        e.to_string().contains("velocity_limits") || e.to_string().contains("fast"),
+        "{e}"
+    );
 }

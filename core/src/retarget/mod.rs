@@ -14,6 +14,7 @@
 
 pub mod mesh;
 pub mod profile;
+pub mod propose;
 pub mod qp;
 pub mod quality;
 pub mod settings;

@@ -1,6 +1,8 @@
 //! A robot's MeshRetarget profile: the keypoint correspondence table (human joint → robot
 //! point) and the robot's foot and hand contact points. Data, not code: TOML files like
-//! `assets/robots/g1_retarget.toml`.
+//! `assets/robots/g1_retarget.toml`. The same file may also hold the robot's
+//! `[velocity_limits]` (read by [`crate::robot::RobotProfile`], ignored here), so one file can
+//! be a robot's whole profile (as [`super::propose::propose_profile`] writes it).
 
 use crate::robot::RobotModel;
 use nalgebra::Vector3;
@@ -38,6 +40,15 @@ pub enum ProfileError {
     },
     #[error("retarget profile {source_name}: `{what}` is missing or empty")]
     Missing { source_name: String, what: String },
+    /// [`super::propose::propose_profile`] found no robot point for a human joint.
+    #[error(
+        "cannot propose a robot point for human joint `{joint}` of robot `{robot}`: searched for {searched}"
+    )]
+    Unmatched {
+        robot: String,
+        joint: String,
+        searched: String,
+    },
 }
 
 #[derive(Debug, Deserialize)]
@@ -72,6 +83,9 @@ struct RawProfile {
     feet: BTreeMap<String, RawPoints>,
     #[serde(default)]
     hands: BTreeMap<String, RawPoints>,
+    /// The robot profile's table ([`crate::robot::RobotProfile`] reads and checks it).
+    #[serde(default, rename = "velocity_limits")]
+    _velocity_limits: BTreeMap<String, f64>,
 }
 
 /// A robot point: a body and an offset in its frame.
