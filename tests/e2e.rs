@@ -443,10 +443,10 @@ fn project_export_writes_the_approved_clip_exactly_as_run_does() {
     assert!(ok, "{err}");
     #[cfg(feature = "rerun")]
     assert!(err.contains("warning: --rerun"), "{err}");
-    for f in meshmimic_app::pipeline::RECORDING_FILES {
+    for f in meshmimic_app::export::RECORDING_FILES {
         assert!(a.join(f).is_file() && b.join(f).is_file(), "{f} missing");
     }
-    for f in meshmimic_app::pipeline::EXPORT_FILES
+    for f in meshmimic_app::export::EXPORT_FILES
         .iter()
         .filter(|f| **f != "report.json")
     {
@@ -700,9 +700,9 @@ fn killed_exports_leave_complete_folders_or_marked_incomplete_ones() {
     let (ok, _, err) = meshmimic(&run_args);
     assert!(ok, "{err}");
     let full = t0.elapsed();
-    let files: Vec<&str> = meshmimic_app::pipeline::EXPORT_FILES
+    let files: Vec<&str> = meshmimic_app::export::EXPORT_FILES
         .iter()
-        .chain(meshmimic_app::pipeline::RECORDING_FILES)
+        .chain(meshmimic_app::export::RECORDING_FILES)
         .copied()
         .collect();
     let reference: Vec<(&str, Vec<u8>)> = files
@@ -1051,4 +1051,91 @@ fn cluster_recipe_runs_one_task_per_clip_and_gathers_a_summary() {
         std::fs::read(out.join("walk_a/motion.csv")).unwrap(),
         "Ray's task writes what the local task wrote"
     );
+}
+
+/// `../shared/reference` beside the project (or `$MESHMIMIC_REFERENCE`), when present.
+fn reference() -> Option<std::path::PathBuf> {
+    let d = std::env::var_os("MESHMIMIC_REFERENCE")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference"));
+    d.is_dir().then_some(d)
+}
+
+/// A second humanoid end to end: `run --robot` with the Booster T1's own MJCF (23 DoF,
+/// mesh collision geometry, no profile given: one is proposed from its names and
+/// geometry). The export is the T1's: 7 + 23 columns, its joint names, its scene.xml, which
+/// MuJoCo loads and replays within the export checks' bounds.
+#[test]
+fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
+    let Some(reference) = reference() else {
+        eprintln!("skipped: no ../shared/reference (the Booster T1 model)");
+        return;
+    };
+    let model = reference.join("robots/booster_t1/t1_23dof.xml");
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("walk1");
+    synth_no_frames("walk1", &clip, "96x72");
+    let out = tmp.path().join("t1");
+    let (ok, stdout, err) = meshmimic(&[
+        "run",
+        clip.to_str().unwrap(),
+        "--robot",
+        model.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("α ="), "{stdout}");
+    assert!(err.contains("proposed from its names and geometry"), "{err}");
+    let report = meshmimic_core::run::Report::read(&out.join("report.json")).unwrap();
+    assert_eq!(report.robot.joint_names.len(), 23, "{:?}", report.robot.joint_names);
+    assert!(report.robot.model_source.ends_with("t1_23dof.xml"));
+    assert!(report.robot.profile_source.starts_with("proposed"));
+    assert_eq!(report.quality.robot.joint_limit_violations, 0);
+    let csv = std::fs::read_to_string(out.join("motion.csv")).unwrap();
+    let first = csv.lines().next().unwrap();
+    assert_eq!(first.split(',').count(), 7 + 23, "{first}");
+    assert_eq!(csv.lines().count(), report.frames);
+    // The robot stands on the terrain and its feet follow the person's.
+    let r = &report.quality.robot;
+    assert!(r.common.penetration_max_m <= 0.01, "{}", r.common.penetration_max_m);
+    let tr = r.tracking.as_ref().unwrap();
+    assert!(
+        tr.feet_stance_horizontal_mean_m.iter().all(|m| *m < 0.15),
+        "{:?}",
+        tr.feet_stance_horizontal_mean_m
+    );
+    if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
+        let o = Command::new("python3").arg(&script).arg(&out).output().unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "check_export.py failed:\n{stdout}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let summary = json(stdout.lines().last().unwrap());
+        assert_eq!(summary["joints"].as_u64(), Some(23), "{summary}");
+        assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5, "{summary}");
+    }
+    // The proposal, written for editing, is what `run` used.
+    let written = tmp.path().join("t1.retarget.toml");
+    let (ok, _, err) = meshmimic(&[
+        "robot",
+        "profile",
+        model.to_str().unwrap(),
+        "--out",
+        written.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&written).unwrap();
+    assert!(text.contains("[[keypoints]]") && text.contains("[feet.left]"), "{text}");
+    let (ok, _, err) = meshmimic(&[
+        "robot",
+        "profile",
+        model.to_str().unwrap(),
+        "--out",
+        written.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--force"), "{err}");
 }

@@ -5,12 +5,13 @@
 //! through the whole pipeline and scored against its ground truth: `bench.md` and
 //! `bench.json` in the output folder, plus every clip bundle and export folder.
 
-use crate::pipeline::export_clip;
+use meshmimic_core::skeleton::ContactState;
+use crate::export::export_clip;
 use anyhow::Context;
 use meshmimic_core::bundle::{Clip, read_bundle};
 use meshmimic_core::geometry::umeyama;
 use meshmimic_core::mocap::{MotionFormat, read_motion_with};
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings};
+use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
 use meshmimic_core::retarget::RetargetProfile;
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::synth::captured::{CaptureOptions, TerrainSource};
@@ -296,14 +297,15 @@ fn bench_one(
         .collect();
     let truth_contacts = s.motion.contacts.clone();
     drop(s);
-    let clip = read_bundle(&clip_dir)?;
+    let clip = std::sync::Arc::new(read_bundle(&clip_dir)?);
     let run_dir = out.join("runs").join(c.name);
     status(&format!("{}: running", c.name));
     let report = export_clip(
         &clip_dir,
-        &clip,
+        clip.clone(),
         &RunSettings::default(),
         &ReconEdits::default(),
+        std::sync::Arc::new(RobotSpec::g1()),
         &run_dir,
         &mut |stage, f| status(&format!("{}: {stage} {:.0} %", c.name, 100.0 * f)),
     )?;
@@ -328,21 +330,17 @@ fn bench_one(
     Ok(row)
 }
 
-fn f(v: &serde_json::Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
-
 /// What the staged clip really is: terrain, joints and contacts, export frame of the truth.
 struct Truth<'a> {
     terrain: &'a Terrain,
     joints: &'a [Vec<Vector3<f64>>],
-    contacts: &'a [[bool; 4]],
+    contacts: &'a [ContactState],
 }
 
 /// The figures of one finished run.
 fn score(
     clip: &Clip,
-    report: &serde_json::Value,
+    report: &Report,
     run_dir: &Path,
     truth: &Truth<'_>,
 ) -> anyhow::Result<BenchRow> {
@@ -351,41 +349,40 @@ fn score(
         .ground_truth
         .as_ref()
         .context("the bench clip has no ground truth")?;
-    let m = &report["metrics"];
-    let h = &report["quality"]["human"];
-    let r = &report["quality"]["robot"];
-    let tr = &r["tracking"];
+    let m = report.metrics.as_ref();
+    let h = &report.quality.human;
+    let r = &report.quality.robot;
+    let tr = r.tracking.clone().unwrap_or_default();
     let frames = clip.meta.frames;
-    let mean2 = |v: &serde_json::Value| (f(&v[0]) + f(&v[1])) / 2.0;
-    let max2 = |v: &serde_json::Value| f(&v[0]).max(f(&v[1]));
+    let mean2 = |v: [f64; 2]| (v[0] + v[1]) / 2.0;
+    let max2 = |v: [f64; 2]| v[0].max(v[1]);
     let mut row = BenchRow {
         frames,
-        w_mpjpe_mm: f(&m["w_mpjpe_mm"]),
-        wa_mpjpe_mm: f(&m["wa_mpjpe_mm"]),
-        chamfer_m: m["chamfer_m"].as_f64(),
-        alpha_error_pct: 100.0 * (f(&report["scale"]) / gt.scale - 1.0),
-        human_penetration_max_m: f(&h["penetration_max_m"]),
-        robot_penetration_max_m: f(&r["penetration_max_m"]),
-        human_skate_m_per_frame: f(&h["foot_skate_m"]),
-        robot_skate_m_per_frame: f(&r["foot_skate_m"]),
-        stance_frames: tr["stance_frames"].as_array().map_or(0, |v| {
-            v.iter().filter_map(|x| x.as_u64()).sum::<u64>() as usize
-        }),
-        robot_feet_stance_mean_m: mean2(&tr["feet_stance_horizontal_mean_m"]),
-        robot_feet_stance_max_m: max2(&tr["feet_stance_horizontal_max_m"]),
-        robot_pelvis_mean_m: f(&tr["pelvis_horizontal_mean_m"]),
-        robot_hands_mean_m: mean2(&tr["hands_mean_m"]),
-        joint_limit_frames_pct: 100.0 * f(&r["joint_limit_frames"]) / frames.max(1) as f64,
-        joint_limit_most: r["joint_limit_frames_per_joint"].as_array().and_then(|v| {
-            let (i, n) = v
-                .iter()
-                .enumerate()
-                .max_by_key(|(_, n)| n.as_u64().unwrap_or(0))?;
-            let n = n.as_u64().unwrap_or(0);
-            let name = report["robot"]["joint_names"].get(i)?.as_str()?.to_string();
-            (n > 0).then(|| (name, 100.0 * n as f64 / frames.max(1) as f64))
-        }),
-        timings_ms: report["timings_ms"].clone(),
+        w_mpjpe_mm: m.map_or(f64::NAN, |m| m.w_mpjpe_mm),
+        wa_mpjpe_mm: m.map_or(f64::NAN, |m| m.wa_mpjpe_mm),
+        chamfer_m: m.and_then(|m| m.chamfer_m),
+        alpha_error_pct: 100.0 * (report.scale / gt.scale - 1.0),
+        human_penetration_max_m: h.penetration_max_m,
+        robot_penetration_max_m: r.common.penetration_max_m,
+        human_skate_m_per_frame: h.foot_skate_m,
+        robot_skate_m_per_frame: r.common.foot_skate_m,
+        stance_frames: tr.stance_frames.iter().sum(),
+        robot_feet_stance_mean_m: mean2(tr.feet_stance_horizontal_mean_m),
+        robot_feet_stance_max_m: max2(tr.feet_stance_horizontal_max_m),
+        robot_pelvis_mean_m: tr.pelvis_horizontal_mean_m,
+        robot_hands_mean_m: mean2(tr.hands_mean_m),
+        joint_limit_frames_pct: 100.0 * r.joint_limit_frames as f64 / frames.max(1) as f64,
+        joint_limit_most: r
+            .joint_limit_frames_per_joint
+            .iter()
+            .enumerate()
+            .max_by_key(|(_, n)| **n)
+            .filter(|(_, n)| **n > 0)
+            .and_then(|(i, n)| {
+                let name = report.robot.joint_names.get(i)?.clone();
+                Some((name, 100.0 * *n as f64 / frames.max(1) as f64))
+            }),
+        timings_ms: serde_json::to_value(&report.timings_ms).unwrap_or_default(),
         ..Default::default()
     };
     if row.chamfer_m.is_none() {

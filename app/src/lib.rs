@@ -2,8 +2,9 @@
 //! that integration tests drive the real app.
 //!
 //! * [`cli`]: the command line (`meshmimic …`);
-//! * [`pipeline`]: [`pipeline::export_clip`], the whole pipeline on one clip and its
-//!   export folder (`meshmimic run`, `meshmimic export`, the studio's export);
+//! * [`export`]: [`export::export_clip`], a clip's run ([`meshmimic_core::run::Run`]) and
+//!   its export folder (`meshmimic run`, `meshmimic export`), and [`export::write_export`],
+//!   the folder of a finished run (the studio's export of what it shows);
 //! * [`demo`]: [`demo::ensure_demo_project`], the built-in demo project;
 //! * [`synth`]: synthetic clip bundles as `meshmimic synth` writes them;
 //! * [`bench`]: the fidelity benchmark over clips made from real motion capture;
@@ -23,7 +24,7 @@ pub mod demo;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod live;
 #[cfg(not(target_arch = "wasm32"))]
-pub mod pipeline;
+pub mod export;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod serve;
 #[cfg(feature = "gui")]

@@ -2,7 +2,7 @@
 //! losses as each iteration happens, then the results. A viewer that is not there, or
 //! that goes away, never fails the run: it is a warning on stderr.
 
-use crate::pipeline::RunObserver;
+use crate::export::RunObserver;
 use meshmimic_core::export::mcap::Recording;
 use meshmimic_core::export::rrd::{LiveRecording, RrdError};
 use meshmimic_core::recon::solver::{Snapshot, Stage};

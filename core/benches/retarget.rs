@@ -11,7 +11,8 @@
 //! - `retarget/one_frame`: one warm-started frame in the middle of the clip.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use meshmimic_core::retarget::{RetargetProfile, RetargetSettings, Retargeter, SynthInputs};
+use meshmimic_core::retarget::{RetargetProfile, RetargetSettings, Retargeter};
+use meshmimic_core::synth::SynthInputs;
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::synth::SceneKind;
 use std::time::Duration;

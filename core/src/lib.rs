@@ -14,6 +14,7 @@ pub mod npz;
 pub mod project;
 pub mod quality;
 pub mod recon;
+pub mod run;
 pub mod retarget;
 pub mod robot;
 pub mod scene;

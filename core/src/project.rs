@@ -37,7 +37,7 @@
 //! `NAME.autosave` the same way, and [`Project::recover`] loads the autosave when it is
 //! newer than the project file and says which one it used.
 
-use crate::recon::pipeline::{ReconEdits, RunSettings};
+use crate::run::{ReconEdits, RunSettings};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::Write;
@@ -61,6 +61,9 @@ pub struct Project {
     #[serde(default = "default_version")]
     pub version: u32,
     pub clips: Vec<ProjectClip>,
+    /// The robot every clip of the project is retargeted to; absent: the built-in G1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<ProjectRobot>,
 }
 
 impl Default for Project {
@@ -68,7 +71,31 @@ impl Default for Project {
         Self {
             version: PROJECT_VERSION,
             clips: Vec::new(),
+            robot: None,
         }
+    }
+}
+
+/// A project's robot: its MJCF or URDF file and, optionally, its retarget profile (TOML);
+/// relative paths are relative to the project file's folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProjectRobot {
+    pub model: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<PathBuf>,
+}
+
+impl ProjectRobot {
+    /// The model and profile paths resolved against the project file's folder.
+    pub fn paths(&self, project_file: &Path) -> (PathBuf, Option<PathBuf>) {
+        let resolve = |p: &Path| {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                project_dir(project_file).join(p)
+            }
+        };
+        (resolve(&self.model), self.profile.as_deref().map(resolve))
     }
 }
 

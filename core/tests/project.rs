@@ -13,7 +13,7 @@ use meshmimic_core::project::{
     backup_generation_path, backup_path,
 };
 use meshmimic_core::recon::contacts::ContactPart;
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings, TsdfSource};
+use meshmimic_core::run::{ReconEdits, RunSettings, TsdfSource};
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
@@ -46,6 +46,7 @@ fn sample() -> Project {
     Project {
         version: 1,
         clips: vec![a, b],
+        robot: None,
     }
 }
 

@@ -8,9 +8,9 @@
 
 use meshmimic_core::geometry::SignedDistance;
 use meshmimic_core::recon::contacts::{ContactPart, PartOverride, PartOverrides};
-use meshmimic_core::recon::pipeline::{
-    ExportSdf, ReconEdits, RunSettings, export_human, reconstruct,
-};
+use meshmimic_core::recon::result::{ExportSdf, export_human};
+use meshmimic_core::run::{ReconEdits, RobotSpec, RunSettings, run_clip};
+use std::sync::Arc;
 use meshmimic_core::skeleton::VertexPart;
 use meshmimic_core::synth::{self, SceneKind, SynthOptions};
 
@@ -70,10 +70,18 @@ fn a_wrong_contact_override_pulls_the_swinging_foot_down() {
     let swing_frames: Vec<usize> = swings.iter().flat_map(|r| r.clone()).collect();
     // Per run: the left foot's lowest-sole height per frame, its pairs per frame.
     let run = |edits: &ReconEdits| {
-        let rec = reconstruct(clip, &settings, edits, &mut |_, _| {}).unwrap();
+        let rec = run_clip(
+            Arc::new(clip.clone()),
+            &settings,
+            edits,
+            Arc::new(RobotSpec::g1()),
+            &mut |_, _| {},
+            &mut |_| {},
+        )
+        .unwrap();
         let (_, verts) = export_human(clip, &rec.state, &rec.frame);
         let sdf = ExportSdf {
-            tsdf: &rec.scene.tsdf_mesh,
+            tsdf: &rec.scene.stage.tsdf_mesh,
             frame: rec.frame.clone(),
         };
         let height: Vec<f64> = (0..n)

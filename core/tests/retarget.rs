@@ -5,10 +5,10 @@
 
 use meshmimic_core::retarget::{
     HumanMotion, RetargetProblem, RetargetProfile, RetargetSettings, Retargeter, RobotConfig,
-    SynthInputs, TerrainSdf, robot_quality_tracked,
+    TerrainSdf, robot_quality_tracked,
 };
 use meshmimic_core::robot::RobotModel;
-use meshmimic_core::synth::SceneKind;
+use meshmimic_core::synth::{SceneKind, SynthInputs};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::sync::Arc;
 

@@ -7,9 +7,21 @@
     reason = "test code: a failure is a test failure"
 )]
 
-use meshmimic_core::recon::pipeline::{
-    ReconEdits, ReconError, RunSettings, export_human, reconstruct, trim_clip,
-};
+use meshmimic_core::bundle::Clip;
+use meshmimic_core::recon::result::export_human;
+use meshmimic_core::run::{ReconEdits, RobotSpec, Run, RunError, RunResult, RunSettings, trim_clip};
+use std::sync::Arc;
+
+/// The whole run of an already trimmed clip.
+fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits) -> Result<Arc<RunResult>, RunError> {
+    Run::new(
+        Arc::new(clip.clone()),
+        settings.clone(),
+        edits.clone(),
+        Arc::new(RobotSpec::g1()),
+    )
+    .finish(&mut |_, _| {}, &mut |_| {})
+}
 use meshmimic_core::scene::export::terrain_mesh;
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId, SurfaceKind};
 use meshmimic_core::scene::stage::{apply_terrain_edits, run_scene_stage};
@@ -149,10 +161,10 @@ fn a_trimmed_edited_run_covers_the_range_only() {
         ..trim_only
     };
     // Untrimmed input with a trim is refused, as is a trim past the end.
-    let e = reconstruct(clip, &settings, &edits, &mut |_, _| {})
+    let e = reconstruct(clip, &settings, &edits)
         .err()
         .unwrap();
-    assert!(matches!(e, ReconError::NotTrimmed { .. }), "{e}");
+    assert!(matches!(e, RunError::NotTrimmed { .. }), "{e}");
     let far = ReconEdits {
         trim: Some([10, clip.meta.frames + 5]),
         ..Default::default()
@@ -165,7 +177,7 @@ fn a_trimmed_edited_run_covers_the_range_only() {
     };
     assert!(trim_clip(clip, &empty).is_err());
 
-    let rec = reconstruct(&cut, &settings, &edits, &mut |_, _| {}).unwrap();
+    let rec = reconstruct(&cut, &settings, &edits).unwrap();
     let (joints, vertices) = export_human(&cut, &rec.state, &rec.frame);
     assert_eq!(joints.len(), 80 * clip.meta.joint_names.len());
     assert_eq!(vertices.len(), 80 * clip.human.num_vertices);
@@ -173,7 +185,7 @@ fn a_trimmed_edited_run_covers_the_range_only() {
     let z = |set: &meshmimic_core::scene::primitives::PrimitiveSet| {
         rec.frame.primitives(set).get(top.id).unwrap().centroid().z
     };
-    let rise = z(&rec.scene.fit.primitives) - z(&stage.fit.primitives);
+    let rise = z(&rec.scene.stage.fit.primitives) - z(&stage.fit.primitives);
     assert!(
         (rise - 0.05 * rec.state.alpha / alpha_true).abs() < 1e-9,
         "rise {rise}"
@@ -186,7 +198,7 @@ fn a_trimmed_edited_run_covers_the_range_only() {
         }],
         ..Default::default()
     };
-    let e = reconstruct(clip, &settings, &bad, &mut |_, _| {})
+    let e = reconstruct(clip, &settings, &bad)
         .err()
         .unwrap();
     assert!(e.to_string().contains("terrain edit 0 (Extrude)"), "{e}");

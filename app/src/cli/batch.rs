@@ -5,10 +5,11 @@
 //! as it is (a re-run after a crash, or one task per clip on a cluster, redoes only what is
 //! missing).
 
-use crate::pipeline::{EXPORT_FILES, export_clip_observed};
+use crate::export::{EXPORT_FILES, export_clip_observed};
 use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings};
+use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
+use std::sync::Arc;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,13 +22,14 @@ pub struct Job {
     pub out: PathBuf,
     pub settings: RunSettings,
     pub edits: ReconEdits,
+    pub robot: Arc<RobotSpec>,
 }
 
 /// How a clip of a batch ended.
 #[derive(Clone, Debug)]
 pub enum Outcome {
     /// Exported; its report.
-    Done(serde_json::Value),
+    Done(Box<Report>),
     /// A finished export folder was there (`--skip-existing`).
     Skipped,
     /// Why it failed (the whole error chain, one line).
@@ -59,24 +61,22 @@ pub fn jobs_or_cores(jobs: usize) -> usize {
 /// readable `report.json` (an interrupted export leaves `DIR.incomplete`, never `DIR`).
 pub fn is_finished_export(dir: &Path) -> bool {
     EXPORT_FILES.iter().all(|f| dir.join(f).is_file())
-        && std::fs::read(dir.join("report.json"))
-            .ok()
-            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v.is_object())
+        && Report::read(&dir.join("report.json")).is_ok()
 }
 
 fn one(
     job: &Job,
     o: &Options,
     progress: &mut dyn FnMut(&str, f64),
-) -> anyhow::Result<serde_json::Value> {
-    let clip = read_bundle(&job.source)?;
+) -> anyhow::Result<Report> {
+    let clip = Arc::new(read_bundle(&job.source)?);
     let mut observer = super::run::rerun_observer(o.rerun.as_deref(), &job.name)?;
     export_clip_observed(
         &job.source,
-        &clip,
+        clip,
         &job.settings,
         &job.edits,
+        job.robot.clone(),
         &job.out,
         progress,
         observer.as_mut(),
@@ -130,7 +130,7 @@ pub fn run_jobs(jobs: &[Job], o: &Options) -> Vec<Outcome> {
                             r.retain(|x| x != &job.name);
                         }
                         match r {
-                            Ok(report) => Outcome::Done(report),
+                            Ok(report) => Outcome::Done(Box::new(report)),
                             Err(e) => Outcome::Failed(format!("{e:#}")),
                         }
                     };
@@ -185,11 +185,11 @@ pub fn summarize(jobs: &[Job], outcomes: &[Outcome]) -> (Vec<serde_json::Value>,
                 Outcome::Done(report) => {
                     counts[0] += 1;
                     e["status"] = "exported".into();
-                    e["scale"] = report["scale"].clone();
-                    e["frames"] = report["frames"].clone();
-                    e["quality"] = report["quality"].clone();
-                    e["metrics"] = report.get("metrics").cloned().unwrap_or_default();
-                    e["timings_ms"] = report["timings_ms"].clone();
+                    e["scale"] = report.scale.into();
+                    e["frames"] = report.frames.into();
+                    e["quality"] = serde_json::to_value(&report.quality).unwrap_or_default();
+                    e["metrics"] = serde_json::to_value(report.metrics).unwrap_or_default();
+                    e["timings_ms"] = serde_json::to_value(&report.timings_ms).unwrap_or_default();
                 }
                 Outcome::Skipped => {
                     counts[1] += 1;

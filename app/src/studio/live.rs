@@ -1,13 +1,13 @@
 //! What the UI knows of the open clip's solution: the latest snapshot of every stage as the
 //! worker streams it, the loss histories, and the per-frame quality strips once a run ends.
 
-use super::pipeline::{SceneView, StageId, Update};
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::geometry::SignedDistance;
 use meshmimic_core::recon::contacts::ContactPairs;
-use meshmimic_core::recon::pipeline::{
+use meshmimic_core::recon::result::{
     ExportSdf, export_joints, export_vertices, human_quality_detail,
 };
+use meshmimic_core::run::{RunResult, SceneView, StageId, Update};
 use meshmimic_core::recon::solver::{Snapshot, State};
 use meshmimic_core::retarget::{
     RetargetProblem, RetargetSnapshot, RobotConfig, robot_quality_tracked,
@@ -68,6 +68,8 @@ pub struct Live {
     pub version: u64,
     pub strips: Option<Strips>,
     pub summary: Option<Summary>,
+    /// The finished run on screen (what an export writes, without running it again).
+    pub result: Option<Arc<RunResult>>,
 }
 
 impl Live {
@@ -116,8 +118,9 @@ impl Live {
                 }
                 self.retarget.push(snapshot);
             }
-            Update::Done { ms } => {
+            Update::Done { ms, result } => {
                 self.done_ms = Some(ms);
+                self.result = Some(result);
                 self.stage = Some(StageId::Done);
                 self.fraction = 1.0;
                 self.compute_strips(clip);
@@ -136,7 +139,11 @@ impl Live {
         }
         self.retarget.clear();
         self.done_ms = None;
+        self.result = None;
         self.error = None;
+        // The run restarts there: not "done" (the last run's) until it has finished again.
+        self.stage = Some(from);
+        self.fraction = 0.0;
         self.version += 1;
     }
 

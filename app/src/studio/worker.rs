@@ -1,18 +1,26 @@
-//! The solver worker: one thread that owns the [`LivePipeline`] of the open clip, steps it,
-//! and streams its updates to the UI over a channel. Opening a clip or changing an edit or a
-//! weight is a message; the worker restarts only the stages downstream of the change. The
-//! UI never waits on it.
+//! The solver worker: one thread that owns the [`Run`] of the open clip (the same object
+//! `meshmimic run` steps to the end), steps it, and streams its updates to the UI over a
+//! bounded channel. Opening a clip or changing an edit or a weight is a message; the run
+//! restarts only the stages the change affects. The UI never waits on it: a message that
+//! finds the channel full is kept and sent with the next poll (only the newest settings
+//! and edits matter), and the worker waits while the UI has not taken its updates.
 //!
 //! In the browser (wasm32, no threads) the same API steps the pipeline on the UI thread
 //! instead: each [`Worker::poll`] runs steps for at most [`WEB_STEP_BUDGET_MS`] and asks
 //! for another frame while work is left.
 
-use super::pipeline::{LivePipeline, Update};
 use meshmimic_core::bundle::Clip;
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings};
+use meshmimic_core::run::{ReconEdits, RobotSpec, Run, RunSettings, Update};
 use std::sync::Arc;
 #[cfg(not(target_arch = "wasm32"))]
-use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+
+/// Messages to the worker in flight at most (the UI keeps a newer one back).
+#[cfg(not(target_arch = "wasm32"))]
+const MESSAGES: usize = 16;
+/// Updates in flight at most (the worker waits for the UI beyond that).
+#[cfg(not(target_arch = "wasm32"))]
+const UPDATES: usize = 4096;
 
 #[cfg(target_arch = "wasm32")]
 pub use web::{WEB_STEP_BUDGET_MS, Worker};
@@ -24,6 +32,7 @@ enum Msg {
         clip: Arc<Clip>,
         settings: RunSettings,
         edits: ReconEdits,
+        robot: Arc<RobotSpec>,
     },
     Update {
         generation: u64,
@@ -36,8 +45,10 @@ enum Msg {
 /// The UI's handle on the worker.
 #[cfg(not(target_arch = "wasm32"))]
 pub struct Worker {
-    tx: Sender<Msg>,
+    tx: SyncSender<Msg>,
     rx: Receiver<(u64, Update)>,
+    /// A message the full channel did not take yet (the newest one wins).
+    held: std::cell::RefCell<Option<Msg>>,
     generation: u64,
     _thread: std::thread::JoinHandle<()>,
 }
@@ -46,8 +57,8 @@ pub struct Worker {
 impl Worker {
     /// Starts the thread; `wake` is called after each batch of updates (the UI's repaint).
     pub fn spawn(wake: impl Fn() + Send + 'static) -> Self {
-        let (tx, worker_rx) = channel::<Msg>();
-        let (worker_tx, rx) = channel();
+        let (tx, worker_rx) = sync_channel::<Msg>(MESSAGES);
+        let (worker_tx, rx) = sync_channel(UPDATES);
         let thread = std::thread::Builder::new()
             .name("meshmimic-solver".into())
             .spawn(move || worker_loop(worker_rx, worker_tx, wake))
@@ -55,8 +66,32 @@ impl Worker {
         Self {
             tx,
             rx,
+            held: std::cell::RefCell::new(None),
             generation: 0,
             _thread: thread,
+        }
+    }
+
+    /// Sends `m`, or holds it (replacing an older held one) when the channel is full.
+    fn send(&self, m: Msg) {
+        let m = match self.held.borrow_mut().take() {
+            // An open makes every earlier message moot; an update after a held open
+            // must follow it.
+            Some(older) if !matches!(m, Msg::Open { .. }) && matches!(older, Msg::Open { .. }) => {
+                match self.tx.try_send(older) {
+                    Ok(()) => m,
+                    Err(TrySendError::Full(older)) => {
+                        // Still full: the open stays held, the update is folded into it.
+                        *self.held.borrow_mut() = Some(fold(older, m));
+                        return;
+                    }
+                    Err(TrySendError::Disconnected(_)) => return,
+                }
+            }
+            _ => m,
+        };
+        if let Err(TrySendError::Full(m)) = self.tx.try_send(m) {
+            *self.held.borrow_mut() = Some(m);
         }
     }
 
@@ -66,13 +101,20 @@ impl Worker {
     }
 
     /// Solves a clip from scratch.
-    pub fn open(&mut self, clip: Arc<Clip>, settings: RunSettings, edits: ReconEdits) -> u64 {
+    pub fn open(
+        &mut self,
+        clip: Arc<Clip>,
+        settings: RunSettings,
+        edits: ReconEdits,
+        robot: Arc<RobotSpec>,
+    ) -> u64 {
         self.generation += 1;
-        let _ = self.tx.send(Msg::Open {
+        self.send(Msg::Open {
             generation: self.generation,
             clip,
             settings,
             edits,
+            robot,
         });
         self.generation
     }
@@ -80,7 +122,7 @@ impl Worker {
     /// New settings or edits for the open clip (a warm restart downstream of the change).
     pub fn update(&mut self, settings: RunSettings, edits: ReconEdits) -> u64 {
         self.generation += 1;
-        let _ = self.tx.send(Msg::Update {
+        self.send(Msg::Update {
             generation: self.generation,
             settings,
             edits,
@@ -90,11 +132,16 @@ impl Worker {
 
     /// Stops stepping (the last snapshot stays).
     pub fn cancel(&mut self) {
-        let _ = self.tx.send(Msg::Cancel);
+        self.send(Msg::Cancel);
     }
 
-    /// Updates received so far (never blocks).
+    /// Updates received so far (never blocks); sends a held message first.
     pub fn poll(&self) -> Vec<(u64, Update)> {
+        if let Some(m) = self.held.borrow_mut().take()
+            && let Err(TrySendError::Full(m)) = self.tx.try_send(m)
+        {
+            *self.held.borrow_mut() = Some(m);
+        }
         self.rx.try_iter().collect()
     }
 
@@ -104,8 +151,33 @@ impl Worker {
     }
 }
 
+/// A held open with a later update folded in: the open with the update's settings, edits
+/// and generation.
+#[cfg(not(target_arch = "wasm32"))]
+fn fold(open: Msg, later: Msg) -> Msg {
+    match (open, later) {
+        (
+            Msg::Open {
+                clip, robot, ..
+            },
+            Msg::Update {
+                generation,
+                settings,
+                edits,
+            },
+        ) => Msg::Open {
+            generation,
+            clip,
+            settings,
+            edits,
+            robot,
+        },
+        (open, _) => open,
+    }
+}
+
 /// One step of `p`, a panic turned into [`Update::Failed`] (native; on wasm a panic aborts).
-fn guarded_step(p: &mut LivePipeline) -> Vec<Update> {
+fn guarded_step(p: &mut Run) -> Vec<Update> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| p.step())).unwrap_or_else(|e| {
         let why = e
             .downcast_ref::<String>()
@@ -117,8 +189,8 @@ fn guarded_step(p: &mut LivePipeline) -> Vec<Update> {
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
-    let mut pipeline: Option<LivePipeline> = None;
+fn worker_loop(rx: Receiver<Msg>, tx: SyncSender<(u64, Update)>, wake: impl Fn()) {
+    let mut pipeline: Option<Run> = None;
     let mut generation = 0;
     let mut running = false;
     loop {
@@ -145,8 +217,9 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
                     clip,
                     settings,
                     edits,
+                    robot,
                 } => {
-                    pipeline = Some(LivePipeline::new(clip, settings, edits));
+                    pipeline = Some(Run::new(clip, settings, edits, robot));
                     generation = g;
                     running = true;
                 }
@@ -173,13 +246,16 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
         };
         let updates = guarded_step(p);
         let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
+        let n = updates.len();
         for u in updates {
             if tx.send((generation, u)).is_err() {
                 return;
             }
         }
-        wake();
-        if failed || p.is_done() {
+        if n > 0 {
+            wake();
+        }
+        if failed || p.is_done() || p.has_failed() {
             running = false;
         }
     }
@@ -187,8 +263,8 @@ fn worker_loop(rx: Receiver<Msg>, tx: Sender<(u64, Update)>, wake: impl Fn()) {
 
 #[cfg(target_arch = "wasm32")]
 mod web {
-    use super::super::pipeline::StageId;
     use super::*;
+    use meshmimic_core::run::StageId;
     use std::collections::VecDeque;
     use web_time::{Duration, Instant};
 
@@ -202,7 +278,7 @@ mod web {
 
     /// The pipeline stepped on the UI thread within a per-frame budget.
     pub struct Worker {
-        pipeline: Option<LivePipeline>,
+        pipeline: Option<Run>,
         generation: u64,
         /// The generation the pipeline's updates belong to.
         running_generation: u64,
@@ -234,9 +310,15 @@ mod web {
             self.generation
         }
 
-        pub fn open(&mut self, clip: Arc<Clip>, settings: RunSettings, edits: ReconEdits) -> u64 {
+        pub fn open(
+            &mut self,
+            clip: Arc<Clip>,
+            settings: RunSettings,
+            edits: ReconEdits,
+            robot: Arc<RobotSpec>,
+        ) -> u64 {
             self.generation += 1;
-            self.pipeline = Some(LivePipeline::new(clip, settings, edits));
+            self.pipeline = Some(Run::new(clip, settings, edits, robot));
             self.longest = (0.0, StageId::Scene);
             self.running_generation = self.generation;
             self.running = true;
@@ -298,7 +380,7 @@ mod web {
                 let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
                 let g = self.running_generation;
                 self.pending.extend(updates.into_iter().map(|u| (g, u)));
-                if failed || p.is_done() {
+                if failed || p.is_done() || p.has_failed() {
                     self.running = false;
                     web_sys::console::log_1(
                         &format!(

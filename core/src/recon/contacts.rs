@@ -21,6 +21,7 @@
 //! `v_w = R_t (v_c + δ_t) + α p_t` ([`metric_world_vertices`]). Pixel `(u, v)` has its
 //! centre at integer coordinates; `x_c = ((u − cx)/fx·d, (v − cy)/fy·d, d)`.
 
+use crate::skeleton::ContactState;
 use crate::bundle::{Clip, ClipMeta, HumanArrays, MaskArrays, SceneArrays};
 use crate::geometry::PointIndex;
 use crate::skeleton::VertexPart;
@@ -280,7 +281,7 @@ pub struct ContactPairs {
     /// Per frame, the pairs.
     pub pairs: Vec<Vec<Pair>>,
     /// Per frame: left foot, right foot, left hand, right hand in contact.
-    pub state: Vec<[bool; 4]>,
+    pub state: Vec<ContactState>,
 }
 
 impl ContactPairs {
@@ -629,7 +630,7 @@ fn frame_pairs(
     vertex_part: &[u8],
     settings: &ContactSettings,
     overrides: &PartOverrides,
-) -> (Vec<Pair>, [bool; 4]) {
+) -> (Vec<Pair>, ContactState) {
     let part_of = |v: u32| {
         vertex_part
             .get(v as usize)
@@ -683,7 +684,7 @@ fn frame_pairs(
             ));
         }
     }
-    (pairs, state)
+    (pairs, ContactState(state))
 }
 
 /// Pairs for a part forced on that has none: the candidates within `pair_radius_m` of the
@@ -1380,7 +1381,7 @@ mod tests {
     }
 
     /// Agreement, precision and recall of detected vs planned contacts, per part.
-    fn scores(state: &[[bool; 4]], planned: &[[bool; 4]]) -> [(f64, f64, f64); 4] {
+    fn scores(state: &[ContactState], planned: &[ContactState]) -> [(f64, f64, f64); 4] {
         let mut out = [(0.0, 0.0, 0.0); 4];
         for (k, o) in out.iter_mut().enumerate() {
             let (mut tp, mut fp, mut fnn, mut agree) = (0usize, 0usize, 0usize, 0usize);

@@ -3,6 +3,6 @@
 
 pub mod banded;
 pub mod contacts;
-pub mod pipeline;
+pub mod result;
 pub mod settings;
 pub mod solver;

@@ -96,7 +96,7 @@ pub struct Losses {
 }
 
 /// What a step reports.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {
     pub iteration: usize,
     pub losses: Losses,
@@ -906,17 +906,22 @@ impl Solver {
     /// [`Solver::run`], calling `on_step` with each snapshot as it is taken.
     pub fn run_observed(&mut self, on_step: &mut dyn FnMut(&Snapshot)) -> Vec<Snapshot> {
         let mut out = Vec::new();
-        let max = self.settings.max_iterations.max(1.0) as usize;
-        for _ in 0..max {
+        while !self.is_finished() {
             let s = self.step();
             on_step(&s);
-            let done = s.converged;
             out.push(s);
-            if done {
-                break;
-            }
         }
         out
+    }
+
+    /// The iteration limit of a stage (`max_iterations`, at least 1).
+    pub fn max_iterations(&self) -> usize {
+        self.settings.max_iterations.max(1.0) as usize
+    }
+
+    /// The one rule for when a stage stops: converged, or at its iteration limit.
+    pub fn is_finished(&self) -> bool {
+        self.converged || self.iteration >= self.max_iterations()
     }
 }
 

@@ -31,6 +31,7 @@ pub use solver::{
 };
 pub use terrain::TerrainSdf;
 
+use crate::skeleton::ContactState;
 use crate::mesh::TriangleMesh;
 use crate::robot::RobotModel;
 use crate::scene::export::ConvexPiece;
@@ -70,7 +71,7 @@ pub fn retarget(
     pieces: &[ConvexPiece],
     terrain_mesh: &TriangleMesh,
     human_joints: &[Vec<Vector3<f64>>],
-    contacts: &[[bool; 4]],
+    contacts: &[ContactState],
     fps: f64,
     progress: &mut dyn FnMut(f64),
 ) -> Retarget {
@@ -112,56 +113,3 @@ pub fn retarget(
     }
 }
 
-/// The retarget inputs of a synthetic scene's ground truth: its true motion (the 22 body
-/// joints, export frame), its terrain as convex pieces and their mesh, its planned contacts
-/// (for tests and benches).
-pub struct SynthInputs {
-    pub pieces: Vec<ConvexPiece>,
-    pub mesh: TriangleMesh,
-    pub joints: Vec<Vec<Vector3<f64>>>,
-    pub contacts: Vec<[bool; 4]>,
-    pub joint_names: Vec<String>,
-}
-
-impl SynthInputs {
-    pub fn new(kind: crate::synth::SceneKind) -> Self {
-        let body = crate::synth::body::BodyModel::new();
-        let m = crate::synth::scene_motion(kind, &body);
-        let pieces = terrain::synth_pieces(&m.terrain);
-        let mesh = terrain::pieces_mesh(&pieces);
-        Self {
-            joints: m
-                .poses
-                .iter()
-                .map(|p| p.position.iter().map(|x| x.coords).collect())
-                .collect(),
-            contacts: m.contacts,
-            joint_names: crate::skeleton::BODY_JOINT_NAMES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-            pieces,
-            mesh,
-        }
-    }
-
-    /// The whole retarget of these inputs onto `robot` at the synthetic clips' rate.
-    pub fn retarget(
-        &self,
-        robot: &RobotModel,
-        profile: &RetargetProfile,
-        settings: RetargetSettings,
-    ) -> Retarget {
-        retarget(
-            robot.clone(),
-            profile.clone(),
-            settings,
-            &self.pieces,
-            &self.mesh,
-            &self.joints,
-            &self.contacts,
-            crate::synth::FPS,
-            &mut |_| {},
-        )
-    }
-}

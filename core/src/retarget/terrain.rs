@@ -263,34 +263,6 @@ pub fn thin(points: &[Vector3<f64>], spacing_m: f64) -> Vec<Point3<f64>> {
         .collect()
 }
 
-/// The convex pieces of a synthetic scene's true terrain (the ground as a 30 m × 30 m box
-/// whose top is z = 0, each box whole): ground-truth terrain for tests and benches.
-pub fn synth_pieces(terrain: &crate::synth::terrain::Terrain) -> Vec<ConvexPiece> {
-    use crate::scene::export::PieceKind;
-    let mut out = Vec::new();
-    let mut ground = Vec::new();
-    for &x in &[-15.0, 15.0] {
-        for &y in &[-15.0, 15.0] {
-            for &z in &[-0.5, 0.0] {
-                ground.push(Point3::new(x, y, z));
-            }
-        }
-    }
-    out.push(ConvexPiece {
-        name: "terrain_0".into(),
-        kind: PieceKind::GroundBox,
-        vertices: ground,
-    });
-    for (i, b) in terrain.boxes.iter().enumerate() {
-        out.push(ConvexPiece {
-            name: format!("terrain_{}", i + 1),
-            kind: PieceKind::Solid,
-            vertices: b.corners().to_vec(),
-        });
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

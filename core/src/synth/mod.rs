@@ -30,12 +30,16 @@ pub mod captured;
 pub mod frontend;
 pub mod motion;
 pub mod preview;
+pub mod retarget_inputs;
 pub mod scenes;
 pub mod terrain;
+
+pub use retarget_inputs::{SynthInputs, synth_pieces};
 
 pub use frontend::{CameraStyle, ErrorModel, FrontEnd, NoiseLevel};
 pub use scenes::{SceneKind, UnknownScene};
 
+use crate::skeleton::ContactState;
 use crate::bundle::{Clip, ClipMeta, FORMAT_V1, GroundTruth, HumanArrays, MaskArrays, SceneArrays};
 use crate::geometry::voxel_downsample;
 use crate::skeleton::{BODY_JOINT_NAMES, NUM_BODY_JOINTS, joint};
@@ -100,7 +104,7 @@ pub struct SceneMotion {
     /// Posed body vertices per frame, export frame.
     pub vertices: Vec<Vec<Point3<f64>>>,
     /// Planned contacts per frame: left foot, right foot, left hand, right hand.
-    pub contacts: Vec<[bool; 4]>,
+    pub contacts: Vec<ContactState>,
 }
 
 /// A generated clip: the bundle, its RGB frames, and the truth behind it.

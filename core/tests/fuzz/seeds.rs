@@ -13,7 +13,7 @@ use meshmimic_core::mesh::TriangleMesh;
 use meshmimic_core::npz::{Compression, NpzWriter};
 use meshmimic_core::project::{ClipStatus, Project, ProjectClip};
 use meshmimic_core::recon::contacts::ContactPart;
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings, TsdfSource};
+use meshmimic_core::run::{ReconEdits, RunSettings, TsdfSource};
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId};
 use meshmimic_core::skeleton::BODY_JOINT_NAMES;
@@ -340,6 +340,7 @@ pub fn project() -> Vec<Seed> {
     let p = Project {
         version: 1,
         clips: vec![a, b, ProjectClip::new("new", "clips/new")],
+        robot: None,
     };
     let path = Path::new("fuzz/project.json");
     let mut seeds = vec![Seed::one(

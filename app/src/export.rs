@@ -1,5 +1,7 @@
-//! The whole pipeline on one clip and its export folder (DESIGN.md "◆ Export folder"):
-//! what `meshmimic run`, `meshmimic export` and the studio's export button all call.
+//! The export folder (DESIGN.md "◆ Export folder") of a run: [`export_clip`] runs a clip
+//! ([`meshmimic_core::run::Run`]) and writes it, [`write_export`] writes a finished run
+//! (the studio's export of what it shows). What `meshmimic run`, `meshmimic export` and
+//! the studio's export button all call.
 
 use anyhow::Context;
 use meshmimic_core::bundle::Clip;
@@ -12,18 +14,23 @@ use meshmimic_core::export::motion::{
     RobotMotion, write_motion_csv, write_motion_gmr_pkl, write_motion_npz,
 };
 use meshmimic_core::export::scene::write_scene_xml;
-use meshmimic_core::recon::pipeline::{
-    ExportSdf, FrameVertices, ReconEdits, Reconstruction, RunSettings, export_joints,
-    export_vertices, human_quality, reconstruct_observed, trim_clip,
+use meshmimic_core::recon::result::{
+    ExportSdf, FrameVertices, export_joints, export_vertices, human_quality,
 };
 use meshmimic_core::recon::solver::{Snapshot, Stage};
-use meshmimic_core::retarget::FrameResult;
-use meshmimic_core::retarget::terrain::pieces_mesh;
-use meshmimic_core::retarget::{RetargetProfile, RobotConfig, retarget, robot_quality_tracked};
+use meshmimic_core::retarget::{RobotConfig, robot_quality_tracked};
 use meshmimic_core::robot::RobotModel;
+use meshmimic_core::run::report::{
+    McapSummary, ReportContacts, ReportLosses, ReportQuality, ReportRecordings, ReportRobot,
+    ReportTimings, RrdSummary,
+};
+use meshmimic_core::run::{
+    REPORT_VERSION, ReconEdits, Report, RobotSpec, RunResult, RunSettings, Update, run_clip,
+};
 use meshmimic_core::scene::export::{convex_pieces, terrain_mesh, write_obj, write_stl};
 use rayon::prelude::*;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The files every export folder holds (DESIGN.md), all but `report.json` bit-identical
@@ -166,10 +173,8 @@ pub struct NoObserver;
 
 impl RunObserver for NoObserver {}
 
-/// Share of [`export_clip`]'s progress the reconstruction (scene → consistency) takes.
-const RECON_FRACTION: f64 = 0.5;
-/// Share of [`export_reconstruction`]'s progress the retarget ends at; writing the rest.
-const WRITE_FRACTION: f64 = 0.95;
+/// Share of [`export_clip`]'s progress the run takes; writing the files the rest.
+const RUN_FRACTION: f64 = 0.95;
 
 /// Reads a settings file (TOML: `[recon]`, `[contacts]`, `[scene]`, `[retarget]`,
 /// `tsdf_source`; missing fields take defaults, unknown `[recon]` keys are an error).
@@ -192,29 +197,31 @@ pub fn load_edits(path: &Path) -> anyhow::Result<ReconEdits> {
 }
 
 /// Runs the whole pipeline on `clip` (read from `clip_dir`, which only names it in
-/// errors and metrics) with `settings` and `edits` (trim, terrain edits, contact edits),
-/// and writes the export folder `out` (created if needed): `human.npz`, `terrain.obj`,
-/// `terrain.stl`, `motion.csv`, `motion.npz`, `motion_gmr.pkl`, `scene.xml`,
-/// `report.json` and the [`RECORDING_FILES`]. Returns the report (also written).
-/// `progress(stage, fraction)` goes from 0 to 1 with the stage name (`scene`,
-/// `alignment`, `contacts`, `consistency`, `retarget`, `writing`).
+/// errors and metrics) with `settings` and `edits` (trim, terrain edits, contact edits)
+/// onto `robot`, and writes the export folder `out` (created if needed): `human.npz`,
+/// `terrain.obj`, `terrain.stl`, `motion.csv`, `motion.npz`, `motion_gmr.pkl`,
+/// `scene.xml`, `report.json` and the [`RECORDING_FILES`]. Returns the report (also
+/// written). `progress(stage, fraction)` goes from 0 to 1 with the stage name (`scene`,
+/// `terrain`, `alignment`, `contacts`, `consistency`, `retarget`, `writing`).
 ///
 /// Deterministic: the same inputs give bit-identical files, except the timings in
 /// `report.json` (`timings_ms`, and `recordings.rrd.bytes`) and `recording.rrd` (rerun
 /// stamps its rows with time-based ids, so its size varies slightly too).
 pub fn export_clip(
     clip_dir: &Path,
-    clip: &Clip,
+    clip: Arc<Clip>,
     settings: &RunSettings,
     edits: &ReconEdits,
+    robot: Arc<RobotSpec>,
     out: &Path,
     progress: &mut dyn FnMut(&str, f64),
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<Report> {
     export_clip_observed(
         clip_dir,
         clip,
         settings,
         edits,
+        robot,
         out,
         progress,
         &mut NoObserver,
@@ -223,114 +230,73 @@ pub fn export_clip(
 
 /// [`export_clip`] with `observer` told of every solver iteration and of the finished
 /// recording. Same files.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "export_clip's inputs and the observer"
+)]
 pub fn export_clip_observed(
     clip_dir: &Path,
-    clip: &Clip,
+    clip: Arc<Clip>,
     settings: &RunSettings,
     edits: &ReconEdits,
+    robot: Arc<RobotSpec>,
     out: &Path,
     progress: &mut dyn FnMut(&str, f64),
     observer: &mut dyn RunObserver,
-) -> anyhow::Result<serde_json::Value> {
-    let clip = trim_clip(clip, edits).with_context(|| format!("clip {}: edits", clip.meta.name))?;
-    let clip: &Clip = &clip;
-    let rec = reconstruct_observed(
+) -> anyhow::Result<Report> {
+    let t0 = Instant::now();
+    let name = clip.meta.name.clone();
+    let result = run_clip(
         clip,
         settings,
         edits,
-        &mut |stage, f| {
-            progress(stage, f * RECON_FRACTION);
+        robot,
+        &mut |stage, f| progress(stage, f * RUN_FRACTION),
+        &mut |u| {
+            if let Update::Recon {
+                stage, snapshot, ..
+            } = u
+            {
+                observer.iteration(*stage, snapshot);
+            }
         },
-        &mut |stage, s| observer.iteration(stage, s),
     )
-    .with_context(|| format!("clip {}", clip.meta.name))?;
-    export_reconstruction_observed(
+    .with_context(|| format!("clip {name}"))?;
+    let run_ms = t0.elapsed().as_secs_f64() * 1e3;
+    write_export(
         clip_dir,
-        clip,
-        &rec,
-        settings,
-        edits,
+        &result,
         out,
-        &mut |stage, f| {
-            progress(stage, RECON_FRACTION + (1.0 - RECON_FRACTION) * f);
-        },
+        run_ms,
+        &mut |stage, f| progress(stage, RUN_FRACTION + (1.0 - RUN_FRACTION) * f),
         observer,
     )
 }
 
-/// The export folder of a finished reconstruction (what [`export_clip`] does after
-/// `reconstruct`): for the studio, which holds a live [`Reconstruction`] and exports it
-/// without re-running it. `clip` is the *trimmed* clip the reconstruction ran on
-/// (`trim_clip`); `edits` and `settings` are the ones it ran with (the retarget reads
-/// `settings.retarget`; the report records both). `progress` goes from 0 to 1
-/// (`retarget`, `writing`, `done`). Same files, bit for bit, as [`export_clip`] for the
-/// same reconstruction.
-pub fn export_reconstruction(
+/// Writes the export folder of a finished run (what [`export_clip`] does after the run;
+/// the studio exports the run it shows this way, without re-running it). `run_ms` is the
+/// run's wall time for `timings_ms.total` (0 when not known). `progress` goes from 0 to 1
+/// (`writing`, `done`). The same files, bit for bit, as [`export_clip`] for the same run.
+pub fn write_export(
     clip_dir: &Path,
-    clip: &Clip,
-    rec: &Reconstruction,
-    settings: &RunSettings,
-    edits: &ReconEdits,
+    result: &RunResult,
     out: &Path,
-    progress: &mut dyn FnMut(&str, f64),
-) -> anyhow::Result<serde_json::Value> {
-    export_reconstruction_observed(
-        clip_dir,
-        clip,
-        rec,
-        settings,
-        edits,
-        out,
-        progress,
-        &mut NoObserver,
-    )
-}
-
-/// [`export_reconstruction`] with `observer` told of the finished recording.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "export_reconstruction's inputs and the observer"
-)]
-pub fn export_reconstruction_observed(
-    clip_dir: &Path,
-    clip: &Clip,
-    rec: &Reconstruction,
-    settings: &RunSettings,
-    edits: &ReconEdits,
-    out: &Path,
+    run_ms: f64,
     progress: &mut dyn FnMut(&str, f64),
     observer: &mut dyn RunObserver,
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<Report> {
     let t_export = Instant::now();
-    let recon_ms = rec.timings.scene_ms
-        + rec.timings.problem_ms
-        + rec.timings.alignment_ms
-        + rec.timings.contacts_ms
-        + rec.timings.consistency_ms;
+    let clip: &Clip = &result.clip;
     progress("writing", 0.0);
     let staged = StagedExport::begin(out)?;
     let out = staged.path();
     // The vertices are made a frame at a time wherever they are used (human.npz, the
     // quality figures, the recordings): a long clip never holds them all in f64.
-    let joints = export_joints(clip, &rec.state, &rec.frame);
-    let vertices = |t: usize| export_vertices(clip, t, &rec.state, &rec.frame);
-    let nj = clip.meta.joint_names.len();
-    let f32x3 = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
-    let human = ExportHuman {
-        joint_names: clip.meta.joint_names.clone(),
-        joints: joints.iter().map(f32x3).collect(),
-        num_vertices: clip.human.num_vertices,
-        faces: clip.human.faces.clone(),
-        scale: rec.state.alpha,
-        translations: (0..clip.meta.frames)
-            .map(|t| f32x3(&joints[t * nj]))
-            .collect(),
-    };
-    human.write(&out.join("human.npz"), &|t| {
-        vertices(t).iter().map(f32x3).collect()
-    })?;
-    drop(human);
-    let set = rec.frame.primitives(&rec.scene.fit.primitives);
+    let (state, frame) = (&result.state, &result.frame);
+    let joints = export_joints(clip, state, frame);
+    let vertices = |t: usize| export_vertices(clip, t, state, frame);
+    write_human(out, clip, state.alpha, &joints, &vertices)?;
+    let set = frame.primitives(&result.scene.stage.fit.primitives);
     let mesh = terrain_mesh(&set);
     write_obj(
         &out.join("terrain.obj"),
@@ -342,142 +308,48 @@ pub fn export_reconstruction_observed(
     )?;
     write_stl(&out.join("terrain.stl"), &mesh)?;
     let sdf = ExportSdf {
-        tsdf: &rec.scene.tsdf_mesh,
-        frame: rec.frame.clone(),
+        tsdf: &result.scene.stage.tsdf_mesh,
+        frame: frame.clone(),
     };
-    let quality = human_quality(clip, &joints, &vertices, &rec.contacts, &sdf);
-
-    // The robot: MeshRetarget over the convex terrain MuJoCo will see.
-    progress("retarget", 0.02);
-    let pieces = convex_pieces(&set, 0.0);
-    let robot = RobotModel::g1();
-    let profile = RetargetProfile::g1(&robot, &clip.meta.joint_names)?;
+    let human_q = human_quality(clip, &joints, &vertices, &result.contacts, &sdf);
+    progress("writing", 0.2);
+    // The robot, as the run's retarget left it, over the convex terrain MuJoCo will see.
+    let nj = clip.meta.joint_names.len();
     let human_joints: Vec<Vec<nalgebra::Vector3<f64>>> = joints
         .chunks(nj)
         .map(|c| c.iter().map(|p| p.coords).collect())
         .collect();
-    let ret = retarget(
-        robot.clone(),
-        profile,
-        settings.retarget.clone(),
-        &pieces,
-        &pieces_mesh(&pieces),
-        &human_joints,
-        &rec.contacts.state,
-        clip.meta.fps,
-        &mut |f| {
-            progress("retarget", 0.02 + (WRITE_FRACTION - 0.02) * f);
-        },
-    );
-    progress("writing", WRITE_FRACTION);
-    let configs = ret.configs();
-    let robot_q = robot_quality_tracked(&ret.problem, &configs, &human_joints);
-    let motion = robot_motion(&robot, &configs, clip.meta.fps);
-    let fk = |p: &[f64; 3], q: &[f64; 4], j: &[f64]| body_poses(&robot, p, q, j);
-    write_motion_csv(&out.join("motion.csv"), &motion)?;
-    write_motion_npz(&out.join("motion.npz"), &motion, &fk)?;
-    write_motion_gmr_pkl(&out.join("motion_gmr.pkl"), &motion, &fk)?;
-    write_scene_xml(
-        &out.join("scene.xml"),
-        &robot,
-        &pieces,
-        &format!(
-            "MeshMimic scene of {}: export frame, z up, metres; robot {}",
-            clip.meta.name, robot.name
-        ),
-    )?;
+    let configs = result.retarget.configs();
+    let robot_q = robot_quality_tracked(&result.retarget.problem, &configs, &human_joints);
+    let joint_names = write_robot(out, result, &convex_pieces(&set, 0.0), &configs)?;
+    progress("writing", 0.4);
     // The run for Foxglove (recording.mcap) and rerun (recording.rrd): everything above,
     // per frame, and the solvers' iterations.
-    let t_rec = Instant::now();
-    let recording = run_recording(clip, rec, &mesh, &vertices, &robot, &configs, &ret.frames);
-    let path = out.join("recording.mcap");
-    let mcap = write_recording_mcap(&path, &recording)
-        .with_context(|| format!("writing {}", path.display()))?;
-    let recording_ms = t_rec.elapsed().as_secs_f64() * 1e3;
-    #[cfg_attr(
-        not(all(feature = "rerun", not(target_arch = "wasm32"))),
-        allow(unused_mut, reason = "the rrd is added with the rerun feature")
-    )]
-    let mut recordings = serde_json::json!({
-        "mcap": { "bytes": mcap.bytes, "messages": mcap.messages, "channels": mcap.channels },
-    });
-    #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
-    let recording_rrd_ms = {
-        let t_rrd = Instant::now();
-        let path = out.join("recording.rrd");
-        let rrd = meshmimic_core::export::rrd::write_recording_rrd(&path, &recording)
-            .with_context(|| format!("writing {}", path.display()))?;
-        recordings["rrd"] = serde_json::json!({
-            "bytes": rrd.bytes,
-            "entities": rrd.entities,
-            "timelines": rrd.timelines,
-        });
-        Some(t_rrd.elapsed().as_secs_f64() * 1e3)
-    };
-    #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
-    let recording_rrd_ms: Option<f64> = None;
+    let recording = run_recording(result, &mesh, &vertices, &configs);
+    let (recordings, recording_ms) = write_recordings(out, &recording)?;
     observer.finished(&recording);
     drop(recording);
-    let retarget_fps = configs.len() as f64 / (ret.solve_ms / 1e3).max(1e-9);
-    // Left foot, right foot, left hand, right hand.
-    let frames_in_contact: Vec<usize> = (0..4)
-        .map(|k| rec.contacts.state.iter().filter(|s| s[k]).count())
-        .collect();
-    let mut report = serde_json::json!({
-        "clip": clip.meta.name,
-        "fps": clip.meta.fps,
-        "frames": clip.meta.frames,
-        "trim": edits.trim,
-        "terrain_edits": edits.terrain.len(),
-        "scale": rec.state.alpha,
-        "timings_ms": {
-            "scene": rec.timings.scene_ms,
-            "problem": rec.timings.problem_ms,
-            "alignment": rec.timings.alignment_ms,
-            "contacts": rec.timings.contacts_ms,
-            "consistency": rec.timings.consistency_ms,
-            "consistency_iterations": rec.timings.consistency_iterations,
-            "consistency_step_median": rec.timings.consistency_step_ms_median,
-            "retarget_setup": ret.setup_ms,
-            "retarget": ret.solve_ms,
-            "retarget_frames_per_s": retarget_fps,
-            "recording": recording_ms,
-            "recording_rrd": recording_rrd_ms,
-            "total": recon_ms + t_export.elapsed().as_secs_f64() * 1e3,
+    progress("writing", 0.9);
+    let mut report = make_report(
+        result,
+        ReportQuality {
+            human: human_q,
+            robot: robot_q,
         },
-        "losses": {
-            "alignment": rec.alignment.last().map(|s| s.losses),
-            "consistency": rec.consistency.last().map(|s| s.losses),
-            "alignment_history": rec.alignment,
-            "consistency_history": rec.consistency,
-        },
-        "contacts": {
-            "pairs": rec.contacts.pairs.iter().map(Vec::len).sum::<usize>(),
-            "frames_in_contact": frames_in_contact,
-        },
-        "settings": settings,
-        "recordings": recordings,
-        "quality": { "human": quality, "robot": robot_q },
-        "robot": {
-            "name": robot.name,
-            "scale": ret.problem.scale,
-            "joint_names": motion.joint_names,
-            "frames": configs.len(),
-            "slack_total_m": ret.frames.iter().map(|f| f.slack).sum::<f64>(),
-            "translation_corrections": ret.frames.iter().filter(|f| f.correction_m > 0.0).count(),
-            "retarget_iterations": ret.frames.iter().map(|f| f.iterations).sum::<usize>(),
-        },
-    });
-    let write_report = |report: &serde_json::Value| -> anyhow::Result<()> {
+        recordings,
+        recording_ms,
+        joint_names,
+        run_ms + t_export.elapsed().as_secs_f64() * 1e3,
+    );
+    let write_report = |report: &Report| -> anyhow::Result<()> {
         let path = out.join("report.json");
-        std::fs::write(&path, serde_json::to_string_pretty(report)?)
+        std::fs::write(&path, report.to_json())
             .with_context(|| format!("writing {}", path.display()))
     };
     write_report(&report)?;
     if clip.ground_truth.is_some() {
         let pred = read_result(out)?;
-        let metrics = evaluate(clip_dir, clip, &pred)?;
-        report["metrics"] = serde_json::to_value(metrics)?;
+        report.metrics = Some(evaluate(clip_dir, clip, &pred)?);
         write_report(&report)?;
     }
     staged.commit()?;
@@ -485,25 +357,183 @@ pub fn export_reconstruction_observed(
     Ok(report)
 }
 
+/// `human.npz`: the joints (T·J, export frame), the vertices made a frame at a time.
+fn write_human(
+    out: &Path,
+    clip: &Clip,
+    scale: f64,
+    joints: &[nalgebra::Point3<f64>],
+    vertices: &FrameVertices<'_>,
+) -> anyhow::Result<()> {
+    let nj = clip.meta.joint_names.len();
+    let f32x3 = |p: &nalgebra::Point3<f64>| [p.x as f32, p.y as f32, p.z as f32];
+    let human = ExportHuman {
+        joint_names: clip.meta.joint_names.clone(),
+        joints: joints.iter().map(f32x3).collect(),
+        num_vertices: clip.human.num_vertices,
+        faces: clip.human.faces.clone(),
+        scale,
+        translations: (0..clip.meta.frames)
+            .map(|t| f32x3(&joints[t * nj]))
+            .collect(),
+    };
+    human.write(&out.join("human.npz"), &|t| {
+        vertices(t).iter().map(f32x3).collect()
+    })?;
+    Ok(())
+}
+
+/// `motion.csv`, `motion.npz`, `motion_gmr.pkl` and `scene.xml`; returns the joint names
+/// in `motion.csv`'s column order.
+fn write_robot(
+    out: &Path,
+    result: &RunResult,
+    pieces: &[meshmimic_core::scene::export::ConvexPiece],
+    configs: &[RobotConfig],
+) -> anyhow::Result<Vec<String>> {
+    let robot = &result.robot.model;
+    let fps = result.clip.meta.fps;
+    let motion = robot_motion(robot, configs, fps);
+    let fk = |p: &[f64; 3], q: &[f64; 4], j: &[f64]| body_poses(robot, p, q, j);
+    write_motion_csv(&out.join("motion.csv"), &motion)?;
+    write_motion_npz(&out.join("motion.npz"), &motion, &fk)?;
+    write_motion_gmr_pkl(&out.join("motion_gmr.pkl"), &motion, &fk)?;
+    write_scene_xml(
+        &out.join("scene.xml"),
+        robot,
+        pieces,
+        &format!(
+            "MeshMimic scene of {}: export frame, z up, metres; robot {}",
+            result.clip.meta.name, robot.name
+        ),
+    )?;
+    Ok(motion.joint_names)
+}
+
+/// `recording.mcap` and (with the rerun feature) `recording.rrd`; what they hold and the
+/// time writing them took (ms, mcap and rrd).
+fn write_recordings(
+    out: &Path,
+    recording: &Recording,
+) -> anyhow::Result<(ReportRecordings, (f64, Option<f64>))> {
+    let t_rec = Instant::now();
+    let path = out.join("recording.mcap");
+    let mcap = write_recording_mcap(&path, recording)
+        .with_context(|| format!("writing {}", path.display()))?;
+    let mcap_ms = t_rec.elapsed().as_secs_f64() * 1e3;
+    #[cfg_attr(
+        not(all(feature = "rerun", not(target_arch = "wasm32"))),
+        allow(unused_mut, reason = "the rrd is added with the rerun feature")
+    )]
+    let mut recordings = ReportRecordings {
+        mcap: Some(McapSummary {
+            bytes: mcap.bytes,
+            messages: mcap.messages,
+            channels: mcap.channels,
+        }),
+        rrd: None,
+    };
+    #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+    let rrd_ms = {
+        let t_rrd = Instant::now();
+        let path = out.join("recording.rrd");
+        let rrd = meshmimic_core::export::rrd::write_recording_rrd(&path, recording)
+            .with_context(|| format!("writing {}", path.display()))?;
+        recordings.rrd = Some(RrdSummary {
+            bytes: rrd.bytes,
+            entities: rrd.entities,
+            timelines: rrd.timelines,
+        });
+        Some(t_rrd.elapsed().as_secs_f64() * 1e3)
+    };
+    #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
+    let rrd_ms: Option<f64> = None;
+    Ok((recordings, (mcap_ms, rrd_ms)))
+}
+
+/// `report.json`'s contents for a finished run and what its export wrote.
+fn make_report(
+    result: &RunResult,
+    quality: ReportQuality,
+    recordings: ReportRecordings,
+    (recording_ms, recording_rrd_ms): (f64, Option<f64>),
+    joint_names: Vec<String>,
+    total_ms: f64,
+) -> Report {
+    let clip = &result.clip;
+    let (t, ret) = (&result.timings, &result.retarget);
+    let frames = ret.frames.len();
+    // Left foot, right foot, left hand, right hand.
+    let frames_in_contact: Vec<usize> = (0..4)
+        .map(|k| result.contacts.state.iter().filter(|s| s[k]).count())
+        .collect();
+    Report {
+        version: REPORT_VERSION,
+        clip: clip.meta.name.clone(),
+        fps: clip.meta.fps,
+        frames: clip.meta.frames,
+        trim: result.edits.trim,
+        terrain_edits: result.edits.terrain.len(),
+        scale: result.state.alpha,
+        timings_ms: ReportTimings {
+            scene: t.scene_ms,
+            problem: t.problem_ms,
+            alignment: t.alignment_ms,
+            contacts: t.contacts_ms,
+            consistency: t.consistency_ms,
+            consistency_iterations: t.consistency_iterations,
+            consistency_step_median: t.consistency_step_ms_median,
+            retarget_setup: ret.setup_ms,
+            retarget: ret.solve_ms,
+            retarget_frames_per_s: frames as f64 / (ret.solve_ms / 1e3).max(1e-9),
+            recording: recording_ms,
+            recording_rrd: recording_rrd_ms,
+            total: total_ms,
+        },
+        losses: ReportLosses {
+            alignment: result.alignment.last().map(|s| s.losses),
+            consistency: result.consistency.last().map(|s| s.losses),
+            alignment_history: result.alignment.clone(),
+            consistency_history: result.consistency.clone(),
+        },
+        contacts: ReportContacts {
+            pairs: result.contacts.total(),
+            frames_in_contact,
+        },
+        settings: result.settings.clone(),
+        recordings,
+        quality,
+        robot: ReportRobot {
+            name: result.robot.model.name.clone(),
+            model_source: result.robot.model_source.clone(),
+            profile_source: result.robot.profile_source.clone(),
+            scale: ret.problem.scale,
+            joint_names,
+            frames,
+            slack_total_m: ret.frames.iter().map(|f| f.slack).sum::<f64>(),
+            translation_corrections: ret.frames.iter().filter(|f| f.correction_m > 0.0).count(),
+            retarget_iterations: ret.frames.iter().map(|f| f.iterations).sum::<usize>(),
+        },
+        metrics: None,
+    }
+}
+
 /// The run as `recording.mcap` and `recording.rrd` hold it: terrain, scene points, the
 /// cameras and frames, the human mesh and the robot per frame, contacts, the solvers'
 /// iterations and the retarget's per-frame energy; export frame.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the export's pieces, each distinct"
-)]
 fn run_recording(
-    clip: &Clip,
-    rec: &Reconstruction,
+    result: &RunResult,
     terrain: &meshmimic_core::mesh::TriangleMesh,
     vertices: &FrameVertices<'_>,
-    robot: &RobotModel,
     configs: &[RobotConfig],
-    retarget: &[FrameResult],
 ) -> Recording {
-    let f = &rec.frame;
-    let points: Vec<[f32; 3]> = rec
+    let clip: &Clip = &result.clip;
+    let robot = &result.robot.model;
+    let retarget = &result.retarget.frames;
+    let f = &result.frame;
+    let points: Vec<[f32; 3]> = result
         .scene
+        .stage
         .cloud
         .points
         .iter()
@@ -559,14 +589,14 @@ fn run_recording(
         cameras,
         human: Some(human),
         robot: Some(RobotTrack::from_model(robot, poses)),
-        contacts: rec.contacts.state.clone(),
+        contacts: result.contacts.state.clone(),
         intrinsics: Some(Intrinsics::from_k(
             &clip.scene.intrinsics,
             clip.meta.depth_size,
             clip.meta.image_size,
         )),
-        alignment: rec.alignment.clone(),
-        consistency: rec.consistency.clone(),
+        alignment: result.alignment.clone(),
+        consistency: result.consistency.clone(),
         retarget: retarget
             .iter()
             .map(|f| RetargetEnergy {
