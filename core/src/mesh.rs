@@ -24,6 +24,21 @@ pub fn vertex_normals(verts: &[Point3<f64>], faces: &[[u32; 3]], offset: u32) ->
         .collect()
 }
 
+/// Signed volume enclosed by a closed mesh (positive when its normals point outwards).
+pub fn signed_volume(mesh: &TriangleMesh) -> f64 {
+    // About the first vertex, for precision far from the origin.
+    let Some(o) = mesh.vertices.first().copied() else {
+        return 0.0;
+    };
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| mesh.vertices[i as usize] - o);
+            a.dot(&b.cross(&c)) / 6.0
+        })
+        .sum()
+}
+
 /// An indexed triangle mesh, metres.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriangleMesh {

@@ -29,6 +29,89 @@ pub const BODY_JOINT_NAMES: [&str; NUM_BODY_JOINTS] = [
     "right_wrist",
 ];
 
+/// The four contact parts, in [`ContactState`] order.
+pub const CONTACT_PARTS: [&str; 4] = ["left_foot", "right_foot", "left_hand", "right_hand"];
+
+/// Which of the four contact parts touch the terrain in one frame: left foot, right foot,
+/// left hand, right hand ([`CONTACT_PARTS`] order; `state[k]` reads part `k`). Serialised
+/// as the four booleans.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+pub struct ContactState(pub [bool; 4]);
+
+impl ContactState {
+    pub const NONE: Self = Self([false; 4]);
+
+    pub fn left_foot(self) -> bool {
+        self.0[0]
+    }
+
+    pub fn right_foot(self) -> bool {
+        self.0[1]
+    }
+
+    pub fn left_hand(self) -> bool {
+        self.0[2]
+    }
+
+    pub fn right_hand(self) -> bool {
+        self.0[3]
+    }
+
+    /// The parts in contact, by name.
+    pub fn parts(self) -> impl Iterator<Item = &'static str> {
+        CONTACT_PARTS
+            .into_iter()
+            .zip(self.0)
+            .filter_map(|(n, on)| on.then_some(n))
+    }
+
+    pub fn iter(self) -> impl Iterator<Item = bool> {
+        self.0.into_iter()
+    }
+}
+
+impl From<[bool; 4]> for ContactState {
+    fn from(v: [bool; 4]) -> Self {
+        Self(v)
+    }
+}
+
+impl PartialEq<[bool; 4]> for ContactState {
+    fn eq(&self, other: &[bool; 4]) -> bool {
+        self.0 == *other
+    }
+}
+
+impl<'a> IntoIterator for &'a ContactState {
+    type Item = &'a bool;
+    type IntoIter = std::slice::Iter<'a, bool>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
+
+impl IntoIterator for ContactState {
+    type Item = bool;
+    type IntoIter = std::array::IntoIter<bool, 4>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.into_iter()
+    }
+}
+
+impl std::ops::Index<usize> for ContactState {
+    type Output = bool;
+    fn index(&self, k: usize) -> &bool {
+        &self.0[k]
+    }
+}
+
+impl std::ops::IndexMut<usize> for ContactState {
+    fn index_mut(&mut self, k: usize) -> &mut bool {
+        &mut self.0[k]
+    }
+}
+
 /// Parent of each body joint in the SMPL-X kinematic tree (`None` for the pelvis).
 pub const BODY_JOINT_PARENTS: [Option<usize>; NUM_BODY_JOINTS] = [
     None,

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use common::{FPS, T, recording};
 
+use meshmimic_core::export::recording::RecordingError;
 use meshmimic_core::export::mcap::{McapError, schemas, write_recording_mcap};
 use serde_json::Value;
 
@@ -470,7 +471,7 @@ fn inconsistent_recordings_are_refused_before_writing() {
     r.fps = 0.0;
     assert!(matches!(
         write_recording_mcap(&path, &r),
-        Err(McapError::BadFps(_))
+        Err(McapError::Recording(RecordingError::BadFps(_)))
     ));
 
     let mut r = base.clone();
@@ -479,11 +480,11 @@ fn inconsistent_recordings_are_refused_before_writing() {
     assert!(
         matches!(
             e,
-            McapError::FrameCount {
+            McapError::Recording(RecordingError::FrameCount {
                 what: "contacts",
                 expected: 5,
                 found: 4
-            }
+            })
         ),
         "{e}"
     );
@@ -499,7 +500,7 @@ fn inconsistent_recordings_are_refused_before_writing() {
     let mut r = base.clone();
     r.human.as_mut().unwrap().vertices[3].pop();
     let e = write_recording_mcap(&path, &r).unwrap_err();
-    assert!(matches!(e, McapError::VertexCount { frame: 3, .. }), "{e}");
+    assert!(matches!(e, McapError::Recording(RecordingError::VertexCount { frame: 3, .. })), "{e}");
 
     let mut r = base.clone();
     r.robot.as_mut().unwrap().poses[2][1].quat_wxyz = [2.0, 0.0, 0.0, 0.0];
@@ -515,11 +516,11 @@ fn inconsistent_recordings_are_refused_before_writing() {
     assert!(
         matches!(
             e,
-            McapError::BodyIndex {
+            McapError::Recording(RecordingError::BodyIndex {
                 index: 7,
                 bodies: 3,
                 ..
-            }
+            })
         ),
         "{e}"
     );
@@ -527,7 +528,7 @@ fn inconsistent_recordings_are_refused_before_writing() {
     let mut r = base.clone();
     r.cameras[3].image = Some(dir.path().join("frame.bmp"));
     let e = write_recording_mcap(&path, &r).unwrap_err();
-    assert!(matches!(e, McapError::ImageFormat { frame: 3, .. }), "{e}");
+    assert!(matches!(e, McapError::Recording(RecordingError::ImageFormat { frame: 3, .. })), "{e}");
     assert!(!path.exists(), "refused before writing");
 
     // A missing image file is found while writing: an error naming it, no file left.

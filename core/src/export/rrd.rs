@@ -42,8 +42,9 @@ use nalgebra::{Isometry3, Point3};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use serde::Serialize;
 
+use super::recording::read_frame_image;
 use super::mcap::{
-    CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, read_frame_image, validate,
+    CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate,
 };
 use crate::mesh::TriangleMesh;
 use crate::recon::solver::{Snapshot, Stage};
@@ -389,7 +390,7 @@ fn log_frames(log: &mut Logger, rec: &Recording) -> Result<(), RrdError> {
                 ),
             )?;
             if let Some(path) = &c.image {
-                let (bytes, format) = read_frame_image(t, path)?;
+                let (bytes, format) = read_frame_image(t, path).map_err(McapError::from)?;
                 let media = match format {
                     "png" => rerun::MediaType::png(),
                     _ => rerun::MediaType::jpeg(),
@@ -497,7 +498,7 @@ pub fn log_recording(
     rec: &Recording,
     losses: bool,
 ) -> Result<RrdSummary, RrdError> {
-    validate(rec)?;
+    validate(rec).map_err(McapError::from)?;
     let mut log = Logger::new(stream, rec.fps);
     log_statics(&mut log, rec)?;
     log_frames(&mut log, rec)?;
@@ -518,7 +519,7 @@ fn flush(stream: &RecordingStream, what: &str) -> Result<(), RrdError> {
 /// first ([`validate`]); reads each frame's image file as it goes. Written to
 /// `PATH.partial`, then renamed.
 pub fn write_recording_rrd(path: &Path, rec: &Recording) -> Result<RrdSummary, RrdError> {
-    validate(rec)?;
+    validate(rec).map_err(McapError::from)?;
     let mut partial = path.as_os_str().to_owned();
     partial.push(".partial");
     let partial = PathBuf::from(partial);

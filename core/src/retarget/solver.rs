@@ -18,6 +18,7 @@
 //! Δq (nq)]`, then the two group slacks. Steppable: [`Retargeter::step`] runs one SQP
 //! iteration (or finishes a frame) and returns a snapshot; no thread, no UI type.
 
+use crate::skeleton::ContactState;
 use super::mesh::InteractionMesh;
 use super::profile::{RetargetProfile, RobotPoint};
 use super::qp::{DenseQp, QpSettings};
@@ -115,7 +116,7 @@ pub struct HumanMotion<'a> {
     pub joints: &'a [Vec<Vector3<f64>>],
     /// Per frame, the reconstruction's contact state: left foot, right foot, left hand,
     /// right hand.
-    pub contacts: &'a [[bool; 4]],
+    pub contacts: &'a [ContactState],
 }
 
 fn world_point(poses: &[Isometry3<f64>], p: &RobotPoint) -> Vector3<f64> {

@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::Collider;
 use crate::mesh::TriangleMesh;
-use crate::scene::convex::signed_volume;
+use crate::mesh::signed_volume;
 
 /// Two capsules replace one when they cut its excess volume (over the hull's) by at least
 /// this fraction (their volumes summed, overlap counted twice).

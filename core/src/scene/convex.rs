@@ -11,7 +11,7 @@
 use super::polygon::Polygon2;
 use crate::mesh::TriangleMesh;
 use nalgebra::{Point3, Vector3};
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -175,8 +175,9 @@ pub fn convex_decomposition(poly: &Polygon2) -> Vec<Polygon2> {
 }
 
 /// Convex hull of a 3D point set as a closed triangle mesh with outward normals (only the
-/// hull's vertices are kept); `None` when the points do not span a volume (fewer than four,
-/// or all within ~1e-10 of the extent of a plane).
+/// hull's vertices are kept, at their exact f64 positions); `None` when the points do not
+/// span a volume (fewer than four, or flat). The topology is parry's quickhull (on the
+/// points rounded to f32, parry's precision); the vertices are mapped back to the input.
 pub fn convex_hull_3d(points: &[Point3<f64>]) -> Option<TriangleMesh> {
     let pts: Vec<Point3<f64>> = points
         .iter()
@@ -186,6 +187,34 @@ pub fn convex_hull_3d(points: &[Point3<f64>]) -> Option<TriangleMesh> {
     if pts.len() < 4 {
         return None;
     }
+    let f32s: Vec<parry3d::math::Vector> = pts
+        .iter()
+        .map(|p| parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect();
+    let (verts, tris) = parry3d::transformation::try_convex_hull(&f32s).ok()?;
+    if tris.len() < 4 {
+        return None;
+    }
+    // Back to the input points: the hull's vertices are input points (f32-rounded).
+    let key = |v: &parry3d::math::Vector| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+    let mut index = HashMap::new();
+    for (i, v) in f32s.iter().enumerate() {
+        index.entry(key(v)).or_insert(i);
+    }
+    let vertices: Vec<Point3<f64>> = verts
+        .iter()
+        .map(|v| index.get(&key(v)).map(|&i| pts[i]))
+        .collect::<Option<_>>()?;
+    let mut mesh = TriangleMesh {
+        vertices,
+        faces: tris,
+    };
+    if signed_volume(&mesh) < 0.0 {
+        for f in &mut mesh.faces {
+            f.swap(1, 2);
+        }
+    }
+    // A flat set gives a hull of no volume.
     let (lo, hi) = pts.iter().fold(
         (
             Vector3::repeat(f64::INFINITY),
@@ -194,129 +223,13 @@ pub fn convex_hull_3d(points: &[Point3<f64>]) -> Option<TriangleMesh> {
         |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)),
     );
     let scale = (hi - lo).norm();
-    if scale <= 0.0 {
+    if signed_volume(&mesh).abs() <= 1e-10 * scale.powi(3) {
         return None;
-    }
-    let eps = 1e-10 * scale;
-
-    // Initial tetrahedron from extreme points.
-    let argmax = |f: &dyn Fn(&Point3<f64>) -> f64| {
-        let mut best = (0usize, f64::NEG_INFINITY);
-        for (i, p) in pts.iter().enumerate() {
-            let v = f(p);
-            if v > best.1 {
-                best = (i, v);
-            }
-        }
-        best
-    };
-    let i0 = argmax(&|p: &Point3<f64>| -p.x).0;
-    let (i1, d1) = argmax(&|p: &Point3<f64>| (p - pts[i0]).norm());
-    if d1 <= eps {
-        return None;
-    }
-    let axis = (pts[i1] - pts[i0]) / d1;
-    let (i2, d2) = argmax(&|p: &Point3<f64>| {
-        let d = p - pts[i0];
-        (d - axis * d.dot(&axis)).norm()
-    });
-    if d2 <= eps {
-        return None;
-    }
-    let normal = (pts[i1] - pts[i0]).cross(&(pts[i2] - pts[i0])).normalize();
-    let (i3, d3) = argmax(&|p: &Point3<f64>| (p - pts[i0]).dot(&normal).abs());
-    if d3 <= eps {
-        return None;
-    }
-
-    let plane = |f: &[usize; 3]| -> (Vector3<f64>, f64) {
-        let [a, b, c] = f.map(|i| pts[i]);
-        let n = (b - a).cross(&(c - a));
-        let len = n.norm();
-        let n = if len > 0.0 { n / len } else { n };
-        (n, n.dot(&a.coords))
-    };
-    let mut faces: Vec<[usize; 3]> = Vec::new();
-    for (f, other) in [
-        ([i0, i1, i2], i3),
-        ([i0, i3, i1], i2),
-        ([i1, i3, i2], i0),
-        ([i0, i2, i3], i1),
-    ] {
-        let (n, d) = plane(&f);
-        faces.push(if n.dot(&pts[other].coords) - d > 0.0 {
-            [f[0], f[2], f[1]]
-        } else {
-            f
-        });
-    }
-
-    for (p, point) in pts.iter().enumerate() {
-        if [i0, i1, i2, i3].contains(&p) {
-            continue;
-        }
-        let visible: Vec<bool> = faces
-            .iter()
-            .map(|f| {
-                let (n, d) = plane(f);
-                n.dot(&point.coords) - d > eps
-            })
-            .collect();
-        if !visible.iter().any(|v| *v) {
-            continue;
-        }
-        let lit: HashSet<(usize, usize)> = faces
-            .iter()
-            .zip(&visible)
-            .filter(|(_, v)| **v)
-            .flat_map(|(f, _)| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
-            .collect();
-        let horizon: Vec<(usize, usize)> = faces
-            .iter()
-            .zip(&visible)
-            .filter(|(_, v)| **v)
-            .flat_map(|(f, _)| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
-            .filter(|(a, b)| !lit.contains(&(*b, *a)))
-            .collect();
-        let mut kept: Vec<[usize; 3]> = faces
-            .iter()
-            .zip(&visible)
-            .filter(|(_, v)| !**v)
-            .map(|(f, _)| *f)
-            .collect();
-        kept.extend(horizon.into_iter().map(|(a, b)| [a, b, p]));
-        faces = kept;
-    }
-
-    // Keep only the hull's vertices.
-    let mut remap: HashMap<usize, u32> = HashMap::new();
-    let mut mesh = TriangleMesh::default();
-    for f in &faces {
-        let g = f.map(|i| {
-            *remap.entry(i).or_insert_with(|| {
-                mesh.vertices.push(pts[i]);
-                (mesh.vertices.len() - 1) as u32
-            })
-        });
-        mesh.faces.push(g);
     }
     Some(mesh)
 }
 
-/// Signed volume enclosed by a closed mesh (positive when its normals point outwards).
-pub fn signed_volume(mesh: &TriangleMesh) -> f64 {
-    // About the first vertex, for precision far from the origin.
-    let Some(o) = mesh.vertices.first().copied() else {
-        return 0.0;
-    };
-    mesh.faces
-        .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|i| mesh.vertices[i as usize] - o);
-            a.dot(&b.cross(&c)) / 6.0
-        })
-        .sum()
-}
+pub use crate::mesh::signed_volume;
 
 /// Volume of the convex hull of `points` (0 when they span no volume).
 pub fn hull_volume(points: &[Point3<f64>]) -> f64 {

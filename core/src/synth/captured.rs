@@ -11,6 +11,7 @@
 //! from the ankle → toe-base bone and lie flat while they are in stance (real captures put
 //! toe markers where our template has none; flat soles are what the contacts need).
 
+use crate::skeleton::ContactState;
 use super::body::{BodyModel, Pose};
 use super::terrain::{Terrain, TerrainBox};
 use super::{FPS, SceneMotion};
@@ -336,7 +337,7 @@ fn rest_contacts(
     terrain: &Terrain,
     stance: &[[bool; 2]],
     palm_speed: &[Vec<f64>; 2],
-) -> Vec<[bool; 4]> {
+) -> Vec<ContactState> {
     let n = vertices.len();
     (0..n)
         .map(|f| {
@@ -351,12 +352,12 @@ fn rest_contacts(
                 };
                 lowest[slot] = lowest[slot].min(terrain.distance(v));
             }
-            [
+            ContactState([
                 stance[f][0] && lowest[0].abs() < REST_GAP,
                 stance[f][1] && lowest[1].abs() < REST_GAP,
                 palm_speed[0][f] < REST_SPEED && lowest[2].abs() < REST_GAP,
                 palm_speed[1][f] < REST_SPEED && lowest[3].abs() < REST_GAP,
-            ]
+            ])
         })
         .collect()
 }

@@ -14,6 +14,7 @@
 //! 3. legs and arms by analytic two-bone IK (knees forward, elbows back), joint rotations
 //!    from the bone directions, feet flat on their support, palms flat on theirs.
 
+use crate::skeleton::ContactState;
 use super::body::{ANKLE_HEIGHT_M, HAND_HALF_THICKNESS_M, HAND_LENGTH_M, Pose};
 use super::terrain::Terrain;
 use crate::skeleton::{NUM_BODY_JOINTS, joint};
@@ -76,7 +77,7 @@ pub struct Script {
 pub struct Animation {
     pub poses: Vec<Pose>,
     /// Per frame: left foot, right foot, left hand, right hand in planned contact.
-    pub contacts: Vec<[bool; 4]>,
+    pub contacts: Vec<ContactState>,
 }
 
 /// Bone lengths and rest offsets the animator needs.
@@ -634,7 +635,7 @@ pub fn animate(
             rotation: rot,
             position: pos,
         });
-        contacts.push(flags);
+        contacts.push(ContactState(flags));
     }
     Animation { poses, contacts }
 }

@@ -129,13 +129,15 @@ pub fn recording(dir: &Path) -> Recording {
         human: Some(human),
         robot: Some(robot),
         // Left foot: frames 0-1 and 3-4; right foot 2-4; left hand 2; right hand never.
-        contacts: vec![
+        contacts: [
             [true, false, false, false],
             [true, false, false, false],
             [false, true, true, false],
             [true, true, false, false],
             [true, true, false, false],
-        ],
+        ]
+        .map(meshmimic_core::skeleton::ContactState)
+        .to_vec(),
         intrinsics: Some(Intrinsics {
             focal: [5.0, 5.0],
             principal: [2.0, 1.5],
