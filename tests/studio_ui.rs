@@ -15,9 +15,10 @@
 use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use meshmimic_app::pipeline::EXPORT_FILES;
+use meshmimic_app::export::EXPORT_FILES;
 use meshmimic_app::studio::project::{ClipStatus, Project, ProjectClip};
 use meshmimic_app::studio::{StudioApp, Tab, Tool};
+use meshmimic_core::scene::primitives::PrimitiveEdit;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
@@ -37,6 +38,7 @@ fn project(dir: &Path, scenes: &[&str]) -> PathBuf {
     let mut p = Project {
         version: 1,
         clips: Vec::new(),
+        robot: None,
     };
     for s in scenes {
         synth(s, &dir.join(s));
@@ -59,7 +61,7 @@ fn harness(path: &Path, size: egui::Vec2) -> Harness<'static, StudioApp> {
         .wgpu()
         .build_eframe(move |cc| {
             let mut app = StudioApp::new(cc, project, Some(path));
-            app.deterministic = true;
+            app.hooks.deterministic = true;
             app
         });
     // The synthetic cursor is drawn with glyphs the default fonts lack (↔ over a slider).
@@ -114,10 +116,11 @@ fn snapshots_of_every_panel() {
     let tmp = tempfile::tempdir().unwrap();
     let path = demo(tmp.path());
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
-    assert_eq!(h.state().project.clips.len(), 8);
+    assert_eq!(h.state().doc.project.clips.len(), 8);
     // The climb onto a box: the robot ends up on it.
     let cb1 = h
         .state()
+        .doc
         .project
         .clips
         .iter()
@@ -143,14 +146,14 @@ fn snapshots_of_every_panel() {
     h.snapshot("studio_weights");
     let img = h.render().unwrap();
     save_png(&img, "studio.png");
-    let vr = h.state().video_rect.unwrap();
+    let vr = h.state().hooks.video_rect.unwrap();
     save_png(&crop(&img, vr, 1.0), "video_overlays.png");
     // The robot alone, close up (a screenshot, not a snapshot).
     let camera = h.state().camera;
     h.state_mut().layers.human = false;
     h.state_mut().focus_playhead(2.2);
     h.run_steps(3);
-    let pr = h.state().viewport_rect.unwrap();
+    let pr = h.state().hooks.viewport_rect.unwrap();
     save_png(&crop(&h.render().unwrap(), pr, 1.0), "robot_on_box.png");
     h.state_mut().layers.human = true;
     h.state_mut().camera = camera;
@@ -177,7 +180,7 @@ fn snapshots_of_every_panel() {
     }
     // The quality strips and contact lanes (timeline).
     let img = h.render().unwrap();
-    if let Some(r) = h.state().timeline_rect {
+    if let Some(r) = h.state().hooks.timeline_rect {
         save_png(&crop(&img, r, 1.0), "quality_strips.png");
     }
     // Help sheet.
@@ -216,6 +219,13 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.key_press(egui::Key::Home);
     h.run_steps(1);
     assert_eq!(h.state().playhead, 0);
+    // Fast presses, two between frames, are two steps (none dropped).
+    h.key_press(egui::Key::ArrowRight);
+    h.key_press(egui::Key::ArrowRight);
+    h.run_steps(1);
+    assert_eq!(h.state().playhead, 2);
+    h.key_press(egui::Key::Home);
+    h.run_steps(1);
     h.state_mut().playhead = 20;
     h.run_steps(2);
 
@@ -223,7 +233,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.key_press(egui::Key::B);
     h.run_steps(1);
     assert_eq!(h.state().tool, Tool::Paint);
-    let r = h.state().video_rect.unwrap();
+    let r = h.state().hooks.video_rect.unwrap();
     let a = r.lerp_inside(egui::vec2(0.40, 0.80));
     let b = r.lerp_inside(egui::vec2(0.60, 0.85));
     h.drag_at(a);
@@ -236,13 +246,19 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.run_steps(2);
     let img = h.render().unwrap();
     save_png(&crop(&img, r, 1.0), "contact_painting.png");
-    let strokes: usize = h.state().project.clips[0].edits.band.strokes(20).count();
+    let strokes: usize = h.state().doc.project.clips[0].edits.band.strokes(20).count();
     assert!(strokes >= 3, "the drag painted {strokes} strokes");
+    // One continuous stroke: each disc overlaps the next (centres within a radius).
+    let discs: Vec<_> = h.state().doc.project.clips[0].edits.band.strokes(20).copied().collect();
+    for w in discs.windows(2) {
+        let d = ((w[1].u - w[0].u).powi(2) + (w[1].v - w[0].v).powi(2)).sqrt();
+        assert!(d <= w[0].radius_px, "a gap of {d} px between discs of radius {}", w[0].radius_px);
+    }
 
     // Drag a weight: the contact weight's slider, with the pointer (one undo step).
     h.state_mut().tab = Tab::Weights;
     h.run_steps(2);
-    let before = h.state().project.clips[0].settings.recon.lambda_contact;
+    let before = h.state().doc.project.clips[0].settings.recon.lambda_contact;
     let generation_before_drag = h.state().live.generation;
     let knob = h
         .get_by_role_and_label(egui::accesskit::Role::Slider, "lambda_contact")
@@ -257,24 +273,24 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     }
     h.drop_at(start + egui::vec2(24.0, 0.0));
     h.run_steps(2);
-    let after = h.state().project.clips[0].settings.recon.lambda_contact;
+    let after = h.state().doc.project.clips[0].settings.recon.lambda_contact;
     assert!(after > before + 1.0, "λc {before} → {after}");
     // The drag restarted the solver (a newer generation of the live pipeline).
     assert!(h.state().live.generation > generation_before_drag);
     // Focus away so arrow keys scrub again.
-    h.state_mut().clear_focus = true;
+    h.state_mut().hooks.clear_focus = true;
     h.run_steps(1);
 
     // Undo: the weight first, then the whole painted drag in one step.
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(1);
     assert_eq!(
-        h.state().project.clips[0].settings.recon.lambda_contact,
+        h.state().doc.project.clips[0].settings.recon.lambda_contact,
         before
     );
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(1);
-    assert_eq!(h.state().project.clips[0].edits.band.strokes(20).count(), 0);
+    assert_eq!(h.state().doc.project.clips[0].edits.band.strokes(20).count(), 0);
     // Redo brings the strokes back.
     h.key_press_modifiers(
         egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
@@ -282,7 +298,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     );
     h.run_steps(1);
     assert_eq!(
-        h.state().project.clips[0].edits.band.strokes(20).count(),
+        h.state().doc.project.clips[0].edits.band.strokes(20).count(),
         strokes
     );
 
@@ -291,7 +307,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.run_steps(2);
     h.get_by_label("Approve").click();
     h.run_steps(2);
-    assert_eq!(h.state().project.clips[0].status, ClipStatus::Approved);
+    assert_eq!(h.state().doc.project.clips[0].status, ClipStatus::Approved);
     h.get_by_label("Save").click();
     h.run_steps(2);
     let saved = Project::load(&path).unwrap();
@@ -299,19 +315,23 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     assert_eq!(saved.clips[0].edits.band.strokes(20).count(), strokes);
     assert_eq!(saved.clips[1].status, ClipStatus::New);
 
-    // Export approved: only jb1's folder, with the contract's files.
+    // Export approved: only jb1's folder, with the contract's files, written from the run
+    // on screen (after the edits, the undo and the redo) without running it again.
+    solve(&mut h);
     let out = tmp.path().join("export");
     h.state_mut().export_dir = out.clone();
     h.get_by_label("Export approved").click();
     h.run_steps(1);
     let r = h.state_mut().wait_export().expect("an export ran");
     assert_eq!(r, Ok(1));
+    assert_eq!(h.state().exports_as_shown, 1, "{}", h.state().status);
     for f in EXPORT_FILES {
         assert!(out.join("jb1").join(f).is_file(), "missing {f}");
     }
     assert!(!out.join("walk1").exists());
 
-    // A headless run with the saved project reproduces the studio's export bit for bit.
+    // A headless run with the saved project reproduces the studio's export bit for bit:
+    // the run on screen went through edits, undo and redo, and is still a fresh run's.
     let d2 = tmp.path().join("headless");
     let run = Command::new(env!("CARGO_BIN_EXE_meshmimic"))
         .args([
@@ -342,6 +362,57 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     let m = &h.state().metrics;
     assert!(m.first_frame_ms.is_some());
     assert!(!m.frame_ms.is_empty());
+}
+
+/// A vertex drag in 3D (Select tool, on a handle of the selected polygon) moves that
+/// vertex, one undo step, and leaves the camera where it was; a drag off the handles
+/// orbits the camera.
+#[test]
+fn ui_vertex_drag_moves_the_vertex_not_the_camera() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["cb1"]);
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    solve(&mut h);
+    h.state_mut().select_highest_polygon();
+    h.run_steps(3);
+    let handles = h.state().polygon_handles();
+    assert!(handles.len() >= 3, "{handles:?}");
+    let cam = |h: &Harness<'_, StudioApp>| {
+        let c = &h.state().camera;
+        (c.yaw, c.pitch, c.distance, c.target)
+    };
+    let before = cam(&h);
+    let edits = h.state().doc.project.clips[0].edits.terrain.len();
+    // A quick drag: by the frame egui calls it a drag the pointer is already 12 px away.
+    let a = handles[0];
+    h.drag_at(a);
+    h.hover_at(a + egui::vec2(12.0, 0.0));
+    h.run_steps(1);
+    for k in 1..=4 {
+        h.hover_at(a + egui::vec2(12.0 + 6.0 * k as f32, 4.0 * k as f32));
+        h.run_steps(1);
+    }
+    h.drop_at(a + egui::vec2(36.0, 16.0));
+    h.run_steps(2);
+    let after = h.state().doc.project.clips[0].edits.terrain.clone();
+    assert!(after.len() > edits, "no terrain edit");
+    assert!(
+        after[edits..]
+            .iter()
+            .all(|e| matches!(e, PrimitiveEdit::MoveVertex { index: 0, .. })),
+        "{after:?}"
+    );
+    assert_eq!(cam(&h), before, "the camera moved");
+    // A drag away from the handles orbits.
+    let rect = h.state().hooks.viewport_rect.unwrap();
+    let free = rect.lerp_inside(egui::vec2(0.1, 0.9));
+    h.drag_at(free);
+    h.run_steps(1);
+    h.hover_at(free + egui::vec2(40.0, 0.0));
+    h.run_steps(1);
+    h.drop_at(free + egui::vec2(60.0, 0.0));
+    h.run_steps(1);
+    assert_ne!(cam(&h), before, "a free drag should orbit");
 }
 
 /// "Import video…": the dialog checks a front-end folder's files, imports it on a thread,
@@ -388,7 +459,7 @@ fn ui_import_video_adds_the_clip_to_the_project() {
     h.get_by_label("Import").click();
     h.run_steps(1);
     let t0 = std::time::Instant::now();
-    while h.state().project.clips.len() < 2 {
+    while h.state().doc.project.clips.len() < 2 {
         assert!(
             t0.elapsed() < Duration::from_secs(120),
             "the import did not finish: {:?}",
@@ -403,7 +474,7 @@ fn ui_import_video_adds_the_clip_to_the_project() {
         h.run_steps(1);
     }
     let st = h.state();
-    assert_eq!(st.project.clips[1].name, "climb_from_video");
+    assert_eq!(st.doc.project.clips[1].name, "climb_from_video");
     assert_eq!(st.current, 1, "the imported clip is opened");
     assert!(!st.import.open, "the dialog closes");
     assert!(
@@ -450,7 +521,7 @@ fn measure_ui_figures() {
     // A weight change → the first updated 3D frame.
     let mut edits = Vec::new();
     for k in 0..5 {
-        let mut c = h.state().project.clips[0].clone();
+        let mut c = h.state().doc.project.clips[0].clone();
         c.settings.recon.lambda_contact = 2.0 + k as f64;
         h.state_mut().change_clip("weight", c, true);
         let n = h.state().metrics.edit_to_update_ms.len();
@@ -479,4 +550,68 @@ fn measure_ui_figures() {
             "weight_change_to_3d_update_ms": edits,
         })
     );
+}
+
+/// The studio draws the robot as it looks: pointed at the official Unitree G1 MJCF (in
+/// `../shared/reference`, skipped without it), the 3D view shows its visual meshes, found
+/// relative to the model file, and the retarget runs on the colliders fitted to its
+/// collision meshes with a proposed profile.
+#[test]
+fn the_studio_draws_the_official_g1_from_its_meshes() {
+    let reference = std::env::var_os("MESHMIMIC_REFERENCE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference"));
+    let model = reference.join("unitree_g1/g1_29dof_rev_1_0.xml");
+    if !model.is_file() {
+        eprintln!("skipped: no {}", model.display());
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["cb1"]);
+    let mut p = Project::load(&path).unwrap();
+    p.robot = Some(meshmimic_core::project::ProjectRobot {
+        model: model.clone(),
+        profile: None,
+    });
+    p.save(&path).unwrap();
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    assert!(
+        h.state().doc.robot.model_source.ends_with("g1_29dof_rev_1_0.xml"),
+        "{}",
+        h.state().status
+    );
+    // Its visual meshes, one per link that has one, simplified for drawing.
+    let meshes = h.state().doc.robot_meshes.clone();
+    assert!(meshes.len() >= 30, "{} visual meshes", meshes.len());
+    let triangles: usize = meshes.iter().map(|m| m.triangles.len()).sum();
+    assert!((5_000..400_000).contains(&triangles), "{triangles} triangles");
+    solve(&mut h);
+    assert_eq!(h.state().live.robot_problem.as_ref().unwrap().robot.joints.len(), 29);
+    let frames = h.state().clip().unwrap().meta.frames;
+    h.state_mut().playhead = frames / 2;
+    h.state_mut().layers.human = false;
+    h.state_mut().focus_playhead(1.8);
+    h.run_steps(3);
+    let pr = h.state().hooks.viewport_rect.unwrap();
+    // The pixels that change when the robot layer is switched on: its meshes' greys and
+    // blacks, not the capsules' blue.
+    h.state_mut().layers.robot = false;
+    h.run_steps(3);
+    let without = crop(&h.render().unwrap(), pr, 1.0);
+    h.state_mut().layers.robot = true;
+    h.run_steps(3);
+    let img = crop(&h.render().unwrap(), pr, 1.0);
+    let (mut changed, mut grey) = (0, 0);
+    for (a, b) in img.pixels().zip(without.pixels()) {
+        if a != b {
+            changed += 1;
+            let [r, g, bl, _] = a.0.map(i32::from);
+            if (r - g).abs() < 16 && (g - bl).abs() < 16 {
+                grey += 1;
+            }
+        }
+    }
+    assert!(changed > 2_000, "the robot covers {changed} pixels");
+    assert!(grey * 10 > changed * 8, "{grey} of {changed} robot pixels grey");
+    save_png(&img, "robot_meshes.png");
 }

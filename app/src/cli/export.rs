@@ -29,6 +29,8 @@ pub struct ExportArgs {
     /// only what is missing.
     #[arg(long)]
     skip_existing: bool,
+    #[command(flatten)]
+    robot: super::robot::RobotArgs,
 }
 
 /// A clip name that is a plain folder name (no separators, not `.`/`..`, not empty).
@@ -68,6 +70,7 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
         }
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let robot = a.robot.spec(Some((&project, &a.project)))?;
     let jobs: Vec<Job> = approved
         .iter()
         .map(|c| Job {
@@ -76,6 +79,7 @@ pub fn run(a: &ExportArgs) -> anyhow::Result<()> {
             out: a.out.join(&c.name),
             settings: c.settings.clone(),
             edits: c.edits.clone(),
+            robot: robot.clone(),
         })
         .collect();
     let options = Options {

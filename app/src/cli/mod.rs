@@ -6,6 +6,7 @@ mod eval;
 mod export;
 mod import;
 mod project;
+pub mod robot;
 mod run;
 mod scene;
 mod synth;
@@ -50,7 +51,12 @@ enum Command {
     Studio {
         /// A project file, or one or more clip bundle folders.
         paths: Vec<PathBuf>,
+        /// The robot to retarget to (it becomes the project's robot).
+        #[command(flatten)]
+        robot: robot::RobotArgs,
     },
+    /// Robots: `profile MODEL` proposes a retarget profile for an MJCF/URDF robot.
+    Robot(robot::RobotCommand),
     /// Serve the web studio (web/build.sh builds it) and a project's clips over HTTP.
     Serve(ServeArgs),
     /// Check a clip bundle and print what it holds.
@@ -162,9 +168,10 @@ pub fn run() -> anyhow::Result<()> {
         Some(Command::Inspect { clip, json }) => eval::inspect(&clip, json),
         Some(Command::Serve(a)) => serve(&a),
         #[cfg(feature = "gui")]
-        Some(Command::Studio { paths }) => studio_open(&paths),
+        Some(Command::Studio { paths, robot }) => studio_open(&paths, &robot),
+        Some(Command::Robot(a)) => robot::run(&a),
         #[cfg(feature = "gui")]
-        None => studio_open(&[]),
+        None => studio_open(&[], &robot::RobotArgs::default()),
         #[cfg(not(feature = "gui"))]
         None => anyhow::bail!(
             "this build has no studio GUI (built without the `gui` feature); see `meshmimic --help`"
@@ -174,7 +181,16 @@ pub fn run() -> anyhow::Result<()> {
 
 /// Opens the studio on a project file, on clip folders, or (no paths) on the demo project.
 #[cfg(feature = "gui")]
-fn studio_open(paths: &[PathBuf]) -> anyhow::Result<()> {
-    let (project, path) = crate::studio::open_paths(paths)?;
+fn studio_open(paths: &[PathBuf], robot: &robot::RobotArgs) -> anyhow::Result<()> {
+    let (mut project, path) = crate::studio::open_paths(paths)?;
+    if let Some(model) = &robot.robot {
+        // Checked now (a clear error before the window opens), then kept in the project.
+        robot::load(model, robot.profile.as_deref())?;
+        let abs = |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        project.robot = Some(meshmimic_core::project::ProjectRobot {
+            model: abs(model),
+            profile: robot.profile.as_deref().map(abs),
+        });
+    }
     crate::studio::run(project, path)
 }

@@ -63,13 +63,28 @@ pub fn run(a: &ProjectArgs) -> anyhow::Result<()> {
             let mut p = Project::new();
             let mut names = HashSet::new();
             for dir in clips {
-                // A clip bundle, or a clear reason why not.
-                read_clip_meta(dir)?;
-                let base = dir
-                    .canonicalize()
-                    .ok()
-                    .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
-                    .unwrap_or_else(|| "clip".into());
+                // A clip bundle, or a clear reason why not. Named as its clip.toml names
+                // it (the export folder's name, so a plain folder name), else after its
+                // folder.
+                let meta = read_clip_meta(dir)?;
+                let folder = || {
+                    dir.canonicalize()
+                        .ok()
+                        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+                        .unwrap_or_else(|| "clip".into())
+                };
+                let plain = |n: &str| {
+                    !n.is_empty()
+                        && n != "."
+                        && n != ".."
+                        && !n.contains(['/', '\\', '\0'])
+                        && n.trim() == n
+                };
+                let base = if plain(&meta.name) {
+                    meta.name.clone()
+                } else {
+                    folder()
+                };
                 let mut name = base.clone();
                 let mut k = 2;
                 while !names.insert(name.clone()) {

@@ -1,13 +1,14 @@
 //! `meshmimic run`: the pipeline on one clip — scene → alignment → contacts → consistency →
-//! retarget — writing the export folder (see [`crate::pipeline::export_clip`]).
+//! retarget — writing the export folder (see [`crate::export::export_clip`]).
 
-use crate::pipeline::{NoObserver, RunObserver, export_clip_observed, load_edits, load_settings};
+use crate::export::{NoObserver, RunObserver, export_clip_observed, load_edits, load_settings};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::project::Project;
-use meshmimic_core::recon::pipeline::{ReconEdits, RunSettings};
+use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
+use std::sync::Arc;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -45,6 +46,8 @@ pub struct RunArgs {
     /// per clip on a cluster, redoes only what is missing.
     #[arg(long)]
     skip_existing: bool,
+    #[command(flatten)]
+    robot: super::robot::RobotArgs,
 }
 
 /// The rerun viewer's default gRPC proxy URL (as `rerun` itself listens by default).
@@ -75,6 +78,12 @@ pub fn clip_bar(len: u64) -> ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
+}
+
+/// The robot: `--robot`, else `--project`'s, else the built-in G1.
+fn robot_for(a: &RunArgs) -> anyhow::Result<Arc<RobotSpec>> {
+    let project = a.project.as_ref().map(|p| Project::load(p).map(|pr| (pr, p.clone()))).transpose()?;
+    a.robot.spec(project.as_ref().map(|(pr, p)| (pr, p.as_path())))
 }
 
 /// The settings and edits for one clip: from the project, or the files (or defaults).
@@ -115,8 +124,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         return run_batch(a);
     }
     let clip_dir = &a.clips[0];
-    let clip = read_bundle(clip_dir)?;
+    let clip = Arc::new(read_bundle(clip_dir)?);
     let (settings, edits) = clip_settings(a, clip_dir, &clip.meta.name)?;
+    let robot = robot_for(a)?;
     if a.skip_existing && super::batch::is_finished_export(&a.out) {
         println!(
             "{}: skipped, a finished export is there → {}",
@@ -130,9 +140,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let bar = clip_bar(100);
     let report = export_clip_observed(
         clip_dir,
-        &clip,
+        clip,
         &settings,
         &edits,
+        robot,
         &a.out,
         &mut |stage, f| {
             bar.set_message(format!("{name}: {stage}"));
@@ -153,6 +164,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
 /// Several clips: each to OUT/<its folder name>/, `--jobs` at a time.
 fn run_batch(a: &RunArgs) -> anyhow::Result<()> {
     use super::batch::{Job, Options, failures, jobs_or_cores, run_jobs, summarize};
+    let robot = robot_for(a)?;
     let mut jobs = Vec::with_capacity(a.clips.len());
     let mut names = std::collections::HashSet::new();
     for dir in &a.clips {
@@ -176,6 +188,7 @@ fn run_batch(a: &RunArgs) -> anyhow::Result<()> {
             out: a.out.join(&folder),
             settings,
             edits,
+            robot: robot.clone(),
         });
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -210,23 +223,24 @@ fn run_batch(a: &RunArgs) -> anyhow::Result<()> {
 }
 
 /// One line about an export: α, iterations, quality, metrics, folder.
-pub fn summary_line(report: &serde_json::Value, out: &std::path::Path) -> String {
-    let num = |v: &serde_json::Value, digits: usize| {
-        v.as_f64().map_or("n/a".into(), |x| format!("{x:.digits$}"))
+pub fn summary_line(report: &Report, out: &std::path::Path) -> String {
+    let q = &report.quality.human;
+    let metric = |f: fn(&meshmimic_core::metrics::Metrics) -> f64| {
+        report
+            .metrics
+            .as_ref()
+            .map_or("n/a".into(), |m| format!("{:.1}", f(m)))
     };
-    let len = |v: &serde_json::Value| v.as_array().map_or(0, Vec::len);
-    let m = &report["metrics"];
-    let q = &report["quality"]["human"];
     format!(
-        "{}: α = {}, {} + {} iterations, penetration max {} m, foot skate {} m/frame, W-MPJPE {} mm, WA-MPJPE {} mm → {}",
-        report["clip"].as_str().unwrap_or("?"),
-        num(&report["scale"], 4),
-        len(&report["losses"]["alignment_history"]),
-        len(&report["losses"]["consistency_history"]),
-        num(&q["penetration_max_m"], 3),
-        num(&q["foot_skate_m"], 4),
-        num(&m["w_mpjpe_mm"], 1),
-        num(&m["wa_mpjpe_mm"], 1),
+        "{}: α = {:.4}, {} + {} iterations, penetration max {:.3} m, foot skate {:.4} m/frame, W-MPJPE {} mm, WA-MPJPE {} mm → {}",
+        report.clip,
+        report.scale,
+        report.losses.alignment_history.len(),
+        report.losses.consistency_history.len(),
+        q.penetration_max_m,
+        q.foot_skate_m,
+        metric(|m| m.w_mpjpe_mm),
+        metric(|m| m.wa_mpjpe_mm),
         out.display()
     )
 }

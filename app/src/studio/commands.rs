@@ -284,7 +284,7 @@ fn is_navigation(k: Key) -> bool {
     )
 }
 
-/// The commands whose shortcut was pressed this frame (consumed from the input, most
+/// The commands whose shortcut was pressed since the last frame, once per press (consumed from the input, most
 /// specific modifiers first so Ctrl+Shift+Z is not read as Ctrl+Z). With a widget focused,
 /// the keys it uses itself (arrows, Space, Home, End) are left to it.
 pub fn pressed(ctx: &eframe::egui::Context, widget_focused: bool) -> Vec<Command> {
@@ -300,13 +300,13 @@ pub fn pressed(ctx: &eframe::egui::Context, widget_focused: bool) -> Vec<Command
         let m = c.shortcut.map(|s| s.modifiers).unwrap_or_default();
         std::cmp::Reverse(u8::from(m.shift) + u8::from(m.command) + u8::from(m.alt))
     });
+    // Every press counts: two arrow presses between frames step two frames.
     let mut out = Vec::new();
     ctx.input_mut(|i| {
         for c in rows {
-            if let Some(s) = &c.shortcut
-                && i.consume_shortcut(s)
-            {
-                out.push(c.command);
+            if let Some(s) = &c.shortcut {
+                let n = i.count_and_consume_key(s.modifiers, s.logical_key);
+                out.extend(std::iter::repeat_n(c.command, n));
             }
         }
     });

@@ -4,7 +4,7 @@
 use super::live::Live;
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints};
-use meshmimic_core::recon::pipeline::RunSettings;
+use meshmimic_core::run::RunSettings;
 use meshmimic_core::recon::settings::{FieldInfo, ReconSettings};
 use meshmimic_core::recon::solver::Losses;
 use meshmimic_core::retarget::RetargetSettings;
@@ -187,17 +187,24 @@ pub fn losses(ui: &mut egui::Ui, live: &Live) {
         .y_axis_label("log10 loss")
         .show(ui, |p| {
             for (name, f) in series {
-                let pts: PlotPoints = hist
+                // A term that is zero (absent from this stage, or switched off) has no
+                // logarithm: left out, not drawn at a floor where it would look like a
+                // spike down.
+                let pts: Vec<[f64; 2]> = hist
                     .iter()
-                    .map(|(i, l)| [*i as f64, f(l).max(1e-12).log10()])
+                    .filter(|(_, l)| f(l) > 0.0)
+                    .map(|(i, l)| [*i as f64, f(l).log10()])
                     .collect();
-                p.line(Line::new(name, pts));
+                if !pts.is_empty() {
+                    p.line(Line::new(name, PlotPoints::from(pts)));
+                }
             }
         });
     let lap: PlotPoints = live
         .retarget
         .iter()
-        .map(|s| [s.frame as f64, s.laplacian.max(1e-12).log10()])
+        .filter(|s| s.laplacian > 0.0)
+        .map(|s| [s.frame as f64, s.laplacian.log10()])
         .collect();
     Plot::new("retarget energy")
         .height((ui.available_height() - 8.0).max(80.0))

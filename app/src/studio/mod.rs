@@ -8,7 +8,6 @@ pub mod history;
 pub mod import;
 pub mod inspector;
 pub mod live;
-pub mod pipeline;
 pub mod project;
 pub mod scene3d;
 pub mod timeline;
@@ -27,9 +26,8 @@ use meshmimic_core::bundle::Clip;
 #[cfg(not(target_arch = "wasm32"))]
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::recon::contacts::BandStroke;
-use meshmimic_core::recon::pipeline::trim_clip;
+use meshmimic_core::run::{RobotSpec, StageId, Update, first_affected, trim_clip};
 use meshmimic_core::scene::primitives::{PrimitiveEdit, PrimitiveId, PrimitiveSet};
-use pipeline::{StageId, first_affected};
 use project::{ClipStatus, Project, ProjectClip};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -102,39 +100,41 @@ fn view_path(project: &Path) -> PathBuf {
 }
 
 /// A background export of the approved clips.
+/// One approved clip to export.
+struct ExportClip {
+    name: String,
+    dir: PathBuf,
+    clip: ProjectClip,
+    /// The finished run on screen, when it is this clip's with its current settings.
+    shown: Option<Arc<meshmimic_core::run::RunResult>>,
+}
+
 struct ExportJob {
     progress: Arc<std::sync::Mutex<(usize, usize, String)>>,
     done: std::sync::mpsc::Receiver<Result<usize, String>>,
 }
 
-/// The studio.
+/// The studio: the document (what is saved), the view (what the user looks at), the
+/// caches (rebuilt from both), the solver's worker and live solution, and test hooks.
 pub struct StudioApp {
-    pub project: Project,
-    pub project_path: Option<PathBuf>,
-    /// Each clip as loaded (all frames) and the view the studio works on (trimmed).
-    full_clips: Vec<Option<Arc<Clip>>>,
-    clips: Vec<Option<Arc<Clip>>>,
-    load_errors: Vec<Option<String>>,
+    pub doc: Document,
     pub current: usize,
     pub playhead: usize,
     pub playing: bool,
     play_accum: f64,
-    history: History,
     worker: worker::Worker,
     pub live: Live,
     summaries: Vec<Option<Summary>>,
-    frames: video::FrameCache,
-    overlay_tex: Option<((usize, usize, u64), egui::TextureHandle)>,
-    depth_tex: Option<((usize, usize), egui::TextureHandle)>,
-    geometry: Arc<Geometry>,
-    geometry_key: Option<(usize, usize, u64, u64, scene3d::Layers, Option<PrimitiveId>)>,
-    geometry_version: u64,
     pub camera: OrbitCamera,
     framed: bool,
     pub layers: scene3d::Layers,
     pub overlays: video::Overlays,
     pub tool: Tool,
     pub brush_radius_px: f32,
+    /// The selection the terrain list last showed (a new one is scrolled into view).
+    listed_selection: Option<PrimitiveId>,
+    /// Where the brush was at the last frame of a drag (depth pixels).
+    brush_last: Option<[f32; 2]>,
     /// The clip's state when the current drag began (a drag is one undo step).
     drag_before: Option<ProjectClip>,
     pub tab: Tab,
@@ -147,8 +147,48 @@ pub struct StudioApp {
     export: Option<ExportJob>,
     /// Where "export approved" writes (one folder per clip).
     pub export_dir: PathBuf,
-    dirty: bool,
-    last_autosave: Instant,
+    ctx: Option<egui::Context>,
+    /// "Import video…".
+    pub import: import::ImportDialog,
+    /// Clips of the last export written from the run on screen (not run again).
+    pub exports_as_shown: usize,
+    cache: Caches,
+    pub hooks: TestHooks,
+}
+
+/// What is saved and undone: the project, its clips as loaded and trimmed, the edit
+/// history, the robot.
+pub struct Document {
+    pub project: Project,
+    pub project_path: Option<PathBuf>,
+    /// Each clip as loaded (all frames) and the view the studio works on (trimmed).
+    pub full_clips: Vec<Option<Arc<Clip>>>,
+    pub clips: Vec<Option<Arc<Clip>>>,
+    pub load_errors: Vec<Option<String>>,
+    pub history: History,
+    pub dirty: bool,
+    pub last_autosave: Instant,
+    pub edits_version: u64,
+    /// The robot every clip is retargeted to.
+    pub robot: Arc<RobotSpec>,
+    /// The robot's visual meshes, simplified for drawing (empty: draw its colliders).
+    pub robot_meshes: Arc<Vec<meshmimic_core::robot::BodyMesh>>,
+}
+
+/// What is rebuilt from the document and the live solution (never saved).
+struct Caches {
+    frames: video::FrameCache,
+    overlay_tex: Option<((usize, usize, u64), egui::TextureHandle)>,
+    depth_tex: Option<((usize, usize), egui::TextureHandle)>,
+    geometry: Arc<Geometry>,
+    geometry_key: Option<(usize, usize, u64, u64, scene3d::Layers, Option<PrimitiveId>)>,
+    geometry_version: u64,
+    primitives_cache: Option<(u64, Arc<PrimitiveSet>)>,
+}
+
+/// Hooks for tests and the screenshot tool.
+#[derive(Default)]
+pub struct TestHooks {
     /// The last drawn rect of the video image (tests aim the brush with it).
     pub video_rect: Option<egui::Rect>,
     pub viewport_rect: Option<egui::Rect>,
@@ -157,11 +197,6 @@ pub struct StudioApp {
     pub deterministic: bool,
     /// Drop keyboard focus on the next frame (tests).
     pub clear_focus: bool,
-    edits_version: u64,
-    ctx: Option<egui::Context>,
-    primitives_cache: Option<(u64, Arc<PrimitiveSet>)>,
-    /// "Import video…".
-    pub import: import::ImportDialog,
 }
 
 impl StudioApp {
@@ -185,31 +220,35 @@ impl StudioApp {
             .and_then(|p| p.parent())
             .map_or_else(|| PathBuf::from("export"), |d| d.join("export"));
         let mut app = Self {
-            project,
-            project_path,
-            full_clips: vec![None; n],
-            clips: vec![None; n],
-            load_errors: vec![None; n],
+            doc: Document {
+                project,
+                project_path,
+                full_clips: vec![None; n],
+                clips: vec![None; n],
+                load_errors: vec![None; n],
+                history: History::default(),
+                dirty: false,
+                last_autosave: Instant::now(),
+                edits_version: 0,
+                robot: Arc::new(RobotSpec::g1()),
+                robot_meshes: Arc::new(Vec::new()),
+            },
             current: 0,
             playhead: 0,
             playing: false,
             play_accum: 0.0,
-            history: History::default(),
             worker,
             live: Live::default(),
             summaries: vec![None; n],
-            frames,
-            overlay_tex: None,
-            depth_tex: None,
-            geometry: Arc::new(Geometry::default()),
-            geometry_key: None,
-            geometry_version: 0,
             camera: OrbitCamera::default(),
             framed: false,
             layers: scene3d::Layers::default(),
             overlays: video::Overlays::default(),
             tool: Tool::Select,
-            brush_radius_px: 3.0,
+            // About 1 % of a 512-pixel-wide depth map: a visible disc on the video.
+            brush_radius_px: 6.0,
+            brush_last: None,
+            listed_selection: None,
             drag_before: None,
             tab: Tab::Weights,
             show_help: false,
@@ -223,19 +262,24 @@ impl StudioApp {
             status: String::new(),
             export: None,
             export_dir,
-            dirty: false,
-            last_autosave: Instant::now(),
-            video_rect: None,
-            viewport_rect: None,
-            timeline_rect: None,
-            deterministic: false,
-            clear_focus: false,
-            edits_version: 0,
             ctx: Some(cc.egui_ctx.clone()),
-            primitives_cache: None,
             import: import::ImportDialog::default(),
+            exports_as_shown: 0,
+            cache: Caches {
+                frames,
+                overlay_tex: None,
+                depth_tex: None,
+                geometry: Arc::new(Geometry::default()),
+                geometry_key: None,
+                geometry_version: 0,
+                primitives_cache: None,
+            },
+            hooks: TestHooks::default(),
         };
+        #[cfg(not(target_arch = "wasm32"))]
+        app.load_project_robot();
         let view = app
+            .doc
             .project_path
             .as_ref()
             .and_then(|p| std::fs::read_to_string(view_path(p)).ok())
@@ -247,6 +291,54 @@ impl StudioApp {
             app.playhead = view.playhead;
         }
         app
+    }
+
+    /// The project's robot (its model, profile and visual meshes); the built-in G1 when
+    /// it has none or it cannot be loaded (the status line says why).
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn load_project_robot(&mut self) {
+        let Some(r) = self.doc.project.robot.clone() else {
+            return;
+        };
+        let base = self
+            .doc
+            .project_path
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("project.mmproj.json"));
+        let (model, profile) = r.paths(&base);
+        match RobotSpec::load(&model, profile.as_deref()) {
+            Ok(loaded) => self.set_robot(loaded),
+            Err(e) => {
+                self.status = format!("robot {}: {e}; retargeting to the built-in G1", model.display());
+            }
+        }
+    }
+
+    /// Retargets to `loaded` from now on (the open clip's retarget restarts) and draws its
+    /// visual meshes.
+    pub fn set_robot(&mut self, loaded: meshmimic_core::run::LoadedSpec) {
+        let visual: Vec<_> = loaded
+            .meshes
+            .iter()
+            .filter(|m| m.role == meshmimic_core::robot::MeshRole::Visual)
+            .map(|m| scene3d::simplified(m, 0.004))
+            .collect();
+        if !loaded.notes.is_empty() {
+            self.status = loaded.notes.join("; ");
+        }
+        self.doc.robot_meshes = Arc::new(visual);
+        self.doc.robot = Arc::new(loaded.spec);
+        self.cache.geometry_key = None;
+        if let Some(clip) = self.clip().cloned() {
+            let pc = &self.doc.project.clips[self.current];
+            self.live = Live::default();
+            self.live.generation = self.worker.open(
+                clip,
+                pc.settings.clone(),
+                pc.edits.clone(),
+                self.doc.robot.clone(),
+            );
+        }
     }
 
     /// The view state now.
@@ -305,7 +397,7 @@ impl StudioApp {
     }
 
     fn save_view(&self) {
-        if let Some(p) = &self.project_path
+        if let Some(p) = &self.doc.project_path
             && let Ok(text) = serde_json::to_string_pretty(&self.view_state())
         {
             let _ = std::fs::write(view_path(p), text);
@@ -313,18 +405,18 @@ impl StudioApp {
     }
 
     fn clip_dir(&self, i: usize) -> PathBuf {
-        let src = &self.project.clips[i].source;
-        match &self.project_path {
+        let src = &self.doc.project.clips[i].source;
+        match &self.doc.project_path {
             Some(p) if src.is_relative() => p.parent().unwrap_or(Path::new(".")).join(src),
             _ => src.clone(),
         }
     }
 
     fn load(&mut self, i: usize) -> Option<Arc<Clip>> {
-        if i >= self.clips.len() {
+        if i >= self.doc.clips.len() {
             return None;
         }
-        if self.full_clips[i].is_none() && self.load_errors[i].is_none() {
+        if self.doc.full_clips[i].is_none() && self.doc.load_errors[i].is_none() {
             let dir = self.clip_dir(i);
             #[cfg(not(target_arch = "wasm32"))]
             let read = Some(read_bundle(&dir));
@@ -332,21 +424,21 @@ impl StudioApp {
             #[cfg(target_arch = "wasm32")]
             let read = web::clip_bundle(&dir, self.ctx.clone());
             match read {
-                Some(Ok(c)) => self.full_clips[i] = Some(Arc::new(c)),
-                Some(Err(e)) => self.load_errors[i] = Some(format!("{}: {e}", dir.display())),
+                Some(Ok(c)) => self.doc.full_clips[i] = Some(Arc::new(c)),
+                Some(Err(e)) => self.doc.load_errors[i] = Some(format!("{}: {e}", dir.display())),
                 None => {}
             }
         }
         self.retrim(i);
-        self.clips[i].clone()
+        self.doc.clips[i].clone()
     }
 
     /// The working view of clip `i`: its frames within the trim.
     fn retrim(&mut self, i: usize) {
-        let Some(full) = self.full_clips[i].clone() else {
+        let Some(full) = self.doc.full_clips[i].clone() else {
             return;
         };
-        self.clips[i] = match trim_clip(&full, &self.project.clips[i].edits) {
+        self.doc.clips[i] = match trim_clip(&full, &self.doc.project.clips[i].edits) {
             Ok(std::borrow::Cow::Borrowed(_)) => Some(full),
             Ok(std::borrow::Cow::Owned(c)) => Some(Arc::new(c)),
             Err(e) => {
@@ -358,7 +450,7 @@ impl StudioApp {
 
     /// Frames of the clip as loaded (before the trim).
     pub fn full_frames(&self) -> usize {
-        self.full_clips
+        self.doc.full_clips
             .get(self.current)
             .and_then(|c| c.as_ref())
             .map_or(1, |c| c.meta.frames)
@@ -366,12 +458,12 @@ impl StudioApp {
 
     /// The open clip.
     pub fn clip(&self) -> Option<&Arc<Clip>> {
-        self.clips.get(self.current)?.as_ref()
+        self.doc.clips.get(self.current)?.as_ref()
     }
 
     /// Where imported clips go by default: `clips/` beside the project file.
     pub fn clips_dir(&self) -> PathBuf {
-        self.project_path
+        self.doc.project_path
             .as_ref()
             .and_then(|p| p.parent())
             .map_or_else(|| PathBuf::from("clips"), |d| d.join("clips"))
@@ -379,25 +471,25 @@ impl StudioApp {
 
     /// Adds a clip bundle to the project (one undo-less step: the bundle is on disk) and opens it.
     pub fn add_clip(&mut self, name: &str, dir: &Path) -> usize {
-        let i = match &self.project_path {
-            Some(p) => self.project.add_clip(p, name, dir),
+        let i = match &self.doc.project_path {
+            Some(p) => self.doc.project.add_clip(p, name, dir),
             None => {
-                self.project.clips.push(ProjectClip::new(name, dir));
-                self.project.clips.len() - 1
+                self.doc.project.clips.push(ProjectClip::new(name, dir));
+                self.doc.project.clips.len() - 1
             }
         };
-        self.full_clips.push(None);
-        self.clips.push(None);
-        self.load_errors.push(None);
+        self.doc.full_clips.push(None);
+        self.doc.clips.push(None);
+        self.doc.load_errors.push(None);
         self.summaries.push(None);
-        self.dirty = true;
+        self.doc.dirty = true;
         self.open_clip(i);
         i
     }
 
     /// Opens clip `i` and starts its pipeline.
     pub fn open_clip(&mut self, i: usize) {
-        if i >= self.project.clips.len() {
+        if i >= self.doc.project.clips.len() {
             return;
         }
         if let Some(s) = self.live.summary {
@@ -408,35 +500,42 @@ impl StudioApp {
         self.live = Live::default();
         self.framed = false;
         self.selected_polygon = None;
-        self.primitives_cache = None;
-        if self.project.clips[i].status == ClipStatus::New {
-            self.project.clips[i].status = ClipStatus::InReview;
-            self.dirty = true;
+        self.cache.primitives_cache = None;
+        if self.doc.project.clips[i].status == ClipStatus::New {
+            self.doc.project.clips[i].status = ClipStatus::InReview;
+            self.doc.dirty = true;
         }
         match self.load(i) {
             Some(clip) => {
-                let pc = &self.project.clips[i];
+                let pc = &self.doc.project.clips[i];
                 self.live.generation =
                     self.worker
-                        .open(clip, pc.settings.clone(), pc.edits.clone());
+                        .open(
+                        clip,
+                        pc.settings.clone(),
+                        pc.edits.clone(),
+                        self.doc.robot.clone(),
+                    );
                 self.status = format!("opened {}", pc.name);
             }
             None => {
                 // (In the browser: the bundle is still being fetched.)
-                self.status = self.load_errors[i]
+                self.status = self.doc.load_errors[i]
                     .clone()
-                    .unwrap_or_else(|| format!("loading {}…", self.project.clips[i].name));
+                    .unwrap_or_else(|| format!("loading {}…", self.doc.project.clips[i].name));
             }
         }
     }
 
     fn trim_range(&self) -> (usize, usize) {
         let n = self
+            .doc
             .clips
             .get(self.current)
             .and_then(|c| c.as_ref())
             .map_or(1, |c| c.meta.frames);
         match self
+            .doc
             .project
             .clips
             .get(self.current)
@@ -451,13 +550,13 @@ impl StudioApp {
     /// false: a drag in progress) and restarts the pipeline downstream of the change.
     pub fn change_clip(&mut self, label: &str, after: ProjectClip, record: bool) {
         let i = self.current;
-        let before = self.project.clips[i].clone();
+        let before = self.doc.project.clips[i].clone();
         if before == after {
             return;
         }
         if record {
             let b = self.drag_before.take().unwrap_or_else(|| before.clone());
-            self.history.push(Step {
+            self.doc.history.push(Step {
                 clip: i,
                 label: label.into(),
                 before: b,
@@ -465,25 +564,30 @@ impl StudioApp {
             });
         }
         self.restart_for(&before, &after);
-        self.project.clips[i] = after;
-        self.dirty = true;
+        self.doc.project.clips[i] = after;
+        self.doc.dirty = true;
     }
 
     fn restart_for(&mut self, before: &ProjectClip, after: &ProjectClip) {
         if before.edits != after.edits {
-            self.edits_version += 1;
+            self.doc.edits_version += 1;
         }
         if before.edits.trim != after.edits.trim {
             // Other frames: a fresh pipeline on the newly trimmed clip.
             let i = self.current;
-            self.project.clips[i] = after.clone();
+            self.doc.project.clips[i] = after.clone();
             self.retrim(i);
             self.live = Live::default();
-            if let Some(clip) = self.clips[i].clone() {
+            if let Some(clip) = self.doc.clips[i].clone() {
                 self.playhead = self.playhead.min(clip.meta.frames.saturating_sub(1));
                 self.live.generation =
                     self.worker
-                        .open(clip, after.settings.clone(), after.edits.clone());
+                        .open(
+                        clip,
+                        after.settings.clone(),
+                        after.edits.clone(),
+                        self.doc.robot.clone(),
+                    );
                 self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
                 self.metrics.result_arrived = false;
             }
@@ -505,12 +609,12 @@ impl StudioApp {
     /// Begins a drag: the state now is what its single undo step will restore.
     fn begin_drag(&mut self) {
         if self.drag_before.is_none() {
-            self.drag_before = Some(self.project.clips[self.current].clone());
+            self.drag_before = Some(self.doc.project.clips[self.current].clone());
         }
     }
 
     pub fn undo(&mut self) {
-        if let Some(step) = self.history.undo().cloned() {
+        if let Some(step) = self.doc.history.undo().cloned() {
             self.restore(
                 step.clip,
                 step.after,
@@ -521,7 +625,7 @@ impl StudioApp {
     }
 
     pub fn redo(&mut self) {
-        if let Some(step) = self.history.redo().cloned() {
+        if let Some(step) = self.doc.history.redo().cloned() {
             self.restore(
                 step.clip,
                 step.before,
@@ -533,18 +637,18 @@ impl StudioApp {
 
     fn restore(&mut self, clip: usize, from: ProjectClip, to: ProjectClip, msg: &str) {
         if clip != self.current {
-            self.project.clips[clip] = to;
+            self.doc.project.clips[clip] = to;
             self.open_clip(clip);
         } else {
             self.restart_for(&from, &to);
-            self.project.clips[clip] = to;
+            self.doc.project.clips[clip] = to;
         }
-        self.dirty = true;
+        self.doc.dirty = true;
         self.status = msg.into();
     }
 
     fn set_status(&mut self, s: ClipStatus) {
-        let mut c = self.project.clips[self.current].clone();
+        let mut c = self.doc.project.clips[self.current].clone();
         let r = match s {
             ClipStatus::Approved => c.approve(),
             ClipStatus::Rejected => c.reject(),
@@ -554,7 +658,7 @@ impl StudioApp {
         match r {
             Ok(()) => {
                 self.change_clip(&format!("mark {s}"), c, true);
-                self.status = format!("{} is {s}", self.project.clips[self.current].name);
+                self.status = format!("{} is {s}", self.doc.project.clips[self.current].name);
             }
             Err(e) => self.status = e.to_string(),
         }
@@ -562,22 +666,22 @@ impl StudioApp {
 
     /// Writes the project file (atomic: temp + rename; the previous file kept as .bak).
     pub fn save(&mut self) -> anyhow::Result<()> {
-        let Some(p) = self.project_path.clone() else {
+        let Some(p) = self.doc.project_path.clone() else {
             anyhow::bail!("this project has no file yet");
         };
         #[cfg(target_arch = "wasm32")]
         {
             // Back to the server (`meshmimic serve --allow-edits`), else a download.
-            let text = self.project.to_json(&p)?;
+            let text = self.doc.project.to_json(&p)?;
             self.status = web::save_project(&p, text);
         }
         #[cfg(not(target_arch = "wasm32"))]
         {
-            self.project.save(&p)?;
+            self.doc.project.save(&p)?;
             self.save_view();
             self.status = format!("saved {}", p.display());
         }
-        self.dirty = false;
+        self.doc.dirty = false;
         Ok(())
     }
 
@@ -586,10 +690,10 @@ impl StudioApp {
         if cfg!(target_arch = "wasm32") {
             return;
         }
-        if self.dirty && self.last_autosave.elapsed().as_secs_f64() > 5.0 {
-            self.last_autosave = Instant::now();
-            if let Some(p) = &self.project_path
-                && let Err(e) = self.project.autosave(p).map(|_| ())
+        if self.doc.dirty && self.doc.last_autosave.elapsed().as_secs_f64() > 5.0 {
+            self.doc.last_autosave = Instant::now();
+            if let Some(p) = &self.doc.project_path
+                && let Err(e) = self.doc.project.autosave(p).map(|_| ())
             {
                 self.status = format!("autosave failed: {e}");
             }
@@ -601,20 +705,33 @@ impl StudioApp {
         if self.export.is_some() {
             return;
         }
-        let jobs: Vec<(String, PathBuf, ProjectClip)> = self
+        let jobs: Vec<ExportClip> = self
+            .doc
             .project
             .clips
             .iter()
             .enumerate()
             .filter(|(_, c)| c.status == ClipStatus::Approved)
-            .map(|(i, c)| (c.name.clone(), self.clip_dir(i), c.clone()))
+            .map(|(i, c)| ExportClip {
+                name: c.name.clone(),
+                dir: self.clip_dir(i),
+                clip: c.clone(),
+                // The run on screen, when it is of these very settings and edits: what
+                // the curator saw is written as it is, without running it again.
+                shown: self.live.result.clone().filter(|r| {
+                    i == self.current
+                        && r.settings == c.settings
+                        && r.edits == c.edits
+                        && *r.robot == *self.doc.robot
+                }),
+            })
             .collect();
         #[cfg(target_arch = "wasm32")]
         {
             let _ = jobs;
             self.status = format!(
                 "export runs in the native studio or `meshmimic export` ({} approved clip(s))",
-                self.project.approved().count()
+                self.doc.project.approved().count()
             );
         }
         #[cfg(not(target_arch = "wasm32"))]
@@ -622,30 +739,49 @@ impl StudioApp {
     }
 
     #[cfg(not(target_arch = "wasm32"))]
-    fn spawn_export(&mut self, jobs: Vec<(String, PathBuf, ProjectClip)>) {
+    fn spawn_export(&mut self, jobs: Vec<ExportClip>) {
         let out = self.export_dir.clone();
+        let robot = self.doc.robot.clone();
         let progress = Arc::new(std::sync::Mutex::new((0, jobs.len(), String::new())));
-        let (tx, rx) = std::sync::mpsc::channel();
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
         let p2 = progress.clone();
+        self.exports_as_shown = jobs.iter().filter(|j| j.shown.is_some()).count();
         std::thread::spawn(move || {
             let r = (|| -> anyhow::Result<usize> {
-                for (k, (name, dir, pc)) in jobs.iter().enumerate() {
+                for (k, job) in jobs.iter().enumerate() {
+                    let name = &job.name;
                     if let Ok(mut g) = p2.lock() {
                         *g = (k, g.1, name.clone());
                     }
-                    let clip = read_bundle(dir)?;
-                    crate::pipeline::export_clip(
-                        dir,
-                        &clip,
-                        &pc.settings,
-                        &pc.edits,
-                        &out.join(name),
-                        &mut |stage, _| {
-                            if let Ok(mut g) = p2.lock() {
-                                g.2 = format!("{name}: {stage}");
-                            }
-                        },
-                    )?;
+                    let mut progress = |stage: &str, _: f64| {
+                        if let Ok(mut g) = p2.lock() {
+                            g.2 = format!("{name}: {stage}");
+                        }
+                    };
+                    match &job.shown {
+                        Some(result) => {
+                            crate::export::write_export(
+                                &job.dir,
+                                result,
+                                &out.join(name),
+                                0.0,
+                                &mut progress,
+                                &mut crate::export::NoObserver,
+                            )?;
+                        }
+                        None => {
+                            let clip = Arc::new(read_bundle(&job.dir)?);
+                            crate::export::export_clip(
+                                &job.dir,
+                                clip,
+                                &job.clip.settings,
+                                &job.clip.edits,
+                                robot.clone(),
+                                &out.join(name),
+                                &mut progress,
+                            )?;
+                        }
+                    }
                 }
                 Ok(jobs.len())
             })();
@@ -654,18 +790,24 @@ impl StudioApp {
         self.export = Some(ExportJob { progress, done: rx });
     }
 
+    /// The status line of a finished export.
+    fn export_status(&self, r: &Result<usize, String>) -> String {
+        match r {
+            Ok(n) => format!(
+                "exported {n} approved clip(s) to {} ({} as shown, without running again)",
+                self.export_dir.display(),
+                self.exports_as_shown
+            ),
+            Err(e) => format!("export failed: {e}"),
+        }
+    }
+
     /// Waits for a running export (tests).
     pub fn wait_export(&mut self) -> Option<Result<usize, String>> {
         let job = self.export.take()?;
         let r = job.done.recv().ok();
         if let Some(r) = &r {
-            self.status = match r {
-                Ok(n) => format!(
-                    "exported {n} approved clip(s) to {}",
-                    self.export_dir.display()
-                ),
-                Err(e) => format!("export failed: {e}"),
-            };
+            self.status = self.export_status(r);
         }
         r
     }
@@ -676,7 +818,7 @@ impl StudioApp {
         if let Some(clip) = self.clip().cloned()
             && let Some(ctx) = self.ctx.clone()
         {
-            self.frames.wait_for(&ctx, &clip, self.playhead);
+            self.cache.frames.wait_for(&ctx, &clip, self.playhead);
         }
     }
 
@@ -705,6 +847,27 @@ impl StudioApp {
     }
 
     /// Selects the highest horizontal polygon (a box top, when there is one).
+    /// Where the selected polygon's vertex handles are on screen (tests aim a drag with it).
+    pub fn polygon_handles(&self) -> Vec<egui::Pos2> {
+        let (Some(id), Some(rect), Some(frame)) = (
+            self.selected_polygon,
+            self.hooks.viewport_rect,
+            self.live.frame.clone(),
+        ) else {
+            return Vec::new();
+        };
+        let Some(set) = self.cache.primitives_cache.as_ref().map(|(_, s)| s.clone()) else {
+            return Vec::new();
+        };
+        let ex = frame.primitives(&set);
+        ex.get(id).map_or(Vec::new(), |ep| {
+            ep.world_outline()
+                .iter()
+                .filter_map(|p| self.camera.project(rect, &p.coords))
+                .collect()
+        })
+    }
+
     pub fn select_highest_polygon(&mut self) {
         let (Some(set), Some(frame)) = (self.primitives(), self.live.frame.clone()) else {
             return;
@@ -740,14 +903,14 @@ impl StudioApp {
                 break;
             }
             for (g, u) in batch {
-                if matches!(u, pipeline::Update::Contacts(_)) && self.live.consistency.is_empty() {
+                if matches!(u, Update::Contacts(_)) && self.live.consistency.is_empty() {
                     // Metric from here on: frame the camera on the aligned human.
                     self.framed = false;
                 }
                 if g == self.worker.generation() {
                     if matches!(
                         u,
-                        pipeline::Update::Recon { .. } | pipeline::Update::Robot { .. }
+                        Update::Recon { .. } | Update::Robot { .. }
                     ) && let Some((pg, _)) = self.metrics.pending_edit
                         && pg == g
                     {
@@ -777,7 +940,7 @@ impl StudioApp {
             Command::FirstFrame => self.playhead = lo,
             Command::LastFrame => self.playhead = last,
             Command::NextClip => {
-                if self.current + 1 < self.project.clips.len() {
+                if self.current + 1 < self.doc.project.clips.len() {
                     self.open_clip(self.current + 1);
                 }
             }
@@ -837,25 +1000,25 @@ impl StudioApp {
     /// The terrain as edited (π³ world), cached per edit version.
     fn primitives(&mut self) -> Option<Arc<PrimitiveSet>> {
         let scene = self.live.scene.as_ref()?;
-        if let Some((v, p)) = &self.primitives_cache
-            && *v == self.edits_version
+        if let Some((v, p)) = &self.cache.primitives_cache
+            && *v == self.doc.edits_version
         {
             return Some(p.clone());
         }
         let mut set = scene.raw_primitives.clone();
-        for e in &self.project.clips[self.current].edits.terrain {
+        for e in &self.doc.project.clips[self.current].edits.terrain {
             let _ = set.apply(e);
         }
         let set = Arc::new(set);
-        self.primitives_cache = Some((self.edits_version, set.clone()));
+        self.cache.primitives_cache = Some((self.doc.edits_version, set.clone()));
         Some(set)
     }
 
     fn push_terrain_edit(&mut self, label: &str, edit: PrimitiveEdit, record: bool) {
-        let mut c = self.project.clips[self.current].clone();
+        let mut c = self.doc.project.clips[self.current].clone();
         c.edits.terrain.push(edit);
         self.change_clip(label, c, record);
-        self.primitives_cache = None;
+        self.cache.primitives_cache = None;
     }
 
     // -------------------------------------------------------------------------------
@@ -867,14 +1030,14 @@ impl StudioApp {
             ui.separator();
             let ctx = ui.ctx().clone();
             if ui
-                .add_enabled(self.history.can_undo(), egui::Button::new("Undo"))
+                .add_enabled(self.doc.history.can_undo(), egui::Button::new("Undo"))
                 .on_hover_text(commands::label_with_shortcut(&ctx, Command::Undo))
                 .clicked()
             {
                 self.undo();
             }
             if ui
-                .add_enabled(self.history.can_redo(), egui::Button::new("Redo"))
+                .add_enabled(self.doc.history.can_redo(), egui::Button::new("Redo"))
                 .on_hover_text(commands::label_with_shortcut(&ctx, Command::Redo))
                 .clicked()
             {
@@ -941,7 +1104,7 @@ impl StudioApp {
         ui.heading("Clips");
         let mut open = None;
         egui::ScrollArea::vertical().show(ui, |ui| {
-            for (i, c) in self.project.clips.iter().enumerate() {
+            for (i, c) in self.doc.project.clips.iter().enumerate() {
                 let badge = c.status.label();
                 let color = match c.status {
                     ClipStatus::New => Color32::from_rgb(150, 150, 150),
@@ -973,7 +1136,7 @@ impl StudioApp {
                         .weak(),
                     );
                 }
-                if let Some(e) = &self.load_errors[i] {
+                if let Some(e) = &self.doc.load_errors[i] {
                     ui.label(RichText::new(e).small().color(Color32::RED));
                 }
                 if !c.notes.is_empty() {
@@ -1003,21 +1166,22 @@ impl StudioApp {
         });
         let t = self.playhead.min(clip.meta.frames.saturating_sub(1));
         let ctx = ui.ctx().clone();
-        let tex = match self.frames.get(&ctx, &clip, t) {
+        let tex = match self.cache.frames.get(&ctx, &clip, t) {
             Some(t) => t,
             None => {
                 if self
+                    .cache
                     .depth_tex
                     .as_ref()
                     .is_none_or(|(k, _)| *k != (self.current, t))
                 {
                     let img = video::depth_image(&clip, t);
-                    self.depth_tex = Some((
+                    self.cache.depth_tex = Some((
                         (self.current, t),
                         ctx.load_texture("depth", img, egui::TextureOptions::NEAREST),
                     ));
                 }
-                match &self.depth_tex {
+                match &self.cache.depth_tex {
                     Some((_, h)) => h.clone(),
                     None => return,
                 }
@@ -1030,7 +1194,7 @@ impl StudioApp {
         let size = egui::vec2(w, w / aspect);
         let (rect, resp) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
         resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "video frame"));
-        self.video_rect = Some(rect);
+        self.hooks.video_rect = Some(rect);
         let painter = ui.painter_at(rect);
         painter.image(
             tex.id(),
@@ -1038,13 +1202,13 @@ impl StudioApp {
             egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
             Color32::WHITE,
         );
-        let pc = &self.project.clips[self.current];
+        let pc = &self.doc.project.clips[self.current];
         let key = (
             self.current,
             t,
-            self.edits_version * 64 + overlay_bits(self.overlays),
+            self.doc.edits_version * 64 + overlay_bits(self.overlays),
         );
-        if self.overlay_tex.as_ref().is_none_or(|(k, _)| *k != key) {
+        if self.cache.overlay_tex.as_ref().is_none_or(|(k, _)| *k != key) {
             let img = video::overlay_image(
                 &clip,
                 t,
@@ -1052,12 +1216,12 @@ impl StudioApp {
                 &pc.settings.contacts,
                 &pc.edits.band,
             );
-            self.overlay_tex = Some((
+            self.cache.overlay_tex = Some((
                 key,
                 ctx.load_texture("overlay", img, egui::TextureOptions::NEAREST),
             ));
         }
-        if let Some((_, h)) = &self.overlay_tex {
+        if let Some((_, h)) = &self.cache.overlay_tex {
             painter.image(
                 h.id(),
                 rect,
@@ -1076,20 +1240,52 @@ impl StudioApp {
             prims.as_deref(),
         );
         self.frame_readout(ui, t);
-        // The brush.
         if matches!(self.tool, Tool::Paint | Tool::Erase) {
-            if let Some(p) = resp.hover_pos() {
-                let r = self.brush_radius_px / clip.meta.depth_w() as f32 * rect.width();
-                painter.circle_stroke(p, r, egui::Stroke::new(1.0, Color32::WHITE));
-            }
-            if resp.drag_started() {
-                self.begin_drag();
-            }
-            if (resp.dragged() || resp.clicked())
-                && let Some(p) = resp.interact_pointer_pos()
-            {
-                let [u, v] = video::screen_to_depth_px(&clip, rect, p);
-                let mut c = self.project.clips[self.current].clone();
+            self.brush(&painter, &resp, rect, &clip, t);
+        }
+    }
+
+    /// The brush on the video: its disc under the pointer; a click or a drag paints (or
+    /// erases) the contact band of frame `t`, a drag as one undo step.
+    fn brush(
+        &mut self,
+        painter: &egui::Painter,
+        resp: &egui::Response,
+        rect: egui::Rect,
+        clip: &Clip,
+        t: usize,
+    ) {
+        if let Some(p) = resp.hover_pos() {
+            let r = self.brush_radius_px / clip.meta.depth_w() as f32 * rect.width();
+            painter.circle_stroke(p, r, egui::Stroke::new(1.0, Color32::WHITE));
+        }
+        if resp.drag_started() {
+            self.begin_drag();
+            self.brush_last = None;
+        }
+        if (resp.dragged() || resp.clicked())
+            && let Some(p) = resp.interact_pointer_pos()
+        {
+            let [u, v] = video::screen_to_depth_px(&clip, rect, p);
+            // A continuous stroke: discs half a radius apart from the last position,
+            // however far the pointer moved between two frames.
+            let r = self.brush_radius_px.max(0.5);
+            let centres: Vec<[f32; 2]> = match self.brush_last.filter(|_| resp.dragged()) {
+                Some([u0, v0]) => {
+                    let d = ((u - u0).powi(2) + (v - v0).powi(2)).sqrt();
+                    let n = (d / (0.5 * r)).ceil().max(1.0) as usize;
+                    (1..=n)
+                        .map(|k| {
+                            let f = k as f32 / n as f32;
+                            [u0 + (u - u0) * f, v0 + (v - v0) * f]
+                        })
+                        .collect()
+                }
+                None => vec![[u, v]],
+            };
+            self.brush_last = resp.dragged().then_some([u, v]);
+            let mut c = self.doc.project.clips[self.current].clone();
+            for [u, v] in centres {
                 c.edits.band.push(
                     t,
                     BandStroke {
@@ -1099,30 +1295,33 @@ impl StudioApp {
                         add: self.tool == Tool::Paint,
                     },
                 );
-                let label = if self.tool == Tool::Paint {
-                    "paint contact band"
-                } else {
-                    "erase contact band"
-                };
-                // During a drag the strokes accumulate; the step is recorded on release.
-                self.change_clip(label, c, resp.clicked());
             }
-            if resp.drag_stopped()
-                && let Some(before) = self.drag_before.take()
-            {
-                let after = self.project.clips[self.current].clone();
-                let label = if self.tool == Tool::Paint {
-                    "paint contact band"
-                } else {
-                    "erase contact band"
-                };
-                self.history.push(Step {
-                    clip: self.current,
-                    label: label.into(),
-                    before,
-                    after,
-                });
-            }
+            let label = if self.tool == Tool::Paint {
+                "paint contact band"
+            } else {
+                "erase contact band"
+            };
+            // During a drag the strokes accumulate; the step is recorded on release.
+            self.change_clip(label, c, resp.clicked());
+        }
+        if resp.drag_stopped() {
+            self.brush_last = None;
+        }
+        if resp.drag_stopped()
+            && let Some(before) = self.drag_before.take()
+        {
+            let after = self.doc.project.clips[self.current].clone();
+            let label = if self.tool == Tool::Paint {
+                "paint contact band"
+            } else {
+                "erase contact band"
+            };
+            self.doc.history.push(Step {
+                clip: self.current,
+                label: label.into(),
+                before,
+                after,
+            });
         }
     }
 
@@ -1201,7 +1400,7 @@ impl StudioApp {
         let (rect, resp) =
             ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
         resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "3D viewport"));
-        self.viewport_rect = Some(rect);
+        self.hooks.viewport_rect = Some(rect);
         let Some(clip) = self.clip().cloned() else {
             return;
         };
@@ -1211,21 +1410,22 @@ impl StudioApp {
             self.current,
             t,
             self.live.version,
-            self.edits_version,
+            self.doc.edits_version,
             self.layers,
             self.selected_polygon,
         );
-        if self.geometry_key != Some(key) {
-            self.geometry = Arc::new(scene3d::build(
+        if self.cache.geometry_key != Some(key) {
+            self.cache.geometry = Arc::new(scene3d::build(
                 &clip,
                 &self.live,
                 prims.as_deref(),
                 t,
                 self.layers,
                 self.selected_polygon,
+                &self.doc.robot_meshes,
             ));
-            self.geometry_key = Some(key);
-            self.geometry_version += 1;
+            self.cache.geometry_key = Some(key);
+            self.cache.geometry_version += 1;
             if let Some((g, at)) = self.metrics.pending_edit
                 && self.live.generation == g
                 && self.live.state.is_some()
@@ -1256,8 +1456,8 @@ impl StudioApp {
         ui.painter().add(egui_wgpu::Callback::new_paint_callback(
             rect,
             SceneCallback {
-                geometry: self.geometry.clone(),
-                version: self.geometry_version,
+                geometry: self.cache.geometry.clone(),
+                version: self.cache.geometry_version,
                 view_proj: self
                     .camera
                     .view_proj(f64::from(rect.width() / rect.height().max(1.0))),
@@ -1266,6 +1466,33 @@ impl StudioApp {
             },
         ));
         // Terrain vertex handles of the selected polygon (Select tool).
+        let handle_hit = self.terrain_handles(ui, &resp, rect, prims.clone());
+        if !handle_hit && self.drag_vertex.is_none() {
+            self.camera.handle_input(ui, &resp, true);
+            // Click to select the polygon under the pointer.
+            if resp.clicked()
+                && self.tool == Tool::Select
+                && let (Some(p), Some(set), Some(frame)) = (
+                    resp.interact_pointer_pos(),
+                    prims.clone(),
+                    self.live.frame.clone(),
+                )
+                && let Some((o, d)) = self.camera.ray(rect, p)
+            {
+                self.selected_polygon = pick_polygon(&frame.primitives(&set), o, d);
+            }
+        }
+    }
+
+    /// The selected polygon's vertex handles (Select tool): drawn, and a drag that starts
+    /// on one moves that vertex (one undo step). `true` while a handle has the pointer.
+    fn terrain_handles(
+        &mut self,
+        ui: &egui::Ui,
+        resp: &egui::Response,
+        rect: egui::Rect,
+        prims: Option<Arc<PrimitiveSet>>,
+    ) -> bool {
         let mut handle_hit = false;
         if self.tool == Tool::Select
             && let (Some(id), Some(set), Some(frame)) = (
@@ -1279,8 +1506,14 @@ impl StudioApp {
             if let Some(ep) = ex.get(id) {
                 let pts: Vec<nalgebra::Vector3<f64>> =
                     ep.world_outline().iter().map(|p| p.coords).collect();
+                // Hit-tested where the button went down: egui starts a drag only once the
+                // pointer has moved, by then it may be off the handle (the drag then
+                // orbited the camera instead).
+                let pressed_at = ui
+                    .input(|i| i.pointer.press_origin())
+                    .or_else(|| resp.interact_pointer_pos());
                 if resp.drag_started()
-                    && let Some(p) = resp.interact_pointer_pos()
+                    && let Some(p) = pressed_at
                 {
                     let hit = pts.iter().enumerate().find(|(_, q)| {
                         self.camera
@@ -1310,19 +1543,19 @@ impl StudioApp {
                         let mut c = self
                             .drag_before
                             .clone()
-                            .unwrap_or_else(|| self.project.clips[self.current].clone());
+                            .unwrap_or_else(|| self.doc.project.clips[self.current].clone());
                         c.edits
                             .terrain
                             .push(PrimitiveEdit::MoveVertex { id, index: k, to });
                         self.change_clip("move terrain vertex", c, false);
-                        self.primitives_cache = None;
+                        self.cache.primitives_cache = None;
                     }
                 }
                 if resp.drag_stopped() && self.drag_vertex.take().is_some() {
                     handle_hit = true;
                     if let Some(before) = self.drag_before.take() {
-                        let after = self.project.clips[self.current].clone();
-                        self.history.push(Step {
+                        let after = self.doc.project.clips[self.current].clone();
+                        self.doc.history.push(Step {
                             clip: self.current,
                             label: "move terrain vertex".into(),
                             before,
@@ -1339,21 +1572,7 @@ impl StudioApp {
                 }
             }
         }
-        if !handle_hit && self.drag_vertex.is_none() {
-            self.camera.handle_input(ui, &resp, true);
-            // Click to select the polygon under the pointer.
-            if resp.clicked()
-                && self.tool == Tool::Select
-                && let (Some(p), Some(set), Some(frame)) = (
-                    resp.interact_pointer_pos(),
-                    prims.clone(),
-                    self.live.frame.clone(),
-                )
-                && let Some((o, d)) = self.camera.ray(rect, p)
-            {
-                self.selected_polygon = pick_polygon(&frame.primitives(&set), o, d);
-            }
-        }
+        handle_hit
     }
 
     fn inspector(&mut self, ui: &mut egui::Ui) {
@@ -1370,7 +1589,7 @@ impl StudioApp {
             if let Some(e) = &self.live.error {
                 ui.colored_label(Color32::RED, e);
             } else if let Some(ms) = self.live.done_ms {
-                if self.deterministic {
+                if self.hooks.deterministic {
                     ui.label("solved");
                 } else {
                     ui.label(format!("solved in {:.1} s", ms / 1e3));
@@ -1390,20 +1609,20 @@ impl StudioApp {
         match self.tab {
             Tab::Weights => {
                 egui::ScrollArea::vertical().show(ui, |ui| {
-                    let mut s = self.project.clips[self.current].settings.clone();
+                    let mut s = self.doc.project.clips[self.current].settings.clone();
                     let ch = inspector::weights(ui, &mut s);
                     if ch.changed {
                         if !ch.commit {
                             self.begin_drag();
                         }
-                        let mut c = self.project.clips[self.current].clone();
+                        let mut c = self.doc.project.clips[self.current].clone();
                         c.settings = s;
                         self.change_clip("change weights", c, ch.commit);
                     } else if ch.commit
                         && let Some(before) = self.drag_before.take()
                     {
-                        let after = self.project.clips[self.current].clone();
-                        self.history.push(Step {
+                        let after = self.doc.project.clips[self.current].clone();
+                        self.doc.history.push(Step {
                             clip: self.current,
                             label: "change weights".into(),
                             before,
@@ -1420,7 +1639,7 @@ impl StudioApp {
 
     fn clip_tab(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
-        let pc = self.project.clips[self.current].clone();
+        let pc = self.doc.project.clips[self.current].clone();
         ui.label(format!("{} — {}", pc.name, pc.status.label()));
         ui.horizontal(|ui| {
             for (c, name) in [
@@ -1449,15 +1668,15 @@ impl StudioApp {
             self.begin_drag();
         }
         if r.changed() {
-            let mut c = self.project.clips[self.current].clone();
+            let mut c = self.doc.project.clips[self.current].clone();
             c.notes = notes;
             self.change_clip("edit notes", c, false);
         }
         if r.lost_focus()
             && let Some(before) = self.drag_before.take()
         {
-            let after = self.project.clips[self.current].clone();
-            self.history.push(Step {
+            let after = self.doc.project.clips[self.current].clone();
+            self.doc.history.push(Step {
                 clip: self.current,
                 label: "edit notes".into(),
                 before,
@@ -1475,12 +1694,12 @@ impl StudioApp {
             || ((r1.changed() || r2.changed()) && !r1.dragged() && !r2.dragged()))
             && a < b
         {
-            let mut c = self.project.clips[self.current].clone();
+            let mut c = self.doc.project.clips[self.current].clone();
             c.edits.trim = if a == 0 && b == n { None } else { Some([a, b]) };
             self.change_clip("trim clip", c, true);
         }
         ui.separator();
-        if !self.deterministic {
+        if !self.hooks.deterministic {
             ui.label(format!(
                 "UI: first frame {} ms · frame median {} ms · edit → update {} ms",
                 self.metrics
@@ -1501,20 +1720,31 @@ impl StudioApp {
         };
         let alpha = self.live.frame.as_ref().map_or(1.0, |f| f.scale);
         ui.label("Click a polygon in 3D (Select tool) or here; drag its yellow vertices.");
+        // Each polygon by kind, height and size in metres (several grounds read apart);
+        // the one selected in 3D is highlighted and scrolled into view.
+        let exported = self.live.frame.as_ref().map(|f| f.primitives(&set));
+        let newly_selected = self.selected_polygon != self.listed_selection;
+        self.listed_selection = self.selected_polygon;
         egui::ScrollArea::vertical()
             .max_height(160.0)
             .show(ui, |ui| {
                 for p in &set.polygons {
+                    let height = exported
+                        .as_ref()
+                        .and_then(|e| e.get(p.id))
+                        .map_or(String::new(), |e| format!(" at {:+.2} m", e.centroid().z));
                     let label = format!(
-                        "#{} {:?} · {:.2} m²",
+                        "#{} {}{height} · {:.2} m²",
                         p.id.0,
-                        p.kind,
+                        p.kind.label(),
                         p.area() * alpha * alpha
                     );
-                    if ui
-                        .selectable_label(self.selected_polygon == Some(p.id), label)
-                        .clicked()
-                    {
+                    let selected = self.selected_polygon == Some(p.id);
+                    let r = ui.selectable_label(selected, label);
+                    if selected && newly_selected {
+                        r.scroll_to_me(Some(egui::Align::Center));
+                    }
+                    if r.clicked() {
                         self.selected_polygon = Some(p.id);
                     }
                 }
@@ -1676,6 +1906,7 @@ impl eframe::App for StudioApp {
         #[cfg(target_arch = "wasm32")]
         if self.clip().is_none()
             && self
+                .doc
                 .load_errors
                 .get(self.current)
                 .is_some_and(|e| e.is_none())
@@ -1686,25 +1917,19 @@ impl eframe::App for StudioApp {
         self.pump(None);
         if let Some(job) = &self.export {
             if let Ok(r) = job.done.try_recv() {
-                self.status = match r {
-                    Ok(n) => format!(
-                        "exported {n} approved clip(s) to {}",
-                        self.export_dir.display()
-                    ),
-                    Err(e) => format!("export failed: {e}"),
-                };
+                self.status = self.export_status(&r);
                 self.export = None;
             } else {
                 ctx.request_repaint_after(std::time::Duration::from_millis(100));
             }
         }
-        if self.clear_focus {
+        if self.hooks.clear_focus {
             ctx.memory_mut(|m| {
                 if let Some(id) = m.focused() {
                     m.surrender_focus(id);
                 }
             });
-            self.clear_focus = false;
+            self.hooks.clear_focus = false;
         }
         // Shortcuts, unless a text field has the keyboard.
         if !ctx.text_edit_focused() {
@@ -1750,7 +1975,7 @@ impl eframe::App for StudioApp {
             .resizable(true)
             .show(ui, |ui| self.inspector(ui));
         let (frames, predicted, overrides, trim) = {
-            let pc = &self.project.clips[self.current];
+            let pc = &self.doc.project.clips[self.current];
             (
                 self.clip().map_or(1, |c| c.meta.frames),
                 self.live.contacts.clone(),
@@ -1761,7 +1986,7 @@ impl eframe::App for StudioApp {
         egui::Panel::bottom("timeline")
             .resizable(false)
             .show(ui, |ui| {
-                self.timeline_rect = Some(ui.max_rect());
+                self.hooks.timeline_rect = Some(ui.max_rect());
                 let actions = timeline::show(
                     ui,
                     &mut self.timeline,
@@ -1776,12 +2001,12 @@ impl eframe::App for StudioApp {
                     match a {
                         timeline::TimelineAction::Scrub(f) => self.playhead = f,
                         timeline::TimelineAction::AcceptPredicted(part) => {
-                            let mut c = self.project.clips[self.current].clone();
+                            let mut c = self.doc.project.clips[self.current].clone();
                             c.edits.parts.entries.retain(|e| e.part != part);
                             self.change_clip("accept predicted contacts", c, true);
                         }
                         timeline::TimelineAction::SetContact { part, frames, on } => {
-                            let mut c = self.project.clips[self.current].clone();
+                            let mut c = self.doc.project.clips[self.current].clone();
                             c.edits.parts.push(part, frames, on);
                             self.change_clip(
                                 if on {
@@ -1842,10 +2067,10 @@ impl eframe::App for StudioApp {
 
     fn on_exit(&mut self) {
         self.save_view();
-        if self.dirty
-            && let Some(p) = &self.project_path
+        if self.doc.dirty
+            && let Some(p) = &self.doc.project_path
         {
-            let _ = self.project.autosave(p).map(|_| ());
+            let _ = self.doc.project.autosave(p).map(|_| ());
         }
     }
 }

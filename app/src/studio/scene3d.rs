@@ -7,9 +7,9 @@ use super::live::{Live, metric_to_export, pi3_to_export};
 use super::viewport::Geometry;
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::geometry::SignedDistance;
-use meshmimic_core::recon::pipeline::ExportSdf;
+use meshmimic_core::recon::result::ExportSdf;
 use meshmimic_core::recon::solver::{world_joints, world_vertices};
-use meshmimic_core::robot::Collider;
+use meshmimic_core::robot::{BodyMesh, Collider};
 use meshmimic_core::scene::primitives::{PrimitiveId, PrimitiveSet};
 use meshmimic_core::skeleton::BODY_JOINT_PARENTS;
 use nalgebra::Vector3;
@@ -51,6 +51,47 @@ fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
+/// A visual mesh simplified for drawing every frame: vertices merged within cells of
+/// `cell_m` (vertex clustering), triangles that collapse dropped. A 100 k-triangle link
+/// becomes a few thousand at 4 mm and looks the same at the studio's distances.
+pub fn simplified(m: &BodyMesh, cell_m: f32) -> BodyMesh {
+    let mut index: std::collections::HashMap<[i32; 3], u32> = std::collections::HashMap::new();
+    let mut sums: Vec<([f32; 3], f32)> = Vec::new();
+    let remap: Vec<u32> = m
+        .vertices
+        .iter()
+        .map(|v| {
+            let key = v.map(|x| (x / cell_m).floor() as i32);
+            let next = sums.len() as u32;
+            let i = *index.entry(key).or_insert(next);
+            if i == next {
+                sums.push(([0.0; 3], 0.0));
+            }
+            let s = &mut sums[i as usize];
+            for k in 0..3 {
+                s.0[k] += v[k];
+            }
+            s.1 += 1.0;
+            i
+        })
+        .collect();
+    let mut triangles: Vec<[u32; 3]> = m
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let r = t.map(|i| remap.get(i as usize).copied().unwrap_or(0));
+            (r[0] != r[1] && r[1] != r[2] && r[0] != r[2]).then_some(r)
+        })
+        .collect();
+    triangles.sort_unstable();
+    triangles.dedup();
+    BodyMesh {
+        vertices: sums.iter().map(|(s, n)| s.map(|x| x / n)).collect(),
+        triangles,
+        ..m.clone()
+    }
+}
+
 /// The geometry at frame `t`.
 pub fn build(
     clip: &Clip,
@@ -59,6 +100,7 @@ pub fn build(
     t: usize,
     layers: Layers,
     selected: Option<PrimitiveId>,
+    robot_meshes: &[BodyMesh],
 ) -> Geometry {
     let mut g = Geometry::default();
     let (Some(scene), Some(frame)) = (&live.scene, &live.frame) else {
@@ -158,17 +200,8 @@ pub fn build(
             g.add_marker(f32x3(&pi3_to_export(frame, &p.point)), 0.012, CONTACT);
         }
     }
-    if layers.robot
-        && let Some(problem) = &live.robot_problem
-        && let Some(Some(cfg)) = live.robot.get(t)
-    {
-        let poses = problem.robot.fk(&cfg.root_pos, &cfg.root_rot, &cfg.q);
-        for (_, c) in problem.robot.world_colliders(&poses) {
-            match c {
-                Collider::Sphere { center, radius } => g.add_capsule(center, center, radius, ROBOT),
-                Collider::Capsule { a, b, radius } => g.add_capsule(a, b, radius, ROBOT),
-            }
-        }
+    if layers.robot {
+        add_robot(&mut g, live, t, robot_meshes);
     }
     if layers.cameras {
         let path: Vec<Vector3<f64>> = clip
@@ -185,4 +218,41 @@ pub fn build(
         }
     }
     g
+}
+
+/// The robot at frame `t`: its visual meshes when it has them, else its colliders.
+fn add_robot(g: &mut Geometry, live: &Live, t: usize, robot_meshes: &[BodyMesh]) {
+    let (Some(problem), Some(Some(cfg))) = (&live.robot_problem, live.robot.get(t)) else {
+        return;
+    };
+    let poses = problem.robot.fk(&cfg.root_pos, &cfg.root_rot, &cfg.q);
+    if robot_meshes.is_empty() {
+        // No visual meshes: the colliders the retargeter uses.
+        for (_, c) in problem.robot.world_colliders(&poses) {
+            match c {
+                Collider::Sphere { center, radius } => {
+                    g.add_capsule(center, center, radius, ROBOT)
+                }
+                Collider::Capsule { a, b, radius } => g.add_capsule(a, b, radius, ROBOT),
+            }
+        }
+    } else {
+        // The robot as it looks: its visual meshes at the bodies' poses.
+        for m in robot_meshes {
+            let Some(body) = poses.get(m.body) else {
+                continue;
+            };
+            let iso = body * m.pose;
+            let v: Vec<[f32; 3]> = m
+                .vertices
+                .iter()
+                .map(|p| {
+                    let w = iso
+                        * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                    f32x3(&w.coords)
+                })
+                .collect();
+            g.add_mesh(&v, &m.triangles, m.rgba.unwrap_or(ROBOT));
+        }
+    }
 }

@@ -4,6 +4,7 @@
 //! strips (foot skate, human and robot penetration, floating feet, robot skate, the robot's
 //! feet against the person's, joint-limit hits).
 
+use meshmimic_core::skeleton::ContactState;
 use super::live::Strips;
 use eframe::egui::{self, Color32, Rect, Sense, Stroke, StrokeKind, pos2, vec2};
 use meshmimic_core::recon::contacts::{ContactPart, PartOverrides};
@@ -144,6 +145,35 @@ impl StripRow<'_> {
     }
 }
 
+/// Where the timeline's rows and frames are on screen.
+struct Grid {
+    rect: Rect,
+    /// The frames' part of the rows (right of the labels).
+    track: Rect,
+    frames: usize,
+    text: Color32,
+    font: egui::FontId,
+}
+
+impl Grid {
+    fn x_of(&self, f: f64) -> f32 {
+        self.track.left() + (f / self.frames as f64) as f32 * self.track.width()
+    }
+
+    fn frame_at(&self, x: f32) -> usize {
+        (((x - self.track.left()) / self.track.width()) * self.frames as f32)
+            .floor()
+            .clamp(0.0, (self.frames - 1) as f32) as usize
+    }
+
+    fn row(&self, r: usize) -> Rect {
+        Rect::from_min_size(
+            pos2(self.track.left(), self.rect.top() + 4.0 + r as f32 * ROW_H),
+            vec2(self.track.width(), ROW_H - 2.0),
+        )
+    }
+}
+
 /// Draws the timeline; returns what was done.
 #[allow(
     clippy::too_many_arguments,
@@ -155,7 +185,7 @@ pub fn show(
     frames: usize,
     playhead: usize,
     trim: Option<[usize; 2]>,
-    predicted: Option<&[[bool; 4]]>,
+    predicted: Option<&[ContactState]>,
     overrides: &PartOverrides,
     strips: Option<&Strips>,
 ) -> Vec<TimelineAction> {
@@ -167,30 +197,52 @@ pub fn show(
     let (rect, _) = ui.allocate_exact_size(vec2(ui.available_width(), height), Sense::hover());
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
-    let track = Rect::from_min_max(pos2(rect.left() + LABEL_W, rect.top()), rect.right_bottom());
-    let n = frames.max(1);
-    let x_of = |f: f64| track.left() + (f / n as f64) as f32 * track.width();
-    let frame_at = |x: f32| -> usize {
-        (((x - track.left()) / track.width()) * n as f32)
-            .floor()
-            .clamp(0.0, (n - 1) as f32) as usize
+    let g = Grid {
+        rect,
+        track: Rect::from_min_max(pos2(rect.left() + LABEL_W, rect.top()), rect.right_bottom()),
+        frames: frames.max(1),
+        text: ui.visuals().text_color(),
+        font: egui::FontId::proportional(11.0),
     };
-    let row_rect = |r: usize| {
-        Rect::from_min_size(
-            pos2(track.left(), rect.top() + 4.0 + r as f32 * ROW_H),
-            vec2(track.width(), ROW_H - 2.0),
-        )
+    ruler(ui, &painter, &g, playhead, trim, &mut out);
+    for (li, (part, name)) in PARTS.iter().enumerate() {
+        lane(ui, &painter, &g, st, (li, *part, name), predicted, overrides, &mut out);
+    }
+    if let Some(s) = strips {
+        quality_strips(ui, &painter, &g, s, playhead);
+        legend(ui, &painter, &g, n_strips);
+    }
+    // Playhead across all rows (not the legend's).
+    let x = g.x_of(playhead as f64 + 0.5);
+    let bottom = if n_strips > 0 {
+        g.row(PARTS.len() + n_strips).bottom()
+    } else {
+        rect.bottom()
     };
-    let text = ui.visuals().text_color();
-    let font = egui::FontId::proportional(11.0);
-    // Ruler: the scrub row.
-    let ruler = row_rect(0);
+    painter.line_segment(
+        [pos2(x, rect.top()), pos2(x, bottom)],
+        Stroke::new(2.0, Color32::from_rgb(255, 80, 80)),
+    );
+    out
+}
+
+/// The ruler (the scrub row): frame numbers, the trim shaded, click or drag to scrub.
+fn ruler(
+    ui: &mut egui::Ui,
+    painter: &egui::Painter,
+    g: &Grid,
+    playhead: usize,
+    trim: Option<[usize; 2]>,
+    out: &mut Vec<TimelineAction>,
+) {
+    let n = g.frames;
+    let ruler = g.row(0);
     painter.text(
-        pos2(rect.left() + 4.0, ruler.center().y),
+        pos2(g.rect.left() + 4.0, ruler.center().y),
         egui::Align2::LEFT_CENTER,
         format!("frame {playhead}/{}", n - 1),
-        font.clone(),
-        text,
+        g.font.clone(),
+        g.text,
     );
     let tick_every = if n > 200 {
         50
@@ -200,28 +252,28 @@ pub fn show(
         5
     };
     for f in (0..n).step_by(tick_every) {
-        let x = x_of(f as f64);
+        let x = g.x_of(f as f64);
         painter.line_segment(
             [pos2(x, ruler.bottom() - 5.0), pos2(x, ruler.bottom())],
-            Stroke::new(1.0, text),
+            Stroke::new(1.0, g.text),
         );
         painter.text(
             pos2(x + 2.0, ruler.top()),
             egui::Align2::LEFT_TOP,
             f.to_string(),
             egui::FontId::proportional(9.0),
-            text,
+            g.text,
         );
     }
     if let Some([a, b]) = trim {
         for r in [
             Rect::from_min_max(
-                pos2(track.left(), rect.top()),
-                pos2(x_of(a as f64), rect.bottom()),
+                pos2(g.track.left(), g.rect.top()),
+                pos2(g.x_of(a as f64), g.rect.bottom()),
             ),
             Rect::from_min_max(
-                pos2(x_of(b as f64), rect.top()),
-                pos2(track.right(), rect.bottom()),
+                pos2(g.x_of(b as f64), g.rect.top()),
+                pos2(g.track.right(), g.rect.bottom()),
             ),
         ] {
             painter.rect_filled(r, 0.0, Color32::from_black_alpha(120));
@@ -231,193 +283,201 @@ pub fn show(
     if (scrub.clicked() || scrub.dragged())
         && let Some(p) = scrub.interact_pointer_pos()
     {
-        out.push(TimelineAction::Scrub(frame_at(p.x)));
+        out.push(TimelineAction::Scrub(g.frame_at(p.x)));
     }
-    // Contact lanes.
-    for (li, (part, name)) in PARTS.iter().enumerate() {
-        let r = row_rect(1 + li);
-        painter.text(
-            pos2(rect.left() + 4.0, r.center().y),
-            egui::Align2::LEFT_CENTER,
-            *name,
-            font.clone(),
-            text,
-        );
-        painter.rect_filled(r, 1.0, Color32::from_gray(40));
-        if let Some(pred) = predicted {
-            run_spans(pred.iter().map(|s| s[part.index()]), |a, b| {
-                painter.rect_filled(
-                    Rect::from_min_max(
-                        pos2(x_of(a as f64), r.top() + 2.0),
-                        pos2(x_of(b as f64), r.bottom() - 2.0),
-                    ),
-                    1.0,
-                    Color32::from_rgb(60, 160, 90),
-                );
-            });
-        }
-        // Overrides: outlined, green = forced on, red = forced off.
-        run_spans(
-            (0..n).map(|f| overrides.forced(*part, f) == Some(true)),
-            |a, b| {
-                painter.rect_stroke(
-                    Rect::from_min_max(
-                        pos2(x_of(a as f64), r.top()),
-                        pos2(x_of(b as f64), r.bottom()),
-                    ),
-                    1.0,
-                    Stroke::new(1.5, Color32::from_rgb(140, 255, 140)),
-                    StrokeKind::Inside,
-                );
-            },
-        );
-        run_spans(
-            (0..n).map(|f| overrides.forced(*part, f) == Some(false)),
-            |a, b| {
-                painter.rect_filled(
-                    Rect::from_min_max(
-                        pos2(x_of(a as f64), r.top()),
-                        pos2(x_of(b as f64), r.bottom()),
-                    ),
-                    1.0,
-                    Color32::from_rgba_unmultiplied(220, 60, 60, 150),
-                );
-            },
-        );
-        let resp = ui.interact(r, ui.scope_id().with(("lane", li)), Sense::click_and_drag());
-        let resp = resp.on_hover_text(format!(
-            "{name}: green = predicted contact; drag to force contact on, Alt+drag to force it off; right-click to accept the prediction"
-        ));
-        resp.context_menu(|ui| {
-            if ui
-                .button(format!("Accept predicted {name} contacts"))
-                .clicked()
-            {
-                out.push(TimelineAction::AcceptPredicted(*part));
-                ui.close();
-            }
-        });
-        if resp.drag_started()
-            && let Some(p) = resp.interact_pointer_pos()
-        {
-            let on = !ui.input(|i| i.modifiers.alt);
-            let f = frame_at(p.x);
-            st.drag = Some((li, f, f, on));
-        }
-        if resp.dragged()
-            && let (Some(p), Some(d)) = (resp.interact_pointer_pos(), st.drag.as_mut())
-            && d.0 == li
-        {
-            d.2 = frame_at(p.x);
-        }
-        if let Some((l, a, b, on)) = st.drag
-            && l == li
-        {
-            let (lo, hi) = (a.min(b), a.max(b) + 1);
-            painter.rect_stroke(
+}
+
+/// One contact lane: the predicted contact, the user's overrides, drag to force.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the lane's inputs, each distinct"
+)]
+fn lane(
+    ui: &mut egui::Ui,
+    painter: &egui::Painter,
+    g: &Grid,
+    st: &mut TimelineState,
+    (li, part, name): (usize, ContactPart, &&str),
+    predicted: Option<&[ContactState]>,
+    overrides: &PartOverrides,
+    out: &mut Vec<TimelineAction>,
+) {
+    let n = g.frames;
+    let part = &part;
+    let r = g.row(1 + li);
+    painter.text(
+        pos2(g.rect.left() + 4.0, r.center().y),
+        egui::Align2::LEFT_CENTER,
+        *name,
+        g.font.clone(),
+        g.text,
+    );
+    painter.rect_filled(r, 1.0, Color32::from_gray(40));
+    if let Some(pred) = predicted {
+        run_spans(pred.iter().map(|s| s[part.index()]), |a, b| {
+            painter.rect_filled(
                 Rect::from_min_max(
-                    pos2(x_of(lo as f64), r.top()),
-                    pos2(x_of(hi as f64), r.bottom()),
+                    pos2(g.x_of(a as f64), r.top() + 2.0),
+                    pos2(g.x_of(b as f64), r.bottom() - 2.0),
                 ),
                 1.0,
-                Stroke::new(2.0, if on { Color32::WHITE } else { Color32::RED }),
+                Color32::from_rgb(60, 160, 90),
+            );
+        });
+    }
+    // Overrides: outlined, green = forced on, red = forced off.
+    run_spans(
+        (0..n).map(|f| overrides.forced(*part, f) == Some(true)),
+        |a, b| {
+            painter.rect_stroke(
+                Rect::from_min_max(
+                    pos2(g.x_of(a as f64), r.top()),
+                    pos2(g.x_of(b as f64), r.bottom()),
+                ),
+                1.0,
+                Stroke::new(1.5, Color32::from_rgb(140, 255, 140)),
                 StrokeKind::Inside,
             );
-            if resp.drag_stopped() {
-                out.push(TimelineAction::SetContact {
-                    part: *part,
-                    frames: lo..hi,
-                    on,
-                });
-                st.drag = None;
-            }
-        }
-    }
-    // Quality strips: each label explains its strip and its colour scale on hover.
-    if let Some(s) = strips {
-        for (si, row) in strip_rows(s).into_iter().enumerate() {
-            let r = row_rect(1 + PARTS.len() + si);
-            painter.text(
-                pos2(rect.left() + 4.0, r.center().y),
-                egui::Align2::LEFT_CENTER,
-                row.label,
-                font.clone(),
-                text,
-            );
-            let label_rect =
-                Rect::from_min_max(pos2(rect.left(), r.top()), pos2(track.left(), r.bottom()));
-            let at = row.values.get(playhead).copied();
-            let hover = ui
-                .interact(
-                    label_rect,
-                    ui.scope_id().with(("strip", si)),
-                    Sense::hover(),
-                )
-                .on_hover_text(format!(
-                    "{}: {}\n{} (dark: below the yellow level)\nthis frame: {}",
-                    row.label,
-                    row.what,
-                    row.scale_text(),
-                    at.map_or("–".to_string(), row.unit)
-                ));
-            let accessible = row.accessible_label();
-            hover.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, &accessible));
-            painter.rect_filled(r, 1.0, Color32::from_gray(30));
-            for (f, v) in row.values.iter().enumerate() {
-                // Dark where fine; yellow from a quarter of the bad level, red at it.
-                let k = (v / row.bad).clamp(0.0, 1.0) as f32;
-                if k < 0.25 {
-                    continue;
-                }
-                let k = (k - 0.25) / 0.75;
-                let c = strip_colour(k);
-                painter.rect_filled(
-                    Rect::from_min_max(
-                        pos2(x_of(f as f64), r.top()),
-                        pos2(x_of(f as f64 + 1.0).max(x_of(f as f64) + 1.0), r.bottom()),
-                    ),
-                    0.0,
-                    c,
-                );
-            }
-        }
-        // The legend: the colour ramp and what it means.
-        let r = row_rect(1 + PARTS.len() + n_strips);
-        let ramp = Rect::from_min_size(pos2(r.left(), r.top() + 3.0), vec2(90.0, r.height() - 6.0));
-        painter.rect_filled(
-            ramp.with_max_x(ramp.left() + 18.0),
-            1.0,
-            Color32::from_gray(30),
-        );
-        for i in 0..24 {
-            let k = i as f32 / 23.0;
-            let x0 = ramp.left() + 18.0 + k * 72.0;
-            painter.rect_filled(
-                Rect::from_min_max(pos2(x0, ramp.top()), pos2(x0 + 3.5, ramp.bottom())),
-                0.0,
-                strip_colour(k),
-            );
-        }
-        painter.text(
-            pos2(ramp.right() + 8.0, r.center().y),
-            egui::Align2::LEFT_CENTER,
-            "dark: fine · yellow from 1/4 of the bound · red at it · hover a name",
-            font.clone(),
-            ui.visuals().weak_text_color(),
-        );
-    }
-    // Playhead across all rows (not the legend's).
-    let x = x_of(playhead as f64 + 0.5);
-    let bottom = if n_strips > 0 {
-        row_rect(PARTS.len() + n_strips).bottom()
-    } else {
-        rect.bottom()
-    };
-    painter.line_segment(
-        [pos2(x, rect.top()), pos2(x, bottom)],
-        Stroke::new(2.0, Color32::from_rgb(255, 80, 80)),
+        },
     );
-    out
+    run_spans(
+        (0..n).map(|f| overrides.forced(*part, f) == Some(false)),
+        |a, b| {
+            painter.rect_filled(
+                Rect::from_min_max(
+                    pos2(g.x_of(a as f64), r.top()),
+                    pos2(g.x_of(b as f64), r.bottom()),
+                ),
+                1.0,
+                Color32::from_rgba_unmultiplied(220, 60, 60, 150),
+            );
+        },
+    );
+    let resp = ui.interact(r, ui.scope_id().with(("lane", li)), Sense::click_and_drag());
+    let resp = resp.on_hover_text(format!(
+        "{name}: green = predicted contact; drag to force contact on, Alt+drag to force it off; right-click to accept the prediction"
+    ));
+    resp.context_menu(|ui| {
+        if ui
+            .button(format!("Accept predicted {name} contacts"))
+            .clicked()
+        {
+            out.push(TimelineAction::AcceptPredicted(*part));
+            ui.close();
+        }
+    });
+    if resp.drag_started()
+        && let Some(p) = resp.interact_pointer_pos()
+    {
+        let on = !ui.input(|i| i.modifiers.alt);
+        let f = g.frame_at(p.x);
+        st.drag = Some((li, f, f, on));
+    }
+    if resp.dragged()
+        && let (Some(p), Some(d)) = (resp.interact_pointer_pos(), st.drag.as_mut())
+        && d.0 == li
+    {
+        d.2 = g.frame_at(p.x);
+    }
+    if let Some((l, a, b, on)) = st.drag
+        && l == li
+    {
+        let (lo, hi) = (a.min(b), a.max(b) + 1);
+        painter.rect_stroke(
+            Rect::from_min_max(
+                pos2(g.x_of(lo as f64), r.top()),
+                pos2(g.x_of(hi as f64), r.bottom()),
+            ),
+            1.0,
+            Stroke::new(2.0, if on { Color32::WHITE } else { Color32::RED }),
+            StrokeKind::Inside,
+        );
+        if resp.drag_stopped() {
+            out.push(TimelineAction::SetContact {
+                part: *part,
+                frames: lo..hi,
+                on,
+            });
+            st.drag = None;
+        }
+    }
+}
+
+/// The quality strips: each label explains its strip and its colour scale on hover.
+fn quality_strips(ui: &mut egui::Ui, painter: &egui::Painter, g: &Grid, s: &Strips, playhead: usize) {
+    for (si, row) in strip_rows(s).into_iter().enumerate() {
+        let r = g.row(1 + PARTS.len() + si);
+        painter.text(
+            pos2(g.rect.left() + 4.0, r.center().y),
+            egui::Align2::LEFT_CENTER,
+            row.label,
+            g.font.clone(),
+            g.text,
+        );
+        let label_rect =
+            Rect::from_min_max(pos2(g.rect.left(), r.top()), pos2(g.track.left(), r.bottom()));
+        let at = row.values.get(playhead).copied();
+        let hover = ui
+            .interact(
+                label_rect,
+                ui.scope_id().with(("strip", si)),
+                Sense::hover(),
+            )
+            .on_hover_text(format!(
+                "{}: {}\n{} (dark: below the yellow level)\nthis frame: {}",
+                row.label,
+                row.what,
+                row.scale_text(),
+                at.map_or("–".to_string(), row.unit)
+            ));
+        let accessible = row.accessible_label();
+        hover.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, &accessible));
+        painter.rect_filled(r, 1.0, Color32::from_gray(30));
+        for (f, v) in row.values.iter().enumerate() {
+            // Dark where fine; yellow from a quarter of the bad level, red at it.
+            let k = (v / row.bad).clamp(0.0, 1.0) as f32;
+            if k < 0.25 {
+                continue;
+            }
+            let k = (k - 0.25) / 0.75;
+            let c = strip_colour(k);
+            painter.rect_filled(
+                Rect::from_min_max(
+                    pos2(g.x_of(f as f64), r.top()),
+                    pos2(g.x_of(f as f64 + 1.0).max(g.x_of(f as f64) + 1.0), r.bottom()),
+                ),
+                0.0,
+                c,
+            );
+        }
+    }
+}
+
+/// The strips' legend: the colour ramp and what it means.
+fn legend(ui: &mut egui::Ui, painter: &egui::Painter, g: &Grid, n_strips: usize) {
+    let r = g.row(1 + PARTS.len() + n_strips);
+    let ramp = Rect::from_min_size(pos2(r.left(), r.top() + 3.0), vec2(90.0, r.height() - 6.0));
+    painter.rect_filled(
+        ramp.with_max_x(ramp.left() + 18.0),
+        1.0,
+        Color32::from_gray(30),
+    );
+    for i in 0..24 {
+        let k = i as f32 / 23.0;
+        let x0 = ramp.left() + 18.0 + k * 72.0;
+        painter.rect_filled(
+            Rect::from_min_max(pos2(x0, ramp.top()), pos2(x0 + 3.5, ramp.bottom())),
+            0.0,
+            strip_colour(k),
+        );
+    }
+    painter.text(
+        pos2(ramp.right() + 8.0, r.center().y),
+        egui::Align2::LEFT_CENTER,
+        "dark: fine · yellow from 1/4 of the bound · red at it · hover a name",
+        g.font.clone(),
+        ui.visuals().weak_text_color(),
+    );
 }
 
 /// A strip's colour at `k` ∈ [0, 1] of its ramp: yellow to red.

@@ -13,7 +13,7 @@ use nalgebra::{Matrix4, Vector3, Vector4};
 use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 #[cfg(not(target_arch = "wasm32"))]
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 /// Which overlays are drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -108,15 +108,17 @@ type Loaded = (String, usize, Outcome);
 /// The loader thread: paths in, decoded images out.
 #[cfg(not(target_arch = "wasm32"))]
 struct Loader {
-    tx: Sender<(String, usize, PathBuf)>,
+    tx: SyncSender<(String, usize, PathBuf)>,
     rx: Receiver<Loaded>,
 }
 
 #[cfg(not(target_arch = "wasm32"))]
 impl Loader {
     fn new(wake: impl Fn() + Send + 'static) -> Self {
-        let (tx, rx_req) = channel::<(String, usize, PathBuf)>();
-        let (tx_img, rx) = channel();
+        // Bounded both ways: the cache never has more than KEEP frames outstanding, so a
+        // request never waits; the loader waits when the UI has not taken its images.
+        let (tx, rx_req) = sync_channel::<(String, usize, PathBuf)>(2 * KEEP);
+        let (tx_img, rx) = sync_channel(2 * KEEP);
         let _ = std::thread::Builder::new()
             .name("meshmimic-frames".into())
             .spawn(move || {

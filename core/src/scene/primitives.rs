@@ -36,6 +36,18 @@ pub enum SurfaceKind {
     Other,
 }
 
+impl SurfaceKind {
+    /// As the studio lists it.
+    pub fn label(self) -> &'static str {
+        match self {
+            SurfaceKind::Ground => "ground",
+            SurfaceKind::Top => "top",
+            SurfaceKind::Wall => "wall",
+            SurfaceKind::Other => "surface",
+        }
+    }
+}
+
 /// A plane and a simple polygon in it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanarPolygon {
