@@ -100,7 +100,11 @@ fn view_path(project: &Path) -> PathBuf {
 }
 
 /// A background export of the approved clips.
-/// One approved clip to export.
+/// One approved clip to export (natively; the web studio says where export runs).
+#[cfg_attr(
+    target_arch = "wasm32",
+    allow(dead_code, reason = "the web studio does not export")
+)]
 struct ExportClip {
     name: String,
     dir: PathBuf,

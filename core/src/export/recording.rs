@@ -467,6 +467,7 @@ fn image_format(path: &Path) -> Option<&'static str> {
 
 /// Frame `frame`'s image file, read whole, and its format ([`image_format`]): what both
 /// recordings embed.
+#[cfg(not(target_arch = "wasm32"))]
 pub(crate) fn read_frame_image(
     frame: usize,
     path: &Path,

@@ -495,16 +495,6 @@ impl Solver {
         s
     }
 
-    /// Warm restart after an edit: keep the state, forget convergence and caches.
-    pub fn restart(&mut self, settings: ReconSettings, stage: Stage) {
-        self.settings = settings;
-        self.stage = stage;
-        self.converged = false;
-        self.cycle_start = None;
-        self.damping = 1e-3;
-        self.refresh();
-    }
-
     pub fn problem(&self) -> &Problem {
         &self.problem
     }
