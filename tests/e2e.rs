@@ -19,6 +19,22 @@ fn synth(scene: &str, dir: &Path, seed: u64, size: &str, frames: bool) -> serde_
     cli::synth_scene(scene, dir, seed, size, size, frames)
 }
 
+/// `tools/check_export.py OUT` (MuJoCo replays motion.csv on scene.xml, numpy and pickle
+/// read the rest): its summary, which must say `ok`.
+fn check_export(out: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
+    let o = Command::new("python3").arg(&script).arg(out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "check_export.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary = json(stdout.lines().last().unwrap());
+    assert_eq!(summary["ok"], true, "{summary}");
+    summary
+}
+
 /// A small clip with frame images (seed 3, 96×72).
 fn synth_small(scene: &str, dir: &Path) {
     synth(scene, dir, 3, "96x72", true);
@@ -235,20 +251,7 @@ fn run_reconstructs_a_clip_far_better_than_the_naive_input() {
     // MuJoCo replays motion.csv on scene.xml: same body positions as motion.npz, no
     // contact deeper than 1 cm; numpy and pickle read motion.npz and motion_gmr.pkl.
     if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
-        let o = Command::new("python3")
-            .arg(&script)
-            .arg(&out)
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "check_export.py failed:\n{stdout}\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let summary = json(stdout.lines().last().unwrap());
-        assert_eq!(summary["ok"], true, "{summary}");
+        let summary = check_export(&out);
         assert!(summary["max_penetration_m"].as_f64().unwrap() <= 0.01);
         assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5);
     }
@@ -1106,15 +1109,7 @@ fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
         tr.feet_stance_horizontal_mean_m
     );
     if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
-        let o = Command::new("python3").arg(&script).arg(&out).output().unwrap();
-        let stdout = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "check_export.py failed:\n{stdout}\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let summary = json(stdout.lines().last().unwrap());
+        let summary = check_export(&out);
         assert_eq!(summary["joints"].as_u64(), Some(23), "{summary}");
         assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5, "{summary}");
     }

@@ -1270,7 +1270,7 @@ impl StudioApp {
         if (resp.dragged() || resp.clicked())
             && let Some(p) = resp.interact_pointer_pos()
         {
-            let [u, v] = video::screen_to_depth_px(&clip, rect, p);
+            let [u, v] = video::screen_to_depth_px(clip, rect, p);
             // A continuous stroke: discs half a radius apart from the last position,
             // however far the pointer moved between two frames.
             let r = self.brush_radius_px.max(0.5);

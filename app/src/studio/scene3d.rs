@@ -68,8 +68,8 @@ pub fn simplified(m: &BodyMesh, cell_m: f32) -> BodyMesh {
                 sums.push(([0.0; 3], 0.0));
             }
             let s = &mut sums[i as usize];
-            for k in 0..3 {
-                s.0[k] += v[k];
+            for (acc, x) in s.0.iter_mut().zip(v) {
+                *acc += x;
             }
             s.1 += 1.0;
             i

@@ -111,6 +111,9 @@ pub fn overall_fraction(stage: StageId, fraction: f64) -> f64 {
     (before + own * fraction.clamp(0.0, 1.0)).min(1.0)
 }
 
+/// Per frame, the contact pairs as the consistency solver takes them.
+type SolverPairs = Vec<Vec<ContactPair>>;
+
 /// The steppable run of one clip.
 pub struct Run {
     clip: Arc<Clip>,
@@ -138,7 +141,7 @@ pub struct Run {
     /// Every frame's contact candidates; `todo` the frames still to (re)find.
     candidates: Vec<Vec<Candidate>>,
     todo: Vec<usize>,
-    contacts: Option<(Arc<ContactPairs>, Arc<Vec<Vec<ContactPair>>>)>,
+    contacts: Option<(Arc<ContactPairs>, Arc<SolverPairs>)>,
     /// The consistency result and its export frame.
     consistent: Option<(State, ExportFrame)>,
     retargeter: Option<Retargeter>,
