@@ -23,7 +23,11 @@ fn synth(scene: &str, dir: &Path, seed: u64, size: &str, frames: bool) -> serde_
 /// read the rest): its summary, which must say `ok`.
 fn check_export(out: &Path) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/check_export.py");
-    let o = Command::new("python3").arg(&script).arg(out).output().unwrap();
+    let o = Command::new("python3")
+        .arg(&script)
+        .arg(out)
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
@@ -1056,25 +1060,21 @@ fn cluster_recipe_runs_one_task_per_clip_and_gathers_a_summary() {
     );
 }
 
-/// `../shared/reference` beside the project (or `$MESHMIMIC_REFERENCE`), when present.
-fn reference() -> Option<std::path::PathBuf> {
-    let d = std::env::var_os("MESHMIMIC_REFERENCE")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference"));
-    d.is_dir().then_some(d)
-}
-
 /// A second humanoid end to end: `run --robot` with the Booster T1's own MJCF (23 DoF,
 /// mesh collision geometry, no profile given: one is proposed from its names and
 /// geometry). The export is the T1's: 7 + 23 columns, its joint names, its scene.xml, which
 /// MuJoCo loads and replays within the export checks' bounds.
 #[test]
 fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
-    let Some(reference) = reference() else {
+    let Some(reference) = meshmimic_app::bench::reference_dir() else {
         eprintln!("skipped: no ../shared/reference (the Booster T1 model)");
         return;
     };
     let model = reference.join("robots/booster_t1/t1_23dof.xml");
+    if !model.is_file() {
+        eprintln!("skipped: no {}", model.display());
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let clip = tmp.path().join("walk1");
     synth_no_frames("walk1", &clip, "96x72");
@@ -1089,9 +1089,17 @@ fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
     ]);
     assert!(ok, "{err}");
     assert!(stdout.contains("α ="), "{stdout}");
-    assert!(err.contains("proposed from its names and geometry"), "{err}");
+    assert!(
+        err.contains("proposed from its names and geometry"),
+        "{err}"
+    );
     let report = meshmimic_core::run::Report::read(&out.join("report.json")).unwrap();
-    assert_eq!(report.robot.joint_names.len(), 23, "{:?}", report.robot.joint_names);
+    assert_eq!(
+        report.robot.joint_names.len(),
+        23,
+        "{:?}",
+        report.robot.joint_names
+    );
     assert!(report.robot.model_source.ends_with("t1_23dof.xml"));
     assert!(report.robot.profile_source.starts_with("proposed"));
     assert_eq!(report.quality.robot.joint_limit_violations, 0);
@@ -1101,7 +1109,11 @@ fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
     assert_eq!(csv.lines().count(), report.frames);
     // The robot stands on the terrain and its feet follow the person's.
     let r = &report.quality.robot;
-    assert!(r.common.penetration_max_m <= 0.01, "{}", r.common.penetration_max_m);
+    assert!(
+        r.common.penetration_max_m <= 0.01,
+        "{}",
+        r.common.penetration_max_m
+    );
     let tr = r.tracking.as_ref().unwrap();
     assert!(
         tr.feet_stance_horizontal_mean_m.iter().all(|m| *m < 0.15),
@@ -1111,7 +1123,10 @@ fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
     if std::env::var_os("MESHMIMIC_MUJOCO").is_some() {
         let summary = check_export(&out);
         assert_eq!(summary["joints"].as_u64(), Some(23), "{summary}");
-        assert!(summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5, "{summary}");
+        assert!(
+            summary["max_body_pos_err_m"].as_f64().unwrap() <= 1e-5,
+            "{summary}"
+        );
     }
     // The proposal, written for editing, is what `run` used.
     let written = tmp.path().join("t1.retarget.toml");
@@ -1124,7 +1139,10 @@ fn a_second_robot_runs_end_to_end_from_its_own_mjcf() {
     ]);
     assert!(ok, "{err}");
     let text = std::fs::read_to_string(&written).unwrap();
-    assert!(text.contains("[[keypoints]]") && text.contains("[feet.left]"), "{text}");
+    assert!(
+        text.contains("[[keypoints]]") && text.contains("[feet.left]"),
+        "{text}"
+    );
     let (ok, _, err) = meshmimic(&[
         "robot",
         "profile",

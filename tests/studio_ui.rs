@@ -246,13 +246,26 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     h.run_steps(2);
     let img = h.render().unwrap();
     save_png(&crop(&img, r, 1.0), "contact_painting.png");
-    let strokes: usize = h.state().doc.project.clips[0].edits.band.strokes(20).count();
+    let strokes: usize = h.state().doc.project.clips[0]
+        .edits
+        .band
+        .strokes(20)
+        .count();
     assert!(strokes >= 3, "the drag painted {strokes} strokes");
     // One continuous stroke: each disc overlaps the next (centres within a radius).
-    let discs: Vec<_> = h.state().doc.project.clips[0].edits.band.strokes(20).copied().collect();
+    let discs: Vec<_> = h.state().doc.project.clips[0]
+        .edits
+        .band
+        .strokes(20)
+        .copied()
+        .collect();
     for w in discs.windows(2) {
         let d = ((w[1].u - w[0].u).powi(2) + (w[1].v - w[0].v).powi(2)).sqrt();
-        assert!(d <= w[0].radius_px, "a gap of {d} px between discs of radius {}", w[0].radius_px);
+        assert!(
+            d <= w[0].radius_px,
+            "a gap of {d} px between discs of radius {}",
+            w[0].radius_px
+        );
     }
 
     // Drag a weight: the contact weight's slider, with the pointer (one undo step).
@@ -290,7 +303,14 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     );
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
     h.run_steps(1);
-    assert_eq!(h.state().doc.project.clips[0].edits.band.strokes(20).count(), 0);
+    assert_eq!(
+        h.state().doc.project.clips[0]
+            .edits
+            .band
+            .strokes(20)
+            .count(),
+        0
+    );
     // Redo brings the strokes back.
     h.key_press_modifiers(
         egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
@@ -298,7 +318,11 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     );
     h.run_steps(1);
     assert_eq!(
-        h.state().doc.project.clips[0].edits.band.strokes(20).count(),
+        h.state().doc.project.clips[0]
+            .edits
+            .band
+            .strokes(20)
+            .count(),
         strokes
     );
 
@@ -558,9 +582,10 @@ fn measure_ui_figures() {
 /// collision meshes with a proposed profile.
 #[test]
 fn the_studio_draws_the_official_g1_from_its_meshes() {
-    let reference = std::env::var_os("MESHMIMIC_REFERENCE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference"));
+    let Some(reference) = meshmimic_app::bench::reference_dir() else {
+        eprintln!("skipped: no ../shared/reference");
+        return;
+    };
     let model = reference.join("unitree_g1/g1_29dof_rev_1_0.xml");
     if !model.is_file() {
         eprintln!("skipped: no {}", model.display());
@@ -576,7 +601,11 @@ fn the_studio_draws_the_official_g1_from_its_meshes() {
     p.save(&path).unwrap();
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
     assert!(
-        h.state().doc.robot.model_source.ends_with("g1_29dof_rev_1_0.xml"),
+        h.state()
+            .doc
+            .robot
+            .model_source
+            .ends_with("g1_29dof_rev_1_0.xml"),
         "{}",
         h.state().status
     );
@@ -584,9 +613,22 @@ fn the_studio_draws_the_official_g1_from_its_meshes() {
     let meshes = h.state().doc.robot_meshes.clone();
     assert!(meshes.len() >= 30, "{} visual meshes", meshes.len());
     let triangles: usize = meshes.iter().map(|m| m.triangles.len()).sum();
-    assert!((5_000..400_000).contains(&triangles), "{triangles} triangles");
+    assert!(
+        (5_000..400_000).contains(&triangles),
+        "{triangles} triangles"
+    );
     solve(&mut h);
-    assert_eq!(h.state().live.robot_problem.as_ref().unwrap().robot.joints.len(), 29);
+    assert_eq!(
+        h.state()
+            .live
+            .robot_problem
+            .as_ref()
+            .unwrap()
+            .robot
+            .joints
+            .len(),
+        29
+    );
     let frames = h.state().clip().unwrap().meta.frames;
     h.state_mut().playhead = frames / 2;
     h.state_mut().layers.human = false;
@@ -612,6 +654,9 @@ fn the_studio_draws_the_official_g1_from_its_meshes() {
         }
     }
     assert!(changed > 2_000, "the robot covers {changed} pixels");
-    assert!(grey * 10 > changed * 8, "{grey} of {changed} robot pixels grey");
+    assert!(
+        grey * 10 > changed * 8,
+        "{grey} of {changed} robot pixels grey"
+    );
     save_png(&img, "robot_meshes.png");
 }

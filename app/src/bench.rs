@@ -5,15 +5,15 @@
 //! through the whole pipeline and scored against its ground truth: `bench.md` and
 //! `bench.json` in the output folder, plus every clip bundle and export folder.
 
-use meshmimic_core::skeleton::ContactState;
 use crate::export::export_clip;
 use anyhow::Context;
 use meshmimic_core::bundle::{Clip, read_bundle};
 use meshmimic_core::geometry::umeyama;
 use meshmimic_core::mocap::{MotionFormat, read_motion_with};
-use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
 use meshmimic_core::retarget::RetargetProfile;
 use meshmimic_core::robot::RobotModel;
+use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
+use meshmimic_core::skeleton::ContactState;
 use meshmimic_core::synth::captured::{CaptureOptions, TerrainSource};
 use meshmimic_core::synth::terrain::Terrain;
 use meshmimic_core::synth::{CameraStyle, ErrorModel, FrontEnd, SynthOptions};

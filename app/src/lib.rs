@@ -21,10 +21,10 @@ pub mod bench;
 pub mod cli;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod demo;
-#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
-pub mod live;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod export;
+#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+pub mod live;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod serve;
 #[cfg(feature = "gui")]

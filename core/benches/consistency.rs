@@ -12,8 +12,8 @@
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use meshmimic_core::recon::contacts::{BandEdits, PartOverrides, contact_candidates};
 use meshmimic_core::recon::result::contacts_for_state;
-use meshmimic_core::run::RunSettings;
 use meshmimic_core::recon::solver::{Problem, Solver, Stage};
+use meshmimic_core::run::RunSettings;
 use meshmimic_core::scene::stage::run_scene_stage;
 use meshmimic_core::synth::{self, SceneKind, SynthOptions};
 use std::sync::Arc;

@@ -12,9 +12,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshmimic_core::retarget::{RetargetProfile, RetargetSettings, Retargeter};
-use meshmimic_core::synth::SynthInputs;
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::synth::SceneKind;
+use meshmimic_core::synth::SynthInputs;
 use std::time::Duration;
 
 fn bench(c: &mut Criterion) {

@@ -92,7 +92,11 @@ fn main() -> anyhow::Result<()> {
     .map(|n| robot.body_index(n));
     let contacts = poses
         .iter()
-        .map(|p| meshmimic_core::skeleton::ContactState(ends.map(|i| i.is_some_and(|i| p[i].position[2] < 0.08))))
+        .map(|p| {
+            meshmimic_core::skeleton::ContactState(
+                ends.map(|i| i.is_some_and(|i| p[i].position[2] < 0.08)),
+            )
+        })
         .collect();
 
     let world_from_pi3 = clip.ground_truth.as_ref().map_or(Matrix4::identity(), |g| {

@@ -35,7 +35,9 @@ pub const CONTACT_PARTS: [&str; 4] = ["left_foot", "right_foot", "left_hand", "r
 /// Which of the four contact parts touch the terrain in one frame: left foot, right foot,
 /// left hand, right hand ([`CONTACT_PARTS`] order; `state[k]` reads part `k`). Serialised
 /// as the four booleans.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(transparent)]
 pub struct ContactState(pub [bool; 4]);
 

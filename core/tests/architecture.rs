@@ -25,7 +25,9 @@ const ALLOWED: &[(&str, &[&str])] = &[
     // The stages, each over the ones before it.
     (
         "scene",
-        &["bundle", "geometry", "mesh", "npz", "skeleton", "stats", "tsdf"],
+        &[
+            "bundle", "geometry", "mesh", "npz", "skeleton", "stats", "tsdf",
+        ],
     ),
     (
         "recon",
@@ -42,11 +44,15 @@ const ALLOWED: &[(&str, &[&str])] = &[
     // Writers of the export folder's files.
     (
         "export",
-        &["geometry", "mesh", "npz", "recon", "retarget", "robot", "scene", "skeleton"],
+        &[
+            "geometry", "mesh", "npz", "recon", "retarget", "robot", "scene", "skeleton",
+        ],
     ),
     (
         "eval",
-        &["bundle", "geometry", "mesh", "metrics", "npz", "quality", "skeleton"],
+        &[
+            "bundle", "geometry", "mesh", "metrics", "npz", "quality", "skeleton",
+        ],
     ),
     // The run sequences the stages; the project file holds its inputs.
     (
@@ -132,7 +138,10 @@ fn every_module_imports_only_what_its_layer_allows() {
         }
         seen.insert(top.clone());
         let Some(ok) = allowed.get(top.as_str()) else {
-            wrong.push(format!("{}: module `{top}` has no row in ALLOWED", rel.display()));
+            wrong.push(format!(
+                "{}: module `{top}` has no row in ALLOWED",
+                rel.display()
+            ));
             continue;
         };
         for m in imports(f) {
@@ -144,7 +153,10 @@ fn every_module_imports_only_what_its_layer_allows() {
     assert!(wrong.is_empty(), "layering broken:\n{}", wrong.join("\n"));
     // Every row names a module that exists (the table does not rot).
     for (m, _) in ALLOWED {
-        assert!(seen.contains(*m), "ALLOWED names `{m}`, which core/src lacks");
+        assert!(
+            seen.contains(*m),
+            "ALLOWED names `{m}`, which core/src lacks"
+        );
     }
 }
 

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use common::{FPS, T, recording};
 
-use meshmimic_core::export::recording::RecordingError;
 use meshmimic_core::export::mcap::{McapError, schemas, write_recording_mcap};
+use meshmimic_core::export::recording::RecordingError;
 use serde_json::Value;
 
 fn frame_ns(t: usize) -> u64 {
@@ -500,7 +500,13 @@ fn inconsistent_recordings_are_refused_before_writing() {
     let mut r = base.clone();
     r.human.as_mut().unwrap().vertices[3].pop();
     let e = write_recording_mcap(&path, &r).unwrap_err();
-    assert!(matches!(e, McapError::Recording(RecordingError::VertexCount { frame: 3, .. })), "{e}");
+    assert!(
+        matches!(
+            e,
+            McapError::Recording(RecordingError::VertexCount { frame: 3, .. })
+        ),
+        "{e}"
+    );
 
     let mut r = base.clone();
     r.robot.as_mut().unwrap().poses[2][1].quat_wxyz = [2.0, 0.0, 0.0, 0.0];
@@ -528,7 +534,13 @@ fn inconsistent_recordings_are_refused_before_writing() {
     let mut r = base.clone();
     r.cameras[3].image = Some(dir.path().join("frame.bmp"));
     let e = write_recording_mcap(&path, &r).unwrap_err();
-    assert!(matches!(e, McapError::Recording(RecordingError::ImageFormat { frame: 3, .. })), "{e}");
+    assert!(
+        matches!(
+            e,
+            McapError::Recording(RecordingError::ImageFormat { frame: 3, .. })
+        ),
+        "{e}"
+    );
     assert!(!path.exists(), "refused before writing");
 
     // A missing image file is found while writing: an error naming it, no file left.

@@ -10,9 +10,9 @@ use meshmimic_core::geometry::SignedDistance;
 use meshmimic_core::recon::contacts::{ContactPart, PartOverride, PartOverrides};
 use meshmimic_core::recon::result::{ExportSdf, export_human};
 use meshmimic_core::run::{ReconEdits, RobotSpec, RunSettings, run_clip};
-use std::sync::Arc;
 use meshmimic_core::skeleton::VertexPart;
 use meshmimic_core::synth::{self, SceneKind, SynthOptions};
+use std::sync::Arc;
 
 /// Forcing the left foot "in contact" while it is really swinging pulls it down onto the
 /// ground in exactly those frames; forcing it "off" removes its pairs.

@@ -9,8 +9,8 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 
 use common::{FPS, T, recording};
-use meshmimic_core::export::recording::RecordingError;
 use meshmimic_core::export::mcap::McapError;
+use meshmimic_core::export::recording::RecordingError;
 use meshmimic_core::export::rrd::{
     FRAME, ITERATION, LOSS_TERMS, RrdError, TIME, log_recording, write_recording_rrd,
 };
@@ -225,7 +225,9 @@ fn inconsistent_recordings_are_refused_before_writing() {
     r.cameras[2].image = Some(gone.clone());
     let e = write_recording_rrd(&path, &r).unwrap_err();
     match &e {
-        RrdError::Recording(McapError::Recording(RecordingError::Image { frame, path: p, .. })) => {
+        RrdError::Recording(McapError::Recording(RecordingError::Image {
+            frame, path: p, ..
+        })) => {
             assert_eq!((*frame, p), (2, &gone));
         }
         other => panic!("{other}"),

@@ -9,11 +9,17 @@
 
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::recon::result::export_human;
-use meshmimic_core::run::{ReconEdits, RobotSpec, Run, RunError, RunResult, RunSettings, trim_clip};
+use meshmimic_core::run::{
+    ReconEdits, RobotSpec, Run, RunError, RunResult, RunSettings, trim_clip,
+};
 use std::sync::Arc;
 
 /// The whole run of an already trimmed clip.
-fn reconstruct(clip: &Clip, settings: &RunSettings, edits: &ReconEdits) -> Result<Arc<RunResult>, RunError> {
+fn reconstruct(
+    clip: &Clip,
+    settings: &RunSettings,
+    edits: &ReconEdits,
+) -> Result<Arc<RunResult>, RunError> {
     Run::new(
         Arc::new(clip.clone()),
         settings.clone(),
@@ -161,9 +167,7 @@ fn a_trimmed_edited_run_covers_the_range_only() {
         ..trim_only
     };
     // Untrimmed input with a trim is refused, as is a trim past the end.
-    let e = reconstruct(clip, &settings, &edits)
-        .err()
-        .unwrap();
+    let e = reconstruct(clip, &settings, &edits).err().unwrap();
     assert!(matches!(e, RunError::NotTrimmed { .. }), "{e}");
     let far = ReconEdits {
         trim: Some([10, clip.meta.frames + 5]),
@@ -198,9 +202,7 @@ fn a_trimmed_edited_run_covers_the_range_only() {
         }],
         ..Default::default()
     };
-    let e = reconstruct(clip, &settings, &bad)
-        .err()
-        .unwrap();
+    let e = reconstruct(clip, &settings, &bad).err().unwrap();
     assert!(e.to_string().contains("terrain edit 0 (Extrude)"), "{e}");
 }
 

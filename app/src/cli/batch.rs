@@ -9,8 +9,8 @@ use crate::export::{EXPORT_FILES, export_clip_observed};
 use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
-use std::sync::Arc;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -64,11 +64,7 @@ pub fn is_finished_export(dir: &Path) -> bool {
         && Report::read(&dir.join("report.json")).is_ok()
 }
 
-fn one(
-    job: &Job,
-    o: &Options,
-    progress: &mut dyn FnMut(&str, f64),
-) -> anyhow::Result<Report> {
+fn one(job: &Job, o: &Options, progress: &mut dyn FnMut(&str, f64)) -> anyhow::Result<Report> {
     let clip = Arc::new(read_bundle(&job.source)?);
     let mut observer = super::run::rerun_observer(o.rerun.as_deref(), &job.name)?;
     export_clip_observed(

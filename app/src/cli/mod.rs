@@ -186,7 +186,8 @@ fn studio_open(paths: &[PathBuf], robot: &robot::RobotArgs) -> anyhow::Result<()
     if let Some(model) = &robot.robot {
         // Checked now (a clear error before the window opens), then kept in the project.
         robot::load(model, robot.profile.as_deref())?;
-        let abs = |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let abs =
+            |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
         project.robot = Some(meshmimic_core::project::ProjectRobot {
             model: abs(model),
             profile: robot.profile.as_deref().map(abs),

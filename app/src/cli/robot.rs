@@ -28,7 +28,10 @@ impl RobotArgs {
     /// The robot these arguments name, else the project's, else the built-in G1. What
     /// the user should know about it (meshes skipped, a proposed profile) goes to stderr.
     pub fn spec(&self, project: Option<(&Project, &Path)>) -> anyhow::Result<Arc<RobotSpec>> {
-        let (model, profile) = match (&self.robot, project.and_then(|(p, f)| Some((p.robot.as_ref()?, f)))) {
+        let (model, profile) = match (
+            &self.robot,
+            project.and_then(|(p, f)| Some((p.robot.as_ref()?, f))),
+        ) {
             (Some(m), _) => (m.clone(), self.profile.clone()),
             (None, Some((r, file))) => r.paths(file),
             (None, None) => return Ok(Arc::new(RobotSpec::g1())),
@@ -39,8 +42,8 @@ impl RobotArgs {
 
 /// Loads a robot and says what the user should know.
 pub fn load(model: &Path, profile: Option<&Path>) -> anyhow::Result<Arc<RobotSpec>> {
-    let loaded = RobotSpec::load(model, profile)
-        .with_context(|| format!("robot {}", model.display()))?;
+    let loaded =
+        RobotSpec::load(model, profile).with_context(|| format!("robot {}", model.display()))?;
     for n in &loaded.notes {
         eprintln!("note: {n}");
     }

@@ -8,8 +8,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use meshmimic_core::bundle::read_bundle;
 use meshmimic_core::project::Project;
 use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
-use std::sync::Arc;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -82,8 +82,13 @@ pub fn clip_bar(len: u64) -> ProgressBar {
 
 /// The robot: `--robot`, else `--project`'s, else the built-in G1.
 fn robot_for(a: &RunArgs) -> anyhow::Result<Arc<RobotSpec>> {
-    let project = a.project.as_ref().map(|p| Project::load(p).map(|pr| (pr, p.clone()))).transpose()?;
-    a.robot.spec(project.as_ref().map(|(pr, p)| (pr, p.as_path())))
+    let project = a
+        .project
+        .as_ref()
+        .map(|p| Project::load(p).map(|pr| (pr, p.clone())))
+        .transpose()?;
+    a.robot
+        .spec(project.as_ref().map(|(pr, p)| (pr, p.as_path())))
 }
 
 /// The settings and edits for one clip: from the project, or the files (or defaults).

@@ -4,10 +4,10 @@
 use super::live::Live;
 use eframe::egui;
 use egui_plot::{Legend, Line, Plot, PlotPoints};
-use meshmimic_core::run::RunSettings;
 use meshmimic_core::recon::settings::{FieldInfo, ReconSettings};
 use meshmimic_core::recon::solver::Losses;
 use meshmimic_core::retarget::RetargetSettings;
+use meshmimic_core::run::RunSettings;
 
 /// How a slider changed this frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -7,11 +7,11 @@ use meshmimic_core::recon::contacts::ContactPairs;
 use meshmimic_core::recon::result::{
     ExportSdf, export_joints, export_vertices, human_quality_detail,
 };
-use meshmimic_core::run::{RunResult, SceneView, StageId, Update};
 use meshmimic_core::recon::solver::{Snapshot, State};
 use meshmimic_core::retarget::{
     RetargetProblem, RetargetSnapshot, RobotConfig, robot_quality_tracked,
 };
+use meshmimic_core::run::{RunResult, SceneView, StageId, Update};
 use meshmimic_core::scene::fit::ExportFrame;
 use meshmimic_core::skeleton::VertexPart;
 use nalgebra::{Point3, Vector3};

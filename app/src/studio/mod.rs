@@ -313,7 +313,10 @@ impl StudioApp {
         match RobotSpec::load(&model, profile.as_deref()) {
             Ok(loaded) => self.set_robot(loaded),
             Err(e) => {
-                self.status = format!("robot {}: {e}; retargeting to the built-in G1", model.display());
+                self.status = format!(
+                    "robot {}: {e}; retargeting to the built-in G1",
+                    model.display()
+                );
             }
         }
     }
@@ -454,7 +457,8 @@ impl StudioApp {
 
     /// Frames of the clip as loaded (before the trim).
     pub fn full_frames(&self) -> usize {
-        self.doc.full_clips
+        self.doc
+            .full_clips
             .get(self.current)
             .and_then(|c| c.as_ref())
             .map_or(1, |c| c.meta.frames)
@@ -467,7 +471,8 @@ impl StudioApp {
 
     /// Where imported clips go by default: `clips/` beside the project file.
     pub fn clips_dir(&self) -> PathBuf {
-        self.doc.project_path
+        self.doc
+            .project_path
             .as_ref()
             .and_then(|p| p.parent())
             .map_or_else(|| PathBuf::from("clips"), |d| d.join("clips"))
@@ -512,14 +517,12 @@ impl StudioApp {
         match self.load(i) {
             Some(clip) => {
                 let pc = &self.doc.project.clips[i];
-                self.live.generation =
-                    self.worker
-                        .open(
-                        clip,
-                        pc.settings.clone(),
-                        pc.edits.clone(),
-                        self.doc.robot.clone(),
-                    );
+                self.live.generation = self.worker.open(
+                    clip,
+                    pc.settings.clone(),
+                    pc.edits.clone(),
+                    self.doc.robot.clone(),
+                );
                 self.status = format!("opened {}", pc.name);
             }
             None => {
@@ -584,14 +587,12 @@ impl StudioApp {
             self.live = Live::default();
             if let Some(clip) = self.doc.clips[i].clone() {
                 self.playhead = self.playhead.min(clip.meta.frames.saturating_sub(1));
-                self.live.generation =
-                    self.worker
-                        .open(
-                        clip,
-                        after.settings.clone(),
-                        after.edits.clone(),
-                        self.doc.robot.clone(),
-                    );
+                self.live.generation = self.worker.open(
+                    clip,
+                    after.settings.clone(),
+                    after.edits.clone(),
+                    self.doc.robot.clone(),
+                );
                 self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
                 self.metrics.result_arrived = false;
             }
@@ -912,10 +913,8 @@ impl StudioApp {
                     self.framed = false;
                 }
                 if g == self.worker.generation() {
-                    if matches!(
-                        u,
-                        Update::Recon { .. } | Update::Robot { .. }
-                    ) && let Some((pg, _)) = self.metrics.pending_edit
+                    if matches!(u, Update::Recon { .. } | Update::Robot { .. })
+                        && let Some((pg, _)) = self.metrics.pending_edit
                         && pg == g
                     {
                         self.metrics.result_arrived = true;
@@ -1212,7 +1211,12 @@ impl StudioApp {
             t,
             self.doc.edits_version * 64 + overlay_bits(self.overlays),
         );
-        if self.cache.overlay_tex.as_ref().is_none_or(|(k, _)| *k != key) {
+        if self
+            .cache
+            .overlay_tex
+            .as_ref()
+            .is_none_or(|(k, _)| *k != key)
+        {
             let img = video::overlay_image(
                 &clip,
                 t,

@@ -230,9 +230,7 @@ fn add_robot(g: &mut Geometry, live: &Live, t: usize, robot_meshes: &[BodyMesh])
         // No visual meshes: the colliders the retargeter uses.
         for (_, c) in problem.robot.world_colliders(&poses) {
             match c {
-                Collider::Sphere { center, radius } => {
-                    g.add_capsule(center, center, radius, ROBOT)
-                }
+                Collider::Sphere { center, radius } => g.add_capsule(center, center, radius, ROBOT),
                 Collider::Capsule { a, b, radius } => g.add_capsule(a, b, radius, ROBOT),
             }
         }

@@ -4,10 +4,10 @@
 //! strips (foot skate, human and robot penetration, floating feet, robot skate, the robot's
 //! feet against the person's, joint-limit hits).
 
-use meshmimic_core::skeleton::ContactState;
 use super::live::Strips;
 use eframe::egui::{self, Color32, Rect, Sense, Stroke, StrokeKind, pos2, vec2};
 use meshmimic_core::recon::contacts::{ContactPart, PartOverrides};
+use meshmimic_core::skeleton::ContactState;
 
 pub const PARTS: [(ContactPart, &str); 4] = [
     (ContactPart::LeftFoot, "L foot"),
@@ -206,7 +206,16 @@ pub fn show(
     };
     ruler(ui, &painter, &g, playhead, trim, &mut out);
     for (li, (part, name)) in PARTS.iter().enumerate() {
-        lane(ui, &painter, &g, st, (li, *part, name), predicted, overrides, &mut out);
+        lane(
+            ui,
+            &painter,
+            &g,
+            st,
+            (li, *part, name),
+            predicted,
+            overrides,
+            &mut out,
+        );
     }
     if let Some(s) = strips {
         quality_strips(ui, &painter, &g, s, playhead);
@@ -404,7 +413,13 @@ fn lane(
 }
 
 /// The quality strips: each label explains its strip and its colour scale on hover.
-fn quality_strips(ui: &mut egui::Ui, painter: &egui::Painter, g: &Grid, s: &Strips, playhead: usize) {
+fn quality_strips(
+    ui: &mut egui::Ui,
+    painter: &egui::Painter,
+    g: &Grid,
+    s: &Strips,
+    playhead: usize,
+) {
     for (si, row) in strip_rows(s).into_iter().enumerate() {
         let r = g.row(1 + PARTS.len() + si);
         painter.text(
@@ -414,8 +429,10 @@ fn quality_strips(ui: &mut egui::Ui, painter: &egui::Painter, g: &Grid, s: &Stri
             g.font.clone(),
             g.text,
         );
-        let label_rect =
-            Rect::from_min_max(pos2(g.rect.left(), r.top()), pos2(g.track.left(), r.bottom()));
+        let label_rect = Rect::from_min_max(
+            pos2(g.rect.left(), r.top()),
+            pos2(g.track.left(), r.bottom()),
+        );
         let at = row.values.get(playhead).copied();
         let hover = ui
             .interact(
@@ -444,7 +461,10 @@ fn quality_strips(ui: &mut egui::Ui, painter: &egui::Painter, g: &Grid, s: &Stri
             painter.rect_filled(
                 Rect::from_min_max(
                     pos2(g.x_of(f as f64), r.top()),
-                    pos2(g.x_of(f as f64 + 1.0).max(g.x_of(f as f64) + 1.0), r.bottom()),
+                    pos2(
+                        g.x_of(f as f64 + 1.0).max(g.x_of(f as f64) + 1.0),
+                        r.bottom(),
+                    ),
                 ),
                 0.0,
                 c,

@@ -308,7 +308,12 @@ pub fn warn(s: &str) {
 
 /// Sets the page title to the studio's state (when it changed).
 pub fn report(app: &StudioApp) {
-    let clip = app.doc.project.clips.get(app.current).map_or("", |c| &c.name);
+    let clip = app
+        .doc
+        .project
+        .clips
+        .get(app.current)
+        .map_or("", |c| &c.name);
     let frames = app.clip().map(|c| c.meta.frames);
     let state = if let Some(e) = &app.live.error {
         format!("error: {e}")
@@ -326,7 +331,8 @@ pub fn report(app: &StudioApp) {
         Some(n) => format!(
             "MeshMimic Studio — {clip} — frame {}/{n} ({}) — {state}",
             app.playhead,
-            app.cache.frames
+            app.cache
+                .frames
                 .status(app.playhead.min(n.saturating_sub(1)))
                 .label()
         ),

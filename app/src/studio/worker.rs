@@ -157,9 +157,7 @@ impl Worker {
 fn fold(open: Msg, later: Msg) -> Msg {
     match (open, later) {
         (
-            Msg::Open {
-                clip, robot, ..
-            },
+            Msg::Open { clip, robot, .. },
             Msg::Update {
                 generation,
                 settings,

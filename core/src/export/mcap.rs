@@ -32,12 +32,11 @@ use nalgebra::{Isometry3, Translation3};
 use serde::Serialize;
 use serde_json::{Value, json};
 
+use super::recording::read_frame_image;
 pub use super::recording::{
     CONTACT_PARTS, CameraFrame, ContactBand, HumanTrack, Intrinsics, LinkGeom, LinkShape, Pose,
-    Recording, RecordingError, RetargetEnergy, RobotTrack, contact_bands, validate,
-    voxel_decimate,
+    Recording, RecordingError, RetargetEnergy, RobotTrack, contact_bands, validate, voxel_decimate,
 };
-use super::recording::read_frame_image;
 
 /// What was written.
 #[derive(Clone, Debug, PartialEq, Serialize)]

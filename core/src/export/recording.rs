@@ -301,7 +301,11 @@ fn check_pose(p: &Pose, what: impl Fn() -> String) -> Result<(), RecordingError>
     Ok(())
 }
 
-fn check_faces(what: &'static str, faces: &[[u32; 3]], vertices: usize) -> Result<(), RecordingError> {
+fn check_faces(
+    what: &'static str,
+    faces: &[[u32; 3]],
+    vertices: usize,
+) -> Result<(), RecordingError> {
     for (face, f) in faces.iter().enumerate() {
         if let Some(&index) = f.iter().find(|&&i| i as usize >= vertices) {
             return Err(RecordingError::FaceIndex {
@@ -522,4 +526,3 @@ pub fn contact_bands(state: &[ContactState]) -> Vec<ContactBand> {
     }
     bands
 }
-

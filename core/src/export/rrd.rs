@@ -42,10 +42,8 @@ use nalgebra::{Isometry3, Point3};
 use rerun::{AsComponents, RecordingStream, RecordingStreamBuilder};
 use serde::Serialize;
 
+use super::mcap::{CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate};
 use super::recording::read_frame_image;
-use super::mcap::{
-    CONTACT_PARTS, LinkShape, McapError, Pose, Recording, contact_bands, validate,
-};
 use crate::mesh::TriangleMesh;
 use crate::recon::solver::{Snapshot, Stage};
 

@@ -664,12 +664,5 @@ pub fn vertex_parts(vertices: &[[f32; 3]], faces: &[[u32; 3]], kp: &[[f64; 3]]) 
 }
 
 fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
-    let ab = b - a;
-    let len2 = ab.norm_squared();
-    let t = if len2 > 0.0 {
-        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p - (a + ab * t)).norm()
+    crate::geometry::point_segment_distance(&p.coords, &a.coords, &b.coords)
 }

@@ -21,9 +21,9 @@
 //! `v_w = R_t (v_c + δ_t) + α p_t` ([`metric_world_vertices`]). Pixel `(u, v)` has its
 //! centre at integer coordinates; `x_c = ((u − cx)/fx·d, (v − cy)/fy·d, d)`.
 
-use crate::skeleton::ContactState;
 use crate::bundle::{Clip, ClipMeta, HumanArrays, MaskArrays, SceneArrays};
 use crate::geometry::PointIndex;
+use crate::skeleton::ContactState;
 use crate::skeleton::VertexPart;
 use nalgebra::{Matrix4, Vector3};
 use rayon::prelude::*;

@@ -31,10 +31,10 @@ pub use solver::{
 };
 pub use terrain::TerrainSdf;
 
-use crate::skeleton::ContactState;
 use crate::mesh::TriangleMesh;
 use crate::robot::RobotModel;
 use crate::scene::export::ConvexPiece;
+use crate::skeleton::ContactState;
 use nalgebra::Vector3;
 use std::sync::Arc;
 use web_time::Instant;
@@ -112,4 +112,3 @@ pub fn retarget(
         solve_ms: t1.elapsed().as_secs_f64() * 1e3,
     }
 }
-

@@ -18,7 +18,6 @@
 //! Δq (nq)]`, then the two group slacks. Steppable: [`Retargeter::step`] runs one SQP
 //! iteration (or finishes a frame) and returns a snapshot; no thread, no UI type.
 
-use crate::skeleton::ContactState;
 use super::mesh::InteractionMesh;
 use super::profile::{RetargetProfile, RobotPoint};
 use super::qp::{DenseQp, QpSettings};
@@ -26,6 +25,7 @@ use super::settings::RetargetSettings;
 use super::terrain::TerrainSdf;
 use crate::geometry::PointIndex;
 use crate::robot::{Collider, RobotModel};
+use crate::skeleton::ContactState;
 use crate::stats::median;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

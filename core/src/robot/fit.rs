@@ -45,14 +45,7 @@ impl Collider {
         match self {
             Collider::Sphere { center, radius } => (p - center).norm() - radius,
             Collider::Capsule { a, b, radius } => {
-                let ab = b - a;
-                let len2 = ab.norm_squared();
-                let t = if len2 > 0.0 {
-                    ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                (p - (a + ab * t)).norm() - radius
+                crate::geometry::point_segment_distance(p, a, b) - radius
             }
         }
     }

@@ -20,8 +20,8 @@ pub mod robot;
 mod steps;
 
 pub use crate::recon::result::TsdfSource;
-pub use robot::{LoadedSpec, RobotSpec, RobotSpecError};
 pub use report::{REPORT_VERSION, Report, ReportError};
+pub use robot::{LoadedSpec, RobotSpec, RobotSpecError};
 pub use steps::{Run, RunResult, RunTimings, SceneView, Update, overall_fraction};
 
 use crate::bundle::{Clip, TrimError};
@@ -82,7 +82,9 @@ pub enum RunError {
     Terrain(#[from] TerrainEditError),
     #[error("retarget: {0}")]
     Profile(#[from] ProfileError),
-    #[error("the trim changed from {from:?} to {to:?}: a run is of one trimmed clip, start a new one")]
+    #[error(
+        "the trim changed from {from:?} to {to:?}: a run is of one trimmed clip, start a new one"
+    )]
     TrimChanged {
         from: Option<[usize; 2]>,
         to: Option<[usize; 2]>,
@@ -100,7 +102,6 @@ pub fn trim_clip<'a>(clip: &'a Clip, edits: &ReconEdits) -> Result<Cow<'a, Clip>
         Some(r) => Ok(Cow::Owned(clip.trimmed(r)?)),
     }
 }
-
 
 /// The stages in pipeline order; an edit restarts from the first one it affects.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -168,8 +169,7 @@ pub fn first_affected(
         Some(StageId::Scene)
     } else if ea.terrain != eb.terrain {
         Some(StageId::Terrain)
-    } else if sa.tsdf_source != sb.tsdf_source || alignment_settings_differ(&sa.recon, &sb.recon)
-    {
+    } else if sa.tsdf_source != sb.tsdf_source || alignment_settings_differ(&sa.recon, &sb.recon) {
         Some(StageId::Alignment)
     } else if sa.contacts != sb.contacts || ea.band != eb.band || ea.parts != eb.parts {
         Some(StageId::Contacts)

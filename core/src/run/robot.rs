@@ -95,23 +95,25 @@ impl RobotSpec {
         let loaded = RobotModel::load_with_meshes(model)?;
         let mut notes = loaded.warnings.clone();
         let beside = profile_beside(model);
-        let path = profile.map(std::path::Path::to_path_buf).or_else(|| beside.is_file().then_some(beside));
+        let path = profile
+            .map(std::path::Path::to_path_buf)
+            .or_else(|| beside.is_file().then_some(beside));
         let (profile_toml, profile_source) = match path {
             Some(p) => {
-                let text = std::fs::read_to_string(&p).map_err(|source| {
-                    RobotSpecError::ReadProfile {
+                let text =
+                    std::fs::read_to_string(&p).map_err(|source| RobotSpecError::ReadProfile {
                         path: p.display().to_string(),
                         source,
-                    }
-                })?;
+                    })?;
                 (text, p.display().to_string())
             }
             None => {
-                let proposed = crate::retarget::propose::propose_profile(&loaded.model, &loaded.meshes)
-                    .map_err(|source| RobotSpecError::Propose {
-                        model: model.display().to_string(),
-                        source,
-                    })?;
+                let proposed =
+                    crate::retarget::propose::propose_profile(&loaded.model, &loaded.meshes)
+                        .map_err(|source| RobotSpecError::Propose {
+                            model: model.display().to_string(),
+                            source,
+                        })?;
                 notes.push(format!(
                     "{}: no retarget profile given: proposed from its names and geometry (`meshmimic robot profile {}` writes it to edit){}",
                     model.display(),

@@ -1,7 +1,9 @@
 //! [`Run`]: the stages of one clip in bounded steps, each stage's result cached with the
 //! inputs it came from.
 
-use super::{RobotSpec, RunError, RunSettings, ReconEdits, StageId, band_frames_changed, first_affected};
+use super::{
+    ReconEdits, RobotSpec, RunError, RunSettings, StageId, band_frames_changed, first_affected,
+};
 use crate::bundle::Clip;
 use crate::recon::contacts::{Candidate, ContactPairs, frame_candidates};
 use crate::recon::result::{contacts_for_state, export_joints, optimised_frame, problem_tsdf};
@@ -40,7 +42,10 @@ pub struct RunTimings {
 #[derive(Clone)]
 pub enum Update {
     /// The stage under way and how far it is (0 to 1).
-    Stage { stage: StageId, fraction: f64 },
+    Stage {
+        stage: StageId,
+        fraction: f64,
+    },
     Scene(Arc<SceneView>),
     Recon {
         stage: Stage,
@@ -56,7 +61,10 @@ pub enum Update {
         snapshot: RetargetSnapshot,
     },
     /// The run is finished: `ms` since it (re)started, and everything the export writes.
-    Done { ms: f64, result: Arc<RunResult> },
+    Done {
+        ms: f64,
+        result: Arc<RunResult>,
+    },
     Failed(String),
 }
 
@@ -422,9 +430,12 @@ impl Run {
             raw.clone()
         } else {
             let mut stage = (*raw).clone();
-            if let Err(e) =
-                apply_terrain_edits(&self.clip, &self.settings.scene, &mut stage, &self.edits.terrain)
-            {
+            if let Err(e) = apply_terrain_edits(
+                &self.clip,
+                &self.settings.scene,
+                &mut stage,
+                &self.edits.terrain,
+            ) {
                 self.failed = Some(e.into());
                 return;
             }
@@ -523,9 +534,11 @@ impl Run {
     }
 
     fn step_consistency(&mut self, out: &mut Vec<Update>) {
-        let (Some(scene), Some(aligned), Some((_, solver_pairs))) =
-            (self.scene.clone(), self.aligned.clone(), self.contacts.clone())
-        else {
+        let (Some(scene), Some(aligned), Some((_, solver_pairs))) = (
+            self.scene.clone(),
+            self.aligned.clone(),
+            self.contacts.clone(),
+        ) else {
             self.next = StageId::Contacts;
             return;
         };
@@ -550,7 +563,8 @@ impl Run {
         }
         let t0 = Instant::now();
         let finished = self.step_solver(Stage::Consistency, out);
-        self.consistency_step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        self.consistency_step_ms
+            .push(t0.elapsed().as_secs_f64() * 1e3);
         if finished && let Some(s) = self.solver.take() {
             let frame = optimised_frame(&self.clip, &scene.stage, &s.state);
             self.timings.consistency_iterations = self.consistency.len();
@@ -665,7 +679,9 @@ impl Run {
 
     /// The retarget problem over the consistency result; `Ok(None)` while an earlier
     /// stage has no result, an error when the robot's profile does not fit the clip.
-    fn retarget_problem(&self) -> Result<Option<Arc<RetargetProblem>>, crate::retarget::ProfileError> {
+    fn retarget_problem(
+        &self,
+    ) -> Result<Option<Arc<RetargetProblem>>, crate::retarget::ProfileError> {
         let (Some(scene), Some((state, frame)), Some((contacts, _))) =
             (&self.scene, &self.consistent, &self.contacts)
         else {
@@ -698,9 +714,11 @@ impl Run {
     /// The finished run, out of the retargeter and the cached stages.
     fn make_result(&mut self) -> Option<Arc<RunResult>> {
         let r = self.retargeter.take()?;
-        let (Some(scene), Some((state, frame)), Some((contacts, _))) =
-            (self.scene.clone(), self.consistent.clone(), self.contacts.clone())
-        else {
+        let (Some(scene), Some((state, frame)), Some((contacts, _))) = (
+            self.scene.clone(),
+            self.consistent.clone(),
+            self.contacts.clone(),
+        ) else {
             return None;
         };
         Some(Arc::new(RunResult {

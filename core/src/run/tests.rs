@@ -81,7 +81,10 @@ fn small_steps_give_the_same_bits_as_one_run() {
         pieces.step();
         steps += 1;
     }
-    assert!(steps > whole_steps, "{steps} small steps, {whole_steps} whole");
+    assert!(
+        steps > whole_steps,
+        "{steps} small steps, {whole_steps} whole"
+    );
     let pieces = pieces.result().unwrap().clone();
     assert_eq!(fingerprint(&whole), fingerprint(&pieces));
     assert_eq!(whole.alignment, pieces.alignment);
@@ -120,20 +123,52 @@ fn an_edit_restarts_its_stage_and_gives_a_fresh_runs_bits() {
     // A terrain edit: the first fitted polygon raised 2 cm (π³ units, about).
     let first = live.scene().unwrap().raw_primitives.polygons[0].id;
     let mut terrain = base_edits.clone();
-    terrain.terrain.push(crate::scene::primitives::PrimitiveEdit::Translate {
-        id: first,
-        offset: nalgebra::Vector3::new(0.0, 0.0, 0.02),
-    });
+    terrain
+        .terrain
+        .push(crate::scene::primitives::PrimitiveEdit::Translate {
+            id: first,
+            offset: nalgebra::Vector3::new(0.0, 0.0, 0.02),
+        });
     let mut scene = base_settings.clone();
     scene.scene.tsdf.voxel_scale *= 1.5;
     let cases: Vec<(&str, RunSettings, ReconEdits, StageId)> = vec![
         ("scene setting", scene, base_edits.clone(), StageId::Scene),
-        ("terrain edit", base_settings.clone(), terrain, StageId::Terrain),
-        ("retarget weight", retarget, base_edits.clone(), StageId::Retarget),
-        ("consistency weight", consistency, base_edits.clone(), StageId::Consistency),
-        ("alignment weight", alignment, base_edits.clone(), StageId::Alignment),
-        ("contact part", base_settings.clone(), parts, StageId::Contacts),
-        ("band stroke", base_settings.clone(), band, StageId::Contacts),
+        (
+            "terrain edit",
+            base_settings.clone(),
+            terrain,
+            StageId::Terrain,
+        ),
+        (
+            "retarget weight",
+            retarget,
+            base_edits.clone(),
+            StageId::Retarget,
+        ),
+        (
+            "consistency weight",
+            consistency,
+            base_edits.clone(),
+            StageId::Consistency,
+        ),
+        (
+            "alignment weight",
+            alignment,
+            base_edits.clone(),
+            StageId::Alignment,
+        ),
+        (
+            "contact part",
+            base_settings.clone(),
+            parts,
+            StageId::Contacts,
+        ),
+        (
+            "band stroke",
+            base_settings.clone(),
+            band,
+            StageId::Contacts,
+        ),
     ];
     let state = (base_settings.clone(), base_edits.clone());
     for (what, settings, edits, stage) in cases {
@@ -232,7 +267,10 @@ fn progress_runs_from_zero_to_one_in_stage_order() {
     run(&c, &RunSettings::default(), &ReconEdits::default())
         .finish(&mut |s, f| seen.push((s.to_string(), f)), &mut |_| {})
         .unwrap();
-    assert!(seen.windows(2).all(|w| w[0].1 <= w[1].1 + 1e-12), "{seen:?}");
+    assert!(
+        seen.windows(2).all(|w| w[0].1 <= w[1].1 + 1e-12),
+        "{seen:?}"
+    );
     assert!(seen.last().unwrap().1 > 0.99, "{seen:?}");
     let order = ["scene", "alignment", "contacts", "consistency", "retarget"];
     let mut last = 0;

@@ -11,11 +11,11 @@
 //! from the ankle → toe-base bone and lie flat while they are in stance (real captures put
 //! toe markers where our template has none; flat soles are what the contacts need).
 
-use crate::skeleton::ContactState;
 use super::body::{BodyModel, Pose};
 use super::terrain::{Terrain, TerrainBox};
 use super::{FPS, SceneMotion};
 use crate::mocap::{Joints, MocapClip};
+use crate::skeleton::ContactState;
 use crate::skeleton::{NUM_BODY_JOINTS, VertexPart, joint};
 use nalgebra::{Matrix3, Point3, Rotation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};

@@ -39,9 +39,9 @@ pub use retarget_inputs::{SynthInputs, synth_pieces};
 pub use frontend::{CameraStyle, ErrorModel, FrontEnd, NoiseLevel};
 pub use scenes::{SceneKind, UnknownScene};
 
-use crate::skeleton::ContactState;
 use crate::bundle::{Clip, ClipMeta, FORMAT_V1, GroundTruth, HumanArrays, MaskArrays, SceneArrays};
 use crate::geometry::voxel_downsample;
+use crate::skeleton::ContactState;
 use crate::skeleton::{BODY_JOINT_NAMES, NUM_BODY_JOINTS, joint};
 use body::{BodyModel, Pose};
 use motion::animate;

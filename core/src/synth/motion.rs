@@ -14,9 +14,9 @@
 //! 3. legs and arms by analytic two-bone IK (knees forward, elbows back), joint rotations
 //!    from the bone directions, feet flat on their support, palms flat on theirs.
 
-use crate::skeleton::ContactState;
 use super::body::{ANKLE_HEIGHT_M, HAND_HALF_THICKNESS_M, HAND_LENGTH_M, Pose};
 use super::terrain::Terrain;
+use crate::skeleton::ContactState;
 use crate::skeleton::{NUM_BODY_JOINTS, joint};
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 

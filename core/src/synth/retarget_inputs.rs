@@ -2,12 +2,12 @@
 //! the true terrain as convex pieces): for tests and benches of the retargeter alone. The
 //! stage itself never sees synthetic data.
 
-use crate::skeleton::ContactState;
 use crate::mesh::TriangleMesh;
 use crate::retarget::terrain::pieces_mesh;
 use crate::retarget::{Retarget, RetargetProfile, RetargetSettings, retarget};
 use crate::robot::RobotModel;
 use crate::scene::export::{ConvexPiece, PieceKind};
+use crate::skeleton::ContactState;
 use nalgebra::{Point3, Vector3};
 
 /// The convex pieces of a synthetic scene's true terrain (the ground as a 30 m × 30 m box
