@@ -343,9 +343,20 @@ fn ui_scrub_paint_weight_undo_approve_export() {
     // on screen (after the edits, the undo and the redo) without running it again.
     solve(&mut h);
     let out = tmp.path().join("export");
-    h.state_mut().export_dir = out.clone();
+    // The button asks where to: the dialog's folder field, then Export.
     h.get_by_label("Export approved").click();
+    h.run_steps(2);
+    assert!(!h.state().exporting(), "it exported without asking");
+    h.get_by_label("export folder").focus();
     h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.get_by_label("export folder")
+        .type_text(out.to_str().unwrap());
+    h.run_steps(1);
+    let _ = h.get_by_label("jb1: the solution on screen, written as it is");
+    h.get_by_label("Export").click();
+    h.run_steps(1);
+    assert_eq!(h.state().export_dir, out);
     let r = h.state_mut().wait_export().expect("an export ran");
     assert_eq!(r, Ok(1));
     assert_eq!(h.state().exports_as_shown, 1, "{}", h.state().status);
@@ -659,4 +670,307 @@ fn the_studio_draws_the_official_g1_from_its_meshes() {
         "{grey} of {changed} robot pixels grey"
     );
     save_png(&img, "robot_meshes.png");
+}
+
+/// The curation goals (issue 20) on a realistic clip, driven through the real app:
+/// `MESHMIMIC_MEASURE_CLIP=DIR cargo test --release --workspace --test studio_ui
+/// measure_curation -- --ignored --nocapture` (DIR: a clip bundle, e.g. `meshmimic synth
+/// --motion …holosoma… --frames 300 --depth-size 512x384 --image-size 1024x768`). Prints
+/// one JSON document of figures.
+#[test]
+#[ignore = "a measurement, not a check: run by hand"]
+fn measure_curation_goals() {
+    let Some(clip_dir) = std::env::var_os("MESHMIMIC_MEASURE_CLIP").map(PathBuf::from) else {
+        eprintln!("skipped: set MESHMIMIC_MEASURE_CLIP to a clip folder");
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let p = Project {
+        version: 1,
+        clips: vec![ProjectClip {
+            name: "clip".into(),
+            source: clip_dir.canonicalize().unwrap(),
+            ..Default::default()
+        }],
+        robot: None,
+    };
+    let path = tmp.path().join("project.mmproj.json");
+    p.save(&path).unwrap();
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let t0 = std::time::Instant::now();
+    let mut h = harness(&path, egui::vec2(1600.0, 960.0));
+    let window_ms = ms(t0);
+    // Steps the UI until `done` holds (or 120 s), collecting the app's frame times.
+    fn until(
+        h: &mut Harness<'_, StudioApp>,
+        frames: &mut Vec<f64>,
+        mut done: impl FnMut(&StudioApp) -> bool,
+    ) -> f64 {
+        let t = std::time::Instant::now();
+        while !done(h.state()) && t.elapsed() < Duration::from_secs(120) {
+            h.step();
+            if let Some(ms) = h.state().metrics.frame_ms.last() {
+                frames.push(*ms);
+            }
+            std::thread::sleep(Duration::from_millis(4));
+        }
+        t.elapsed().as_secs_f64() * 1e3
+    }
+    let mut frames = Vec::new();
+    until(&mut h, &mut frames, |s| s.clip().is_some());
+    let loaded_ms = ms(t0);
+    until(&mut h, &mut frames, |s| {
+        !s.live.preview.is_empty() || s.live.scene.is_some()
+    });
+    let first_3d_ms = ms(t0);
+    until(&mut h, &mut frames, |s| s.live.done_ms.is_some());
+    let solve_ms = ms(t0);
+    let peak_solve_kb = peak_rss_kb();
+    let fingerprint = |s: &StudioApp| {
+        let r = s.live.result.clone().unwrap();
+        (
+            r.state.clone(),
+            r.retarget
+                .frames
+                .iter()
+                .map(|f| f.config.q.clone())
+                .collect::<Vec<_>>(),
+        )
+    };
+    let base = fingerprint(h.state());
+    let first_timings = h.state().live.result.as_ref().map(|r| r.timings.clone());
+    h.state_mut().select_highest_polygon();
+    h.run_steps(2);
+    let mut edits = serde_json::Map::new();
+    type EditFn = Box<dyn Fn(&StudioApp, &mut ProjectClip)>;
+    let kinds: Vec<(&str, EditFn)> = vec![
+        (
+            "consistency weight (lambda_penetration x 2)",
+            Box::new(|_, c| c.settings.recon.lambda_penetration *= 2.0),
+        ),
+        (
+            "retarget weight (laplacian_weight x 2)",
+            Box::new(|_, c| c.settings.retarget.laplacian_weight *= 2.0),
+        ),
+        (
+            "contact edit (left foot off, frames 140-160)",
+            Box::new(|_, c| {
+                c.edits.parts.push(
+                    meshmimic_core::recon::contacts::ContactPart::LeftFoot,
+                    140..160,
+                    false,
+                )
+            }),
+        ),
+        (
+            "vertex move (highest polygon, 5 cm)",
+            Box::new(|s, c| {
+                let id = s.selected_polygon.expect("a polygon");
+                let scene = s.live.scene.as_ref().expect("a scene");
+                let poly = scene.raw_primitives.get(id).expect("the polygon");
+                let v = poly.outline.points[0];
+                c.edits.terrain.push(PrimitiveEdit::MoveVertex {
+                    id,
+                    index: 0,
+                    to: [v[0] + 0.05, v[1]],
+                });
+            }),
+        ),
+        (
+            "scene setting (tsdf truncation 4 to 5 voxels)",
+            Box::new(|_, c| c.settings.scene.tsdf.truncation_voxels = 5.0),
+        ),
+    ];
+    for (name, edit) in &kinds {
+        let mut c = h.state().doc.project.clips[0].clone();
+        edit(h.state(), &mut c);
+        let n = h.state().metrics.edit_to_update_ms.len();
+        let mut f = Vec::new();
+        h.state_mut().change_clip(name, c, true);
+        let converged = until(&mut h, &mut f, |s| s.live.done_ms.is_some());
+        let _ = until(&mut h, &mut f, |s| s.metrics.edit_to_update_ms.len() > n);
+        let first = h.state().metrics.edit_to_update_ms.get(n).copied();
+        frames.extend(&f);
+        edits.insert(
+            (*name).into(),
+            serde_json::json!({"first_3d_update_ms": first, "converged_ms": converged,
+                "ui_frame_ms_max": f.iter().cloned().fold(0.0, f64::max)}),
+        );
+    }
+    // Undo every edit: the first result, bit for bit.
+    let mut undo_ms = Vec::new();
+    for _ in &kinds {
+        let t = std::time::Instant::now();
+        h.state_mut().undo();
+        until(&mut h, &mut frames, |s| s.live.done_ms.is_some());
+        undo_ms.push(ms(t));
+    }
+    let undo_identical = fingerprint(h.state()) == base;
+    // Redo then undo the last (cached?) step.
+    let t = std::time::Instant::now();
+    h.state_mut().redo();
+    until(&mut h, &mut frames, |s| s.live.done_ms.is_some());
+    let redo_ms = ms(t);
+    // Export of the approved clip.
+    let mut c = h.state().doc.project.clips[0].clone();
+    c.approve().unwrap();
+    h.state_mut().change_clip("approve", c, true);
+    // The solver re-derives the stages of the results shown from the cache: let it.
+    let idle_ms = until(&mut h, &mut frames, |s| !s.solver_busy());
+    reset_peak_rss();
+    h.state_mut().export_dir = tmp.path().join("export");
+    let t = std::time::Instant::now();
+    h.state_mut().export_approved();
+    let r = h.state_mut().wait_export();
+    let export_ms = ms(t);
+    let peak_export_kb = peak_rss_kb();
+    let med = |v: &[f64]| meshmimic_app::studio::median(v);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::json!({
+            "clip": clip_dir,
+            "frames": h.state().clip().map(|c| c.meta.frames),
+            "window_up_ms": window_ms,
+            "app_first_frame_ms": h.state().metrics.first_frame_ms,
+            "clip_loaded_ms": loaded_ms,
+            "first_run_timings": first_timings,
+            "first_3d_content_ms": first_3d_ms,
+            "first_solve_ms": solve_ms,
+            "ui_frame_ms_median": med(&frames),
+            "ui_frame_ms_max": frames.iter().cloned().fold(0.0, f64::max),
+            "ui_frames": frames.len(),
+            "edits": edits,
+            "undo_ms": undo_ms,
+            "undo_identical": undo_identical,
+            "redo_ms": redo_ms,
+            "export": format!("{r:?}"),
+            "export_as_shown": h.state().exports_as_shown,
+            "export_ms": export_ms,
+            "solver_idle_after_undo_ms": idle_ms,
+            "peak_rss_solve_mb": peak_solve_kb / 1024,
+            "peak_rss_export_mb": peak_export_kb / 1024,
+        }))
+        .unwrap()
+    );
+}
+
+/// The process's peak resident memory (kB; Linux).
+fn peak_rss_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+/// Resets the peak (Linux: `5` to clear_refs).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The demo's first start: the window is up at once with the progress of writing the
+/// demo clips, and the studio opens on them when they are written.
+#[test]
+fn demo_first_start_shows_progress_at_once_then_the_studio() {
+    use meshmimic_app::studio::launch::Launcher;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("demo");
+    let options = meshmimic_core::synth::SynthOptions {
+        seed: 0,
+        depth_size: [160, 120],
+        image_size: [320, 240],
+        frames: true,
+    };
+    let t0 = std::time::Instant::now();
+    let d = dir.clone();
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1200.0, 800.0))
+        .wgpu()
+        .build_eframe(move |cc| Launcher::new(cc, d, options, None));
+    h.run_steps(1);
+    let first_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let _ = h.get_by_label_contains("First start: writing the demo project");
+    assert!(
+        h.state().studio().is_none(),
+        "the studio before the demo exists"
+    );
+    eprintln!("demo first start: window with progress after {first_ms:.0} ms");
+    let t = std::time::Instant::now();
+    while h.state().studio().is_none() && t.elapsed() < Duration::from_secs(600) {
+        assert!(h.state().error().is_none(), "{:?}", h.state().error());
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let app = h.state().studio().expect("the studio opened");
+    assert_eq!(app.doc.project.clips.len(), 8);
+    assert!(meshmimic_app::demo::demo_ready(&dir));
+}
+
+/// Undo gives back the result that was on screen, at once and bit for bit (from the
+/// results kept per inputs), and redo the later one; the solver meanwhile re-derives its
+/// stages quietly, and the next edit starts from them.
+#[test]
+fn ui_undo_and_redo_give_back_the_results_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["jb1"]);
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    solve(&mut h);
+    let bits = |h: &Harness<'_, StudioApp>| {
+        let r = h.state().live.result.clone().expect("a result on screen");
+        let q: Vec<u64> = r
+            .retarget
+            .frames
+            .iter()
+            .flat_map(|f| f.config.q.iter().map(|x| x.to_bits()))
+            .collect();
+        (r.state.clone(), q)
+    };
+    let first = bits(&h);
+    let strips_first = h.state().live.strips.clone().unwrap().human_penetration;
+    let mut c = h.state().doc.project.clips[0].clone();
+    c.settings.recon.lambda_penetration *= 4.0;
+    h.state_mut().change_clip("weight", c, true);
+    assert!(h.state().live.done_ms.is_none(), "a new solve starts");
+    solve(&mut h);
+    let second = bits(&h);
+    assert_ne!(first, second, "the weight changed nothing");
+
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert!(
+        h.state().live.done_ms.is_some(),
+        "undo did not show a result at once"
+    );
+    assert!(bits(&h) == first, "undo gave another result");
+    assert_eq!(
+        h.state().live.strips.clone().unwrap().human_penetration,
+        strips_first
+    );
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    h.run_steps(1);
+    assert!(h.state().live.done_ms.is_some());
+    assert!(bits(&h) == second, "redo gave another result");
+    // The solver catches up with what is shown; an edit after it is solved as usual.
+    let t = std::time::Instant::now();
+    while h.state().solver_busy() && t.elapsed() < Duration::from_secs(120) {
+        h.state_mut().pump(Some(Duration::from_millis(50)));
+        h.step();
+    }
+    assert!(!h.state().solver_busy());
+    let mut c = h.state().doc.project.clips[0].clone();
+    c.settings.retarget.smooth_weight *= 3.0;
+    h.state_mut().change_clip("retarget weight", c, true);
+    assert!(h.state().live.done_ms.is_none());
+    solve(&mut h);
+    assert_ne!(bits(&h).1, second.1, "the retarget weight changed nothing");
+    assert!(
+        bits(&h).0 == second.0,
+        "a retarget weight moved the reconstruction"
+    );
 }

@@ -32,6 +32,15 @@ pub fn default_demo_dir() -> anyhow::Result<PathBuf> {
         })
 }
 
+/// Whether the demo project in `dir` is complete (its file and every clip's bundle): the
+/// studio opens it at once, else it shows the first start's progress while writing it.
+pub fn demo_ready(dir: &Path) -> bool {
+    dir.join(DEMO_PROJECT).is_file()
+        && SceneKind::ALL
+            .iter()
+            .all(|k| dir.join(k.name()).join("clip.toml").is_file())
+}
+
 /// [`ensure_demo_project_with`] at `meshmimic synth`'s default sizes (seed 0, frames on).
 pub fn ensure_demo_project(dir: &Path) -> anyhow::Result<PathBuf> {
     ensure_demo_project_with(dir, &SynthOptions::default(), &mut |_| {})

@@ -324,9 +324,22 @@ pub fn write_export(
     let joint_names = write_robot(out, result, &convex_pieces(&set, 0.0), &configs)?;
     progress("writing", 0.4);
     // The run for Foxglove (recording.mcap) and rerun (recording.rrd): everything above,
-    // per frame, and the solvers' iterations.
-    let recording = run_recording(result, &mesh, &vertices, &configs);
-    let (recordings, recording_ms) = write_recordings(out, &recording)?;
+    // per frame, and the solvers' iterations; beside it, the score against the ground
+    // truth (read back from the files written above), when the clip has one.
+    let (written, metrics) = rayon::join(
+        || -> anyhow::Result<_> {
+            let recording = run_recording(result, &mesh, &vertices, &configs);
+            let written = write_recordings(out, &recording)?;
+            Ok((recording, written))
+        },
+        || -> anyhow::Result<_> {
+            match clip.ground_truth {
+                Some(_) => Ok(Some(evaluate(clip_dir, clip, &read_result(out)?)?)),
+                None => Ok(None),
+            }
+        },
+    );
+    let (recording, (recordings, recording_ms)) = written?;
     observer.finished(&recording);
     drop(recording);
     progress("writing", 0.9);
@@ -346,12 +359,8 @@ pub fn write_export(
         std::fs::write(&path, report.to_json())
             .with_context(|| format!("writing {}", path.display()))
     };
+    report.metrics = metrics?;
     write_report(&report)?;
-    if clip.ground_truth.is_some() {
-        let pred = read_result(out)?;
-        report.metrics = Some(evaluate(clip_dir, clip, &pred)?);
-        write_report(&report)?;
-    }
     staged.commit()?;
     progress("done", 1.0);
     Ok(report)
@@ -416,39 +425,50 @@ fn write_recordings(
     out: &Path,
     recording: &Recording,
 ) -> anyhow::Result<(ReportRecordings, (f64, Option<f64>))> {
-    let t_rec = Instant::now();
-    let path = out.join("recording.mcap");
-    let mcap = write_recording_mcap(&path, recording)
-        .with_context(|| format!("writing {}", path.display()))?;
-    let mcap_ms = t_rec.elapsed().as_secs_f64() * 1e3;
-    #[cfg_attr(
-        not(all(feature = "rerun", not(target_arch = "wasm32"))),
-        allow(unused_mut, reason = "the rrd is added with the rerun feature")
-    )]
-    let mut recordings = ReportRecordings {
-        mcap: Some(McapSummary {
+    let mcap = || -> anyhow::Result<(McapSummary, f64)> {
+        let t = Instant::now();
+        let path = out.join("recording.mcap");
+        let mcap = write_recording_mcap(&path, recording)
+            .with_context(|| format!("writing {}", path.display()))?;
+        let summary = McapSummary {
             bytes: mcap.bytes,
             messages: mcap.messages,
             channels: mcap.channels,
-        }),
-        rrd: None,
+        };
+        Ok((summary, t.elapsed().as_secs_f64() * 1e3))
     };
+    // The two files at once (each is mostly one thread's serialising and compressing).
     #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
-    let rrd_ms = {
-        let t_rrd = Instant::now();
-        let path = out.join("recording.rrd");
-        let rrd = meshmimic_core::export::rrd::write_recording_rrd(&path, recording)
-            .with_context(|| format!("writing {}", path.display()))?;
-        recordings.rrd = Some(RrdSummary {
-            bytes: rrd.bytes,
-            entities: rrd.entities,
-            timelines: rrd.timelines,
-        });
-        Some(t_rrd.elapsed().as_secs_f64() * 1e3)
-    };
+    {
+        let rrd = || -> anyhow::Result<(RrdSummary, f64)> {
+            let t = Instant::now();
+            let path = out.join("recording.rrd");
+            let rrd = meshmimic_core::export::rrd::write_recording_rrd(&path, recording)
+                .with_context(|| format!("writing {}", path.display()))?;
+            let summary = RrdSummary {
+                bytes: rrd.bytes,
+                entities: rrd.entities,
+                timelines: rrd.timelines,
+            };
+            Ok((summary, t.elapsed().as_secs_f64() * 1e3))
+        };
+        let (m, r) = rayon::join(mcap, rrd);
+        let ((mcap, mcap_ms), (rrd, rrd_ms)) = (m?, r?);
+        let recordings = ReportRecordings {
+            mcap: Some(mcap),
+            rrd: Some(rrd),
+        };
+        Ok((recordings, (mcap_ms, Some(rrd_ms))))
+    }
     #[cfg(not(all(feature = "rerun", not(target_arch = "wasm32"))))]
-    let rrd_ms: Option<f64> = None;
-    Ok((recordings, (mcap_ms, rrd_ms)))
+    {
+        let (mcap, mcap_ms) = mcap()?;
+        let recordings = ReportRecordings {
+            mcap: Some(mcap),
+            rrd: None,
+        };
+        Ok((recordings, (mcap_ms, None)))
+    }
 }
 
 /// `report.json`'s contents for a finished run and what its export wrote.

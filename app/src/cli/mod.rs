@@ -182,16 +182,33 @@ pub fn run() -> anyhow::Result<()> {
 /// Opens the studio on a project file, on clip folders, or (no paths) on the demo project.
 #[cfg(feature = "gui")]
 fn studio_open(paths: &[PathBuf], robot: &robot::RobotArgs) -> anyhow::Result<()> {
+    let project_robot = match &robot.robot {
+        Some(model) => {
+            // Checked now (a clear error before the window opens), then kept in the project.
+            robot::load(model, robot.profile.as_deref())?;
+            let abs =
+                |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+            Some(meshmimic_core::project::ProjectRobot {
+                model: abs(model),
+                profile: robot.profile.as_deref().map(abs),
+            })
+        }
+        None => None,
+    };
+    if paths.is_empty() {
+        let dir = crate::demo::default_demo_dir()?;
+        if !crate::demo::demo_ready(&dir) {
+            // First start: the window and its progress at once, the clips on a thread.
+            eprintln!(
+                "writing the demo project into {} (first start)",
+                dir.display()
+            );
+            return crate::studio::launch::run(dir, project_robot);
+        }
+    }
     let (mut project, path) = crate::studio::open_paths(paths)?;
-    if let Some(model) = &robot.robot {
-        // Checked now (a clear error before the window opens), then kept in the project.
-        robot::load(model, robot.profile.as_deref())?;
-        let abs =
-            |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-        project.robot = Some(meshmimic_core::project::ProjectRobot {
-            model: abs(model),
-            profile: robot.profile.as_deref().map(abs),
-        });
+    if project_robot.is_some() {
+        project.robot = project_robot;
     }
     crate::studio::run(project, path)
 }

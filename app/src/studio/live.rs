@@ -1,7 +1,6 @@
 //! What the UI knows of the open clip's solution: the latest snapshot of every stage as the
 //! worker streams it, the loss histories, and the per-frame quality strips once a run ends.
 
-use meshmimic_core::bundle::Clip;
 use meshmimic_core::geometry::SignedDistance;
 use meshmimic_core::recon::contacts::ContactPairs;
 use meshmimic_core::recon::result::{
@@ -38,6 +37,13 @@ pub struct Strips {
     pub robot_feet: Vec<f64>,
 }
 
+/// A finished run's strips and summary.
+#[derive(Clone, Debug, Default)]
+pub struct Quality {
+    pub strips: Strips,
+    pub summary: Summary,
+}
+
 /// One-line quality summary of a clip (the library shows it).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Summary {
@@ -51,6 +57,9 @@ pub struct Summary {
 #[derive(Default)]
 pub struct Live {
     pub generation: u64,
+    /// Background points as the scene stage back-projects them (π³ world, thinned): drawn
+    /// until the scene and its export frame exist.
+    pub preview: Vec<Arc<Vec<[f32; 3]>>>,
     pub scene: Option<Arc<SceneView>>,
     pub state: Option<Arc<State>>,
     pub frame: Option<Arc<ExportFrame>>,
@@ -74,7 +83,7 @@ pub struct Live {
 
 impl Live {
     /// Takes one update of the current generation.
-    pub fn apply(&mut self, clip: &Clip, u: Update) {
+    pub fn apply(&mut self, u: Update) {
         self.version += 1;
         match u {
             Update::Stage { stage, fraction } => {
@@ -84,6 +93,7 @@ impl Live {
                     self.done_ms = None;
                 }
             }
+            Update::ScenePreview(p) => self.preview.push(p),
             Update::Scene(s) => self.scene = Some(s),
             Update::Recon {
                 stage,
@@ -123,7 +133,6 @@ impl Live {
                 self.result = Some(result);
                 self.stage = Some(StageId::Done);
                 self.fraction = 1.0;
-                self.compute_strips(clip);
             }
             Update::Failed(e) => self.error = Some(e),
         }
@@ -131,6 +140,9 @@ impl Live {
 
     /// Clears the histories of the stages a restart from `from` reruns.
     pub fn restart(&mut self, from: StageId) {
+        if from <= StageId::Scene {
+            self.preview.clear();
+        }
         if from <= StageId::Alignment {
             self.alignment.clear();
         }
@@ -147,100 +159,194 @@ impl Live {
         self.version += 1;
     }
 
+    /// The strips and summary of the run that is finishing (they come just before its
+    /// `Done`).
+    pub fn apply_quality(&mut self, q: &Quality) {
+        self.strips = Some(q.strips.clone());
+        self.summary = Some(q.summary);
+        self.version += 1;
+    }
+
+    /// Shows a finished run at once (a cached result: undo, redo), as if it had streamed.
+    pub fn show_finished(&mut self, result: Arc<RunResult>, quality: &Quality) {
+        self.scene = Some(result.scene.clone());
+        self.state = Some(Arc::new(result.state.clone()));
+        self.frame = Some(Arc::new(result.frame.clone()));
+        self.contacts = Some(result.contacts.clone());
+        self.robot_problem = Some(result.retarget.problem.clone());
+        self.robot = result
+            .retarget
+            .frames
+            .iter()
+            .map(|f| Some(f.config.clone()))
+            .collect();
+        self.alignment = result.alignment.clone();
+        self.consistency = result.consistency.clone();
+        self.retarget = result.retarget.snapshots.clone();
+        self.stage = Some(StageId::Done);
+        self.fraction = 1.0;
+        self.done_ms = Some(0.0);
+        self.error = None;
+        self.result = Some(result);
+        self.apply_quality(quality);
+    }
+
     /// The robot configurations when every frame is solved.
     pub fn robot_configs(&self) -> Option<Vec<RobotConfig>> {
         self.robot.iter().cloned().collect()
     }
+}
 
-    fn compute_strips(&mut self, clip: &Clip) {
-        let (Some(scene), Some(state), Some(frame)) = (&self.scene, &self.state, &self.frame)
-        else {
-            return;
-        };
-        let t_n = clip.meta.frames;
-        let joints = export_joints(clip, state, frame);
-        let vertices = |t: usize| export_vertices(clip, t, state, frame);
-        let sdf = ExportSdf {
-            tsdf: &scene.stage.tsdf_mesh,
-            frame: (**frame).clone(),
-        };
-        let empty = ContactPairs::default();
-        let contacts = self.contacts.as_deref().unwrap_or(&empty);
-        // The same figures report.json carries, with their per-frame parts.
-        let q = human_quality_detail(clip, &joints, &vertices, contacts, &sdf);
-        let parts = clip.human.vertex_part.clone().unwrap_or_default();
-        let foot = |want: VertexPart| -> Vec<usize> {
-            parts
-                .iter()
-                .enumerate()
-                .filter(|(_, p)| **p == want as u8)
-                .map(|(i, _)| i)
-                .collect()
-        };
-        let feet = [foot(VertexPart::LeftFoot), foot(VertexPart::RightFoot)];
-        let floating: Vec<f64> = (0..t_n)
-            .map(|t| {
-                let Some(c) = self.contacts.as_ref().and_then(|c| c.state.get(t)) else {
-                    return 0.0;
-                };
-                let standing: Vec<usize> =
-                    (0..2).filter(|&k| c[k] && !feet[k].is_empty()).collect();
-                if standing.is_empty() {
-                    return 0.0;
-                }
-                let v = vertices(t);
-                standing
-                    .into_iter()
-                    .map(|k| {
-                        let gap = feet[k]
-                            .iter()
-                            .map(|&i| sdf.signed_distance(&v[i].coords))
-                            .fold(f64::INFINITY, f64::min);
-                        if gap > 0.02 { gap } else { 0.0 }
-                    })
-                    .fold(0.0, f64::max)
-            })
-            .collect();
-        let mut strips = Strips {
-            human_penetration: q.penetration.per_frame_max_m,
-            human_skate: q.skate.per_frame_m,
-            floating_feet: floating,
-            ..Default::default()
-        };
-        let mut summary = Summary {
-            human_penetration_max_m: q.figures.penetration_max_m,
-            human_skate_m: q.figures.foot_skate_m,
-            ..Default::default()
-        };
-        if let (Some(p), Some(configs)) = (&self.robot_problem, self.robot_configs()) {
-            let nj = clip.meta.joint_names.len().max(1);
-            let human: Vec<Vec<Vector3<f64>>> = joints
-                .chunks(nj)
-                .map(|c| c.iter().map(|p| p.coords).collect())
-                .collect();
-            let q = robot_quality_tracked(p, &configs, &human);
-            strips.robot_feet = q
-                .tracking
-                .map(|t| t.per_frame_feet_horizontal_m)
-                .unwrap_or_default();
-            strips.robot_penetration = q.per_frame_penetration_m.clone();
-            strips.robot_skate = q.per_frame_foot_skate_m.clone();
-            strips.joint_limit_hits = configs
-                .iter()
-                .map(|c| {
-                    p.robot
-                        .joints
+/// The quality strips and summary of a finished run (what the timeline and the library
+/// show): the same figures report.json carries, with their per-frame parts. Computed on
+/// the solver's thread (about 150 ms on a 300-frame clip: too long for a UI frame).
+pub fn quality_of(result: &RunResult) -> Quality {
+    let clip = &*result.clip;
+    let (scene, state, frame) = (&result.scene, &result.state, &result.frame);
+    let t_n = clip.meta.frames;
+    let joints = export_joints(clip, state, frame);
+    let vertices = |t: usize| export_vertices(clip, t, state, frame);
+    let sdf = ExportSdf {
+        tsdf: &scene.stage.tsdf_mesh,
+        frame: frame.clone(),
+    };
+    let contacts = &*result.contacts;
+    let q = human_quality_detail(clip, &joints, &vertices, contacts, &sdf);
+    let parts = clip.human.vertex_part.clone().unwrap_or_default();
+    let foot = |want: VertexPart| -> Vec<usize> {
+        parts
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| **p == want as u8)
+            .map(|(i, _)| i)
+            .collect()
+    };
+    let feet = [foot(VertexPart::LeftFoot), foot(VertexPart::RightFoot)];
+    let floating: Vec<f64> = (0..t_n)
+        .map(|t| {
+            let Some(c) = contacts.state.get(t) else {
+                return 0.0;
+            };
+            let standing: Vec<usize> = (0..2).filter(|&k| c[k] && !feet[k].is_empty()).collect();
+            if standing.is_empty() {
+                return 0.0;
+            }
+            let v = vertices(t);
+            standing
+                .into_iter()
+                .map(|k| {
+                    let gap = feet[k]
                         .iter()
-                        .zip(&c.q)
-                        .filter(|(j, v)| **v <= j.range.0 + 1e-3 || **v >= j.range.1 - 1e-3)
-                        .count() as f64
+                        .map(|&i| sdf.signed_distance(&v[i].coords))
+                        .fold(f64::INFINITY, f64::min);
+                    if gap > 0.02 { gap } else { 0.0 }
                 })
-                .collect();
-            summary.robot_penetration_max_m = q.common.penetration_max_m;
-            summary.joint_limit_hits = q.joint_limit_hits;
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let mut strips = Strips {
+        human_penetration: q.penetration.per_frame_max_m,
+        human_skate: q.skate.per_frame_m,
+        floating_feet: floating,
+        ..Default::default()
+    };
+    let mut summary = Summary {
+        human_penetration_max_m: q.figures.penetration_max_m,
+        human_skate_m: q.figures.foot_skate_m,
+        ..Default::default()
+    };
+    let p = &result.retarget.problem;
+    let configs: Vec<RobotConfig> = result
+        .retarget
+        .frames
+        .iter()
+        .map(|f| f.config.clone())
+        .collect();
+    let nj = clip.meta.joint_names.len().max(1);
+    let human: Vec<Vec<Vector3<f64>>> = joints
+        .chunks(nj)
+        .map(|c| c.iter().map(|p| p.coords).collect())
+        .collect();
+    let rq = robot_quality_tracked(p, &configs, &human);
+    strips.robot_feet = rq
+        .tracking
+        .map(|t| t.per_frame_feet_horizontal_m)
+        .unwrap_or_default();
+    strips.robot_penetration = rq.per_frame_penetration_m.clone();
+    strips.robot_skate = rq.per_frame_foot_skate_m.clone();
+    strips.joint_limit_hits = configs
+        .iter()
+        .map(|c| {
+            p.robot
+                .joints
+                .iter()
+                .zip(&c.q)
+                .filter(|(j, v)| **v <= j.range.0 + 1e-3 || **v >= j.range.1 - 1e-3)
+                .count() as f64
+        })
+        .collect();
+    summary.robot_penetration_max_m = rq.common.penetration_max_m;
+    summary.joint_limit_hits = rq.joint_limit_hits;
+    Quality { strips, summary }
+}
+
+/// Finished runs by their inputs: the clip, settings, edits and robot a result is a
+/// function of (no warm starts), so a cached one is the result a fresh run would give.
+/// Bounded by entries and by distinct scene stages (the large part of a result).
+#[derive(Default)]
+pub struct ResultCache {
+    entries: std::collections::VecDeque<(usize, Arc<RunResult>, Arc<Quality>)>,
+}
+
+impl ResultCache {
+    /// Results kept at most.
+    pub const ENTRIES: usize = 12;
+    /// Distinct scene stages kept at most (each holds the clip's point cloud and TSDFs).
+    pub const SCENES: usize = 3;
+
+    pub fn insert(&mut self, clip: usize, result: Arc<RunResult>, quality: Arc<Quality>) {
+        self.entries.retain(|(c, r, _)| {
+            !(*c == clip
+                && r.settings == result.settings
+                && r.edits == result.edits
+                && *r.robot == *result.robot)
+        });
+        self.entries.push_back((clip, result, quality));
+        while self.entries.len() > Self::ENTRIES || self.scenes() > Self::SCENES {
+            self.entries.pop_front();
         }
-        self.strips = Some(strips);
-        self.summary = Some(summary);
+    }
+
+    fn scenes(&self) -> usize {
+        let mut seen: Vec<*const meshmimic_core::scene::stage::SceneStage> = Vec::new();
+        for (_, r, _) in &self.entries {
+            let p = Arc::as_ptr(&r.scene.stage);
+            if !seen.contains(&p) {
+                seen.push(p);
+            }
+        }
+        seen.len()
+    }
+
+    /// The result of these inputs, if one was kept.
+    pub fn get(
+        &self,
+        clip: usize,
+        settings: &meshmimic_core::run::RunSettings,
+        edits: &meshmimic_core::run::ReconEdits,
+        robot: &meshmimic_core::run::RobotSpec,
+    ) -> Option<(Arc<RunResult>, Arc<Quality>)> {
+        self.entries
+            .iter()
+            .rev()
+            .find(|(c, r, _)| {
+                *c == clip && r.settings == *settings && r.edits == *edits && *r.robot == *robot
+            })
+            .map(|(_, r, q)| (r.clone(), q.clone()))
+    }
+
+    pub fn clear(&mut self) {
+        self.entries.clear();
     }
 }
 

@@ -7,6 +7,8 @@ pub mod commands;
 pub mod history;
 pub mod import;
 pub mod inspector;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod launch;
 pub mod live;
 pub mod project;
 pub mod scene3d;
@@ -131,6 +133,8 @@ pub struct StudioApp {
     summaries: Vec<Option<Summary>>,
     pub camera: OrbitCamera,
     framed: bool,
+    /// The camera was framed on the scene's first preview points.
+    preview_framed: bool,
     pub layers: scene3d::Layers,
     pub overlays: video::Overlays,
     pub tool: Tool,
@@ -151,12 +155,23 @@ pub struct StudioApp {
     export: Option<ExportJob>,
     /// Where "export approved" writes (one folder per clip).
     pub export_dir: PathBuf,
+    /// The export dialog, open, with the folder as typed.
+    pub export_dialog: Option<String>,
     ctx: Option<egui::Context>,
     /// "Import video…".
     pub import: import::ImportDialog,
     /// Clips of the last export written from the run on screen (not run again).
     pub exports_as_shown: usize,
     cache: Caches,
+    /// Finished runs by their inputs (undo and redo show them at once).
+    results: live::ResultCache,
+    /// The quality strips of the run about to finish (they come just before its `Done`).
+    pending_quality: Option<Arc<live::Quality>>,
+    /// A generation shown from `results`: its updates are the same bits, not shown again.
+    quiet_generation: Option<u64>,
+    /// The clip being read on the loader thread.
+    #[cfg(not(target_arch = "wasm32"))]
+    loading: Option<(usize, std::sync::mpsc::Receiver<Result<Clip, String>>)>,
     pub hooks: TestHooks,
 }
 
@@ -172,6 +187,8 @@ pub struct Document {
     pub history: History,
     pub dirty: bool,
     pub last_autosave: Instant,
+    /// The autosave being written.
+    autosaving: Option<std::sync::mpsc::Receiver<Result<(), String>>>,
     pub edits_version: u64,
     /// The robot every clip is retargeted to.
     pub robot: Arc<RobotSpec>,
@@ -210,12 +227,28 @@ impl StudioApp {
         project: Project,
         project_path: Option<PathBuf>,
     ) -> Self {
+        Self::with_context(
+            &cc.egui_ctx,
+            cc.wgpu_render_state.as_ref(),
+            project,
+            project_path,
+        )
+    }
+
+    /// [`Self::new`] from the window's context and renderer (the demo's first start
+    /// makes the studio after its splash screen, when the creation context is gone).
+    pub fn with_context(
+        egui_ctx: &egui::Context,
+        render_state: Option<&egui_wgpu::RenderState>,
+        project: Project,
+        project_path: Option<PathBuf>,
+    ) -> Self {
         let created = Instant::now();
-        if let Some(rs) = cc.wgpu_render_state.as_ref() {
+        if let Some(rs) = render_state {
             viewport::SceneRenderer::install(rs);
         }
-        let ctx = cc.egui_ctx.clone();
-        let ctx2 = cc.egui_ctx.clone();
+        let ctx = egui_ctx.clone();
+        let ctx2 = egui_ctx.clone();
         let worker = worker::Worker::spawn(move || ctx.request_repaint());
         let frames = video::FrameCache::new(move || ctx2.request_repaint());
         let n = project.clips.len();
@@ -233,6 +266,7 @@ impl StudioApp {
                 history: History::default(),
                 dirty: false,
                 last_autosave: Instant::now(),
+                autosaving: None,
                 edits_version: 0,
                 robot: Arc::new(RobotSpec::g1()),
                 robot_meshes: Arc::new(Vec::new()),
@@ -246,6 +280,7 @@ impl StudioApp {
             summaries: vec![None; n],
             camera: OrbitCamera::default(),
             framed: false,
+            preview_framed: false,
             layers: scene3d::Layers::default(),
             overlays: video::Overlays::default(),
             tool: Tool::Select,
@@ -266,7 +301,8 @@ impl StudioApp {
             status: String::new(),
             export: None,
             export_dir,
-            ctx: Some(cc.egui_ctx.clone()),
+            export_dialog: None,
+            ctx: Some(egui_ctx.clone()),
             import: import::ImportDialog::default(),
             exports_as_shown: 0,
             cache: Caches {
@@ -278,6 +314,11 @@ impl StudioApp {
                 geometry_version: 0,
                 primitives_cache: None,
             },
+            results: live::ResultCache::default(),
+            pending_quality: None,
+            quiet_generation: None,
+            #[cfg(not(target_arch = "wasm32"))]
+            loading: None,
             hooks: TestHooks::default(),
         };
         #[cfg(not(target_arch = "wasm32"))]
@@ -425,8 +466,23 @@ impl StudioApp {
         }
         if self.doc.full_clips[i].is_none() && self.doc.load_errors[i].is_none() {
             let dir = self.clip_dir(i);
+            // Read on a thread (a realistic clip takes a second or more): the window and
+            // the clip's status are up meanwhile; `poll_load` opens it when it has come.
             #[cfg(not(target_arch = "wasm32"))]
-            let read = Some(read_bundle(&dir));
+            let read: Option<Result<Clip, String>> = {
+                if self.loading.as_ref().is_none_or(|(j, _)| *j != i) {
+                    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+                    let (ctx, dir) = (self.ctx.clone(), dir.clone());
+                    std::thread::spawn(move || {
+                        let _ = tx.send(read_bundle(&dir).map_err(|e| format!("{e:#}")));
+                        if let Some(ctx) = ctx {
+                            ctx.request_repaint();
+                        }
+                    });
+                    self.loading = Some((i, rx));
+                }
+                None
+            };
             // In the browser the bundle is fetched first (None until it has come).
             #[cfg(target_arch = "wasm32")]
             let read = web::clip_bundle(&dir, self.ctx.clone());
@@ -438,6 +494,46 @@ impl StudioApp {
         }
         self.retrim(i);
         self.doc.clips[i].clone()
+    }
+
+    /// Takes a clip the loader thread has read (waiting for it until `deadline`, when
+    /// given) and opens it when it is the current one.
+    fn poll_load(&mut self, deadline: Option<Instant>) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let Some((i, rx)) = &self.loading else {
+                return;
+            };
+            let got = match deadline {
+                Some(d) => rx
+                    .recv_timeout(d.saturating_duration_since(Instant::now()))
+                    .ok(),
+                None => rx.try_recv().ok(),
+            };
+            let i = *i;
+            let Some(r) = got else {
+                return;
+            };
+            self.loading = None;
+            match r {
+                Ok(c) => self.doc.full_clips[i] = Some(Arc::new(c)),
+                Err(e) => {
+                    self.doc.load_errors[i] = Some(format!("{}: {e}", self.clip_dir(i).display()))
+                }
+            }
+            if i == self.current {
+                let (playhead, status) = (self.playhead, self.status.clone());
+                self.open_clip(i);
+                if playhead < self.trim_range().1 {
+                    self.playhead = playhead;
+                }
+                if self.doc.load_errors[i].is_none() && !status.starts_with("loading") {
+                    self.status = status;
+                }
+            }
+        }
+        #[cfg(target_arch = "wasm32")]
+        let _ = deadline;
     }
 
     /// The working view of clip `i`: its frames within the trim.
@@ -508,6 +604,7 @@ impl StudioApp {
         self.playhead = self.trim_range().0;
         self.live = Live::default();
         self.framed = false;
+        self.preview_framed = false;
         self.selected_polygon = None;
         self.cache.primitives_cache = None;
         if self.doc.project.clips[i].status == ClipStatus::New {
@@ -576,6 +673,7 @@ impl StudioApp {
     }
 
     fn restart_for(&mut self, before: &ProjectClip, after: &ProjectClip) {
+        self.pending_quality = None;
         if before.edits != after.edits {
             self.doc.edits_version += 1;
         }
@@ -602,10 +700,24 @@ impl StudioApp {
             (&before.settings, &before.edits),
             (&after.settings, &after.edits),
         ) {
-            self.live.restart(from);
+            let cached =
+                self.results
+                    .get(self.current, &after.settings, &after.edits, &self.doc.robot);
             self.live.generation = self
                 .worker
                 .update(after.settings.clone(), after.edits.clone());
+            match cached {
+                // Seen before (undo, redo, a weight set back): the result of these very
+                // inputs at once; the worker re-derives its stages quietly.
+                Some((result, quality)) => {
+                    self.live.show_finished(result, &quality);
+                    self.quiet_generation = Some(self.live.generation);
+                }
+                None => {
+                    self.live.restart(from);
+                    self.quiet_generation = None;
+                }
+            }
             self.metrics.pending_edit = Some((self.live.generation, Instant::now()));
             self.metrics.result_arrived = false;
         }
@@ -695,14 +807,47 @@ impl StudioApp {
         if cfg!(target_arch = "wasm32") {
             return;
         }
-        if self.doc.dirty && self.doc.last_autosave.elapsed().as_secs_f64() > 5.0 {
-            self.doc.last_autosave = Instant::now();
-            if let Some(p) = &self.doc.project_path
-                && let Err(e) = self.doc.project.autosave(p).map(|_| ())
-            {
+        if let Some(rx) = &self.doc.autosaving
+            && let Ok(r) = rx.try_recv()
+        {
+            self.doc.autosaving = None;
+            if let Err(e) = r {
                 self.status = format!("autosave failed: {e}");
             }
         }
+        if self.doc.dirty
+            && self.doc.autosaving.is_none()
+            && self.doc.last_autosave.elapsed().as_secs_f64() > 5.0
+        {
+            self.doc.last_autosave = Instant::now();
+            if let Some(p) = self.doc.project_path.clone() {
+                // Written on a thread: the atomic write syncs the file, which can take
+                // longer than a UI frame.
+                let project = self.doc.project.clone();
+                let (tx, rx) = std::sync::mpsc::sync_channel(1);
+                std::thread::spawn(move || {
+                    let _ = tx.send(project.autosave(&p).map(|_| ()).map_err(|e| e.to_string()));
+                });
+                self.doc.autosaving = Some(rx);
+            }
+        }
+    }
+
+    /// The finished run of clip `i` with its current settings, edits and robot: the one on
+    /// screen, or one kept from earlier.
+    fn shown_result(&self, i: usize) -> Option<Arc<meshmimic_core::run::RunResult>> {
+        let c = &self.doc.project.clips[i];
+        let on_screen = self.live.result.clone().filter(|r| {
+            i == self.current
+                && r.settings == c.settings
+                && r.edits == c.edits
+                && *r.robot == *self.doc.robot
+        });
+        on_screen.or_else(|| {
+            self.results
+                .get(i, &c.settings, &c.edits, &self.doc.robot)
+                .map(|(r, _)| r)
+        })
     }
 
     /// Starts writing every approved clip's export folder under `export_dir`.
@@ -721,14 +866,9 @@ impl StudioApp {
                 name: c.name.clone(),
                 dir: self.clip_dir(i),
                 clip: c.clone(),
-                // The run on screen, when it is of these very settings and edits: what
-                // the curator saw is written as it is, without running it again.
-                shown: self.live.result.clone().filter(|r| {
-                    i == self.current
-                        && r.settings == c.settings
-                        && r.edits == c.edits
-                        && *r.robot == *self.doc.robot
-                }),
+                // The run on screen (or a kept one) of these very settings and edits:
+                // what the curator saw is written as it is, without running it again.
+                shown: self.shown_result(i),
             })
             .collect();
         #[cfg(target_arch = "wasm32")]
@@ -886,12 +1026,20 @@ impl StudioApp {
             .map(|p| p.id);
     }
 
+    /// Whether the solver thread is still working: on the run on screen, or re-deriving
+    /// the stages of a result shown from the cache.
+    pub fn solver_busy(&self) -> bool {
+        (self.live.done_ms.is_none() && self.live.error.is_none())
+            || self.quiet_generation.is_some()
+    }
+
     /// Takes the worker's updates; `block_until_done` waits for the run to finish (tests).
     pub fn pump(&mut self, block_until_done: Option<std::time::Duration>) {
-        let Some(clip) = self.clip().cloned() else {
-            return;
-        };
         let deadline = block_until_done.map(|d| Instant::now() + d);
+        self.poll_load(deadline);
+        if self.clip().is_none() {
+            return;
+        }
         loop {
             let mut batch = self.worker.poll();
             if batch.is_empty()
@@ -908,19 +1056,44 @@ impl StudioApp {
                 break;
             }
             for (g, u) in batch {
+                // A generation whose result was shown from the cache: the worker only
+                // re-derives its stages (the same bits) for the next edit to start from.
+                if g != self.worker.generation() {
+                    continue;
+                }
+                if self.quiet_generation == Some(g) {
+                    if matches!(
+                        u,
+                        worker::Streamed::Run(Update::Done { .. } | Update::Failed(_))
+                    ) {
+                        self.quiet_generation = None;
+                    }
+                    continue;
+                }
+                let u = match u {
+                    worker::Streamed::Quality(q) => {
+                        self.live.apply_quality(&q);
+                        self.pending_quality = Some(q);
+                        continue;
+                    }
+                    worker::Streamed::Run(u) => u,
+                };
                 if matches!(u, Update::Contacts(_)) && self.live.consistency.is_empty() {
                     // Metric from here on: frame the camera on the aligned human.
                     self.framed = false;
                 }
-                if g == self.worker.generation() {
-                    if matches!(u, Update::Recon { .. } | Update::Robot { .. })
-                        && let Some((pg, _)) = self.metrics.pending_edit
-                        && pg == g
-                    {
-                        self.metrics.result_arrived = true;
-                    }
-                    self.live.apply(&clip, u);
+                if matches!(u, Update::Recon { .. } | Update::Robot { .. })
+                    && let Some((pg, _)) = self.metrics.pending_edit
+                    && pg == g
+                {
+                    self.metrics.result_arrived = true;
                 }
+                if let Update::Done { result, .. } = &u
+                    && let Some(q) = self.pending_quality.take()
+                {
+                    self.results.insert(self.current, result.clone(), q);
+                }
+                self.live.apply(u);
             }
             if deadline.is_none() {
                 break;
@@ -962,7 +1135,7 @@ impl StudioApp {
                     self.status = format!("save failed: {e:#}");
                 }
             }
-            Command::ExportApproved => self.export_approved(),
+            Command::ExportApproved => self.ask_export(),
             Command::FrameClip => self.framed = false,
             Command::ToggleHelp => self.show_help = !self.show_help,
             Command::PaintTool => self.tool = Tool::Paint,
@@ -1058,7 +1231,7 @@ impl StudioApp {
                 .on_hover_text(commands::label_with_shortcut(&ctx, Command::ExportApproved))
                 .clicked()
             {
-                self.export_approved();
+                self.ask_export();
             }
             ui.separator();
             for (t, name, c) in [
@@ -1447,12 +1620,19 @@ impl StudioApp {
                 self.metrics.pending_edit = None;
             }
         }
-        if !self.framed
-            && let Some((lo, hi)) = self.action_bounds(&clip)
-        {
-            self.camera
-                .frame_bounds(lo, hi, f64::from(rect.width() / rect.height().max(1.0)));
-            self.framed = true;
+        let aspect = f64::from(rect.width() / rect.height().max(1.0));
+        if !self.framed {
+            if let Some((lo, hi)) = self.action_bounds(&clip) {
+                self.camera.frame_bounds(lo, hi, aspect);
+                self.framed = true;
+            } else if !self.preview_framed
+                && self.live.frame.is_none()
+                && let Some((lo, hi)) = scene3d::preview_bounds(&self.live)
+            {
+                // Once, on the first points: the real framing comes with the solution.
+                self.camera.frame_bounds(lo, hi, aspect);
+                self.preview_framed = true;
+            }
         }
         let ppp = ui.ctx().pixels_per_point();
         let size_px = [
@@ -1851,6 +2031,82 @@ impl StudioApp {
         });
     }
 
+    /// Whether an export is being written.
+    pub fn exporting(&self) -> bool {
+        self.export.is_some()
+    }
+
+    /// Opens the export dialog (where to, which clips).
+    pub fn ask_export(&mut self) {
+        if self.export.is_none() {
+            self.export_dialog = Some(self.export_dir.display().to_string());
+        }
+    }
+
+    /// The export dialog: the folder (one sub-folder per clip), the approved clips and
+    /// whether each is written from the result on screen or solved first.
+    fn export_window(&mut self, ctx: &egui::Context) {
+        let Some(mut folder) = self.export_dialog.take() else {
+            return;
+        };
+        let (mut go, mut cancel) = (false, false);
+        let approved: Vec<(String, bool)> = self
+            .doc
+            .project
+            .clips
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.status == ClipStatus::Approved)
+            .map(|(i, c)| (c.name.clone(), self.shown_result(i).is_some()))
+            .collect();
+        egui::Window::new("Export approved clips")
+            .collapsible(false)
+            .resizable(false)
+            .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+            .show(ctx, |ui| {
+                ui.label("Folder (one sub-folder per clip; an existing one is replaced):");
+                let r = ui.add(
+                    egui::TextEdit::singleline(&mut folder)
+                        .desired_width(460.0)
+                        .id_salt("export folder"),
+                );
+                r.widget_info(|| {
+                    egui::WidgetInfo::labeled(egui::Role::TextInput, true, "export folder")
+                });
+                ui.add_space(4.0);
+                if approved.is_empty() {
+                    ui.label(
+                        RichText::new("No clip is approved yet (A approves the open clip).").weak(),
+                    );
+                }
+                for (name, shown) in &approved {
+                    ui.label(if *shown {
+                        format!("{name}: the solution on screen, written as it is")
+                    } else {
+                        format!("{name}: solved first with its saved settings and edits")
+                    });
+                }
+                ui.add_space(4.0);
+                ui.horizontal(|ui| {
+                    go = ui
+                        .add_enabled(
+                            !approved.is_empty() && !folder.trim().is_empty(),
+                            egui::Button::new("Export"),
+                        )
+                        .clicked()
+                        || (r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)));
+                    cancel = ui.button("Cancel").clicked()
+                        || ui.input(|i| i.key_pressed(egui::Key::Escape));
+                });
+            });
+        if go && !approved.is_empty() {
+            self.export_dir = PathBuf::from(folder.trim());
+            self.export_approved();
+        } else if !cancel {
+            self.export_dialog = Some(folder);
+        }
+    }
+
     fn help_window(&mut self, ctx: &egui::Context) {
         let mut open = self.show_help;
         egui::Window::new("Keyboard")
@@ -2057,6 +2313,7 @@ impl eframe::App for StudioApp {
         if self.show_help {
             self.help_window(&ctx);
         }
+        self.export_window(&ctx);
         self.autosave();
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         if self.metrics.first_frame_ms.is_none() {
@@ -2086,18 +2343,23 @@ impl eframe::App for StudioApp {
 /// Opens the studio window.
 #[cfg(not(target_arch = "wasm32"))]
 pub fn run(project: Project, project_path: Option<PathBuf>) -> anyhow::Result<()> {
-    let options = eframe::NativeOptions {
+    eframe::run_native(
+        "MeshMimic Studio",
+        native_options(),
+        Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, project, project_path)))),
+    )
+    .map_err(|e| anyhow::anyhow!("the studio window could not start: {e}"))
+}
+
+/// The studio window's options.
+#[cfg(not(target_arch = "wasm32"))]
+fn native_options() -> eframe::NativeOptions {
+    eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("MeshMimic Studio")
             .with_inner_size([1600.0, 960.0]),
         ..Default::default()
-    };
-    eframe::run_native(
-        "MeshMimic Studio",
-        options,
-        Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, project, project_path)))),
-    )
-    .map_err(|e| anyhow::anyhow!("the studio window could not start: {e}"))
+    }
 }
 
 /// The project to open for `meshmimic studio PATHS` (a project file, or clip folders as an

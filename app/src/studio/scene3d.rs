@@ -92,6 +92,34 @@ pub fn simplified(m: &BodyMesh, cell_m: f32) -> BodyMesh {
     }
 }
 
+/// A π³-world point drawn before the export frame exists: the first camera's axes
+/// (OpenCV: x right, y down, z ahead) turned z-up, in π³ units.
+pub fn preview_point(p: &[f32; 3]) -> [f32; 3] {
+    [p[0], p[2], -p[1]]
+}
+
+/// Bounds of the preview points (their 5th to 95th percentiles per axis, drawn as
+/// [`preview_point`]s), once there are enough of them.
+pub fn preview_bounds(live: &Live) -> Option<([f32; 3], [f32; 3])> {
+    let pts: Vec<[f32; 3]> = live
+        .preview
+        .iter()
+        .flat_map(|p| p.iter().map(preview_point))
+        .collect();
+    if pts.len() < 100 {
+        return None;
+    }
+    let mut lo = [0.0; 3];
+    let mut hi = [0.0; 3];
+    for k in 0..3 {
+        let mut v: Vec<f32> = pts.iter().map(|p| p[k]).collect();
+        v.sort_by(f32::total_cmp);
+        lo[k] = v[v.len() / 20];
+        hi[k] = v[v.len() * 19 / 20];
+    }
+    Some((lo, hi))
+}
+
 /// The geometry at frame `t`.
 pub fn build(
     clip: &Clip,
@@ -104,6 +132,10 @@ pub fn build(
 ) -> Geometry {
     let mut g = Geometry::default();
     let (Some(scene), Some(frame)) = (&live.scene, &live.frame) else {
+        // Before the scene exists: the points as they are back-projected.
+        for p in live.preview.iter().flat_map(|p| p.iter()) {
+            g.add_point(preview_point(p), [0.75, 0.8, 0.9, 1.0]);
+        }
         return g;
     };
     if layers.terrain

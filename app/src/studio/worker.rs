@@ -9,9 +9,28 @@
 //! instead: each [`Worker::poll`] runs steps for at most [`WEB_STEP_BUDGET_MS`] and asks
 //! for another frame while work is left.
 
+use super::live::{Quality, quality_of};
 use meshmimic_core::bundle::Clip;
 use meshmimic_core::run::{ReconEdits, RobotSpec, Run, RunSettings, Update};
 use std::sync::Arc;
+
+/// What the worker streams: the run's updates, and a finished run's quality strips (sent
+/// just before its [`Update::Done`], computed off the UI thread).
+pub enum Streamed {
+    Run(Update),
+    Quality(Arc<Quality>),
+}
+
+/// A step's updates as streamed: a `Done` preceded by its result's quality.
+fn streamed(updates: Vec<Update>) -> impl Iterator<Item = Streamed> {
+    updates.into_iter().flat_map(|u| {
+        let q = match &u {
+            Update::Done { result, .. } => Some(Streamed::Quality(Arc::new(quality_of(result)))),
+            _ => None,
+        };
+        q.into_iter().chain(std::iter::once(Streamed::Run(u)))
+    })
+}
 #[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 
@@ -46,7 +65,7 @@ enum Msg {
 #[cfg(not(target_arch = "wasm32"))]
 pub struct Worker {
     tx: SyncSender<Msg>,
-    rx: Receiver<(u64, Update)>,
+    rx: Receiver<(u64, Streamed)>,
     /// A message the full channel did not take yet (the newest one wins).
     held: std::cell::RefCell<Option<Msg>>,
     generation: u64,
@@ -136,7 +155,7 @@ impl Worker {
     }
 
     /// Updates received so far (never blocks); sends a held message first.
-    pub fn poll(&self) -> Vec<(u64, Update)> {
+    pub fn poll(&self) -> Vec<(u64, Streamed)> {
         if let Some(m) = self.held.borrow_mut().take()
             && let Err(TrySendError::Full(m)) = self.tx.try_send(m)
         {
@@ -146,7 +165,7 @@ impl Worker {
     }
 
     /// Waits for the next update up to `timeout` (tests and the headless screenshot tool).
-    pub fn wait(&self, timeout: std::time::Duration) -> Option<(u64, Update)> {
+    pub fn wait(&self, timeout: std::time::Duration) -> Option<(u64, Streamed)> {
         self.rx.recv_timeout(timeout).ok()
     }
 }
@@ -187,7 +206,7 @@ fn guarded_step(p: &mut Run) -> Vec<Update> {
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn worker_loop(rx: Receiver<Msg>, tx: SyncSender<(u64, Update)>, wake: impl Fn()) {
+fn worker_loop(rx: Receiver<Msg>, tx: SyncSender<(u64, Streamed)>, wake: impl Fn()) {
     let mut pipeline: Option<Run> = None;
     let mut generation = 0;
     let mut running = false;
@@ -217,7 +236,7 @@ fn worker_loop(rx: Receiver<Msg>, tx: SyncSender<(u64, Update)>, wake: impl Fn()
                     edits,
                     robot,
                 } => {
-                    pipeline = Some(Run::new(clip, settings, edits, robot));
+                    pipeline = Some(Run::new(clip, settings, edits, robot).with_previews());
                     generation = g;
                     running = true;
                 }
@@ -245,7 +264,7 @@ fn worker_loop(rx: Receiver<Msg>, tx: SyncSender<(u64, Update)>, wake: impl Fn()
         let updates = guarded_step(p);
         let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
         let n = updates.len();
-        for u in updates {
+        for u in streamed(updates) {
             if tx.send((generation, u)).is_err() {
                 return;
             }
@@ -281,7 +300,7 @@ mod web {
         /// The generation the pipeline's updates belong to.
         running_generation: u64,
         running: bool,
-        pending: VecDeque<(u64, Update)>,
+        pending: VecDeque<(u64, Streamed)>,
         wake: Box<dyn Fn()>,
         /// The longest single step of this run, ms, and its stage: logged to the console
         /// when the run ends (what the page stalls for at most, besides painting).
@@ -316,7 +335,7 @@ mod web {
             robot: Arc<RobotSpec>,
         ) -> u64 {
             self.generation += 1;
-            self.pipeline = Some(Run::new(clip, settings, edits, robot));
+            self.pipeline = Some(Run::new(clip, settings, edits, robot).with_previews());
             self.longest = (0.0, StageId::Scene);
             self.running_generation = self.generation;
             self.running = true;
@@ -343,7 +362,7 @@ mod web {
         /// Steps the pipeline for [`WEB_STEP_BUDGET_MS`], or as long as the page's own
         /// work took since the last poll (up to [`WEB_STEP_BUDGET_MAX_MS`]), and returns
         /// its updates.
-        pub fn poll(&mut self) -> Vec<(u64, Update)> {
+        pub fn poll(&mut self) -> Vec<(u64, Streamed)> {
             let outside_ms = self
                 .last_poll
                 .map_or(0.0, |t| t.elapsed().as_secs_f64() * 1e3);
@@ -354,7 +373,7 @@ mod web {
         }
 
         /// One step's first update (tests: nothing waits in the browser).
-        pub fn wait(&mut self, _timeout: Duration) -> Option<(u64, Update)> {
+        pub fn wait(&mut self, _timeout: Duration) -> Option<(u64, Streamed)> {
             if self.pending.is_empty() {
                 self.run_for(Duration::ZERO);
             }
@@ -377,7 +396,7 @@ mod web {
                 }
                 let failed = updates.iter().any(|u| matches!(u, Update::Failed(_)));
                 let g = self.running_generation;
-                self.pending.extend(updates.into_iter().map(|u| (g, u)));
+                self.pending.extend(streamed(updates).map(|u| (g, u)));
                 if failed || p.is_done() || p.has_failed() {
                     self.running = false;
                     web_sys::console::log_1(

@@ -46,6 +46,9 @@ pub enum Update {
         stage: StageId,
         fraction: f64,
     },
+    /// Background points back-projected by the last scene step (π³ world, thinned), when
+    /// the run was made [`Run::with_previews`]: a viewer draws them before the scene exists.
+    ScenePreview(Arc<Vec<[f32; 3]>>),
     Scene(Arc<SceneView>),
     Recon {
         stage: Stage,
@@ -162,6 +165,8 @@ pub struct Run {
     chunk: Chunk,
     /// Bricks per step of the primitives' TSDF.
     bricks: Chunk,
+    /// Whether the scene steps stream [`Update::ScenePreview`]s.
+    previews: bool,
     started: Instant,
 }
 
@@ -204,6 +209,7 @@ impl Run {
             timings: RunTimings::default(),
             chunk: Chunk::default(),
             bricks: Chunk::default(),
+            previews: false,
             started: Instant::now(),
         }
     }
@@ -211,8 +217,28 @@ impl Run {
     /// Steps sized like the browser's (a frame or a few bricks, then as many as fit a
     /// few milliseconds): the same bits as the default steps, in many more pieces.
     pub fn with_small_steps(mut self) -> Self {
-        self.chunk = Chunk { parts: 1 };
-        self.bricks = Chunk { parts: 1 };
+        self.chunk = Chunk {
+            parts: 1,
+            ..Chunk::default()
+        };
+        self.bricks = Chunk {
+            parts: 1,
+            ..Chunk::default()
+        };
+        self
+    }
+
+    /// A run for a viewer: the back-projection comes a few frames a step (about
+    /// [`PREVIEW_STEP_MS`] each), each step's points streamed as an
+    /// [`Update::ScenePreview`]. The same bits as a run without.
+    pub fn with_previews(mut self) -> Self {
+        self.previews = true;
+        if self.chunk.parts == usize::MAX {
+            self.chunk = Chunk {
+                parts: 4,
+                target_ms: PREVIEW_STEP_MS,
+            };
+        }
         self
     }
 
@@ -402,7 +428,18 @@ impl Run {
             bricks: self.bricks.size(),
         };
         let t0 = Instant::now();
+        let from = steps.frames_done();
         let done = steps.step(&self.clip, &self.settings.scene, size);
+        if self.previews && work == StepWork::Frames {
+            // About 20 000 points over the whole clip.
+            let n = self.clip.meta.frames.max(1);
+            let per_frame = (self.clip.scene.depth.len() / n / 4).max(1);
+            let stride = (per_frame * n / 20_000).max(1);
+            let points = steps.preview(from, stride);
+            if !points.is_empty() {
+                out.push(Update::ScenePreview(Arc::new(points)));
+            }
+        }
         match work {
             StepWork::Frames => self.chunk.took(size.frames, t0.elapsed()),
             StepWork::Bricks => self.bricks.took(size.bricks, t0.elapsed()),
@@ -752,7 +789,13 @@ impl Run {
 #[derive(Clone, Copy, Debug)]
 struct Chunk {
     parts: usize,
+    /// What a step aims at, ms.
+    target_ms: f64,
 }
+
+/// What a scene step aims at in a run [`Run::with_previews`], ms: short enough for the
+/// points to come in smoothly, long enough for the frames of a step to share the cores.
+pub const PREVIEW_STEP_MS: f64 = 40.0;
 
 impl Default for Chunk {
     fn default() -> Self {
@@ -762,6 +805,7 @@ impl Default for Chunk {
             } else {
                 usize::MAX
             },
+            target_ms: Self::TARGET_MS,
         }
     }
 }
@@ -774,15 +818,15 @@ impl Chunk {
         self.parts
     }
 
-    /// `parts` parts took `took`: the next step takes as many as fit [`Self::TARGET_MS`]
-    /// at that rate (between half and twice this one's).
+    /// `parts` parts took `took`: the next step takes as many as fit `target_ms` at that
+    /// rate (between half and twice this one's).
     fn took(&mut self, parts: usize, took: std::time::Duration) {
         if self.parts == usize::MAX {
             return;
         }
         let ms = took.as_secs_f64() * 1e3;
         let fit = if ms > 0.0 {
-            (parts as f64 * Self::TARGET_MS / ms).floor() as usize
+            (parts as f64 * self.target_ms / ms).floor() as usize
         } else {
             parts * 2
         };

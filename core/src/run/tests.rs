@@ -91,6 +91,45 @@ fn small_steps_give_the_same_bits_as_one_run() {
     assert_eq!(whole.consistency, pieces.consistency);
 }
 
+/// A run for a viewer streams the back-projected points frame chunk by frame chunk, and
+/// ends with the same bits as a run without previews.
+#[test]
+fn previews_stream_points_and_keep_the_bits() {
+    let c = clip();
+    let settings = RunSettings::default();
+    let edits = ReconEdits::default();
+    let mut plain = run(&c, &settings, &edits);
+    finish(&mut plain);
+    let mut viewed = run(&c, &settings, &edits).with_previews();
+    let (mut previews, mut points, mut before_scene) = (0, 0, true);
+    while !viewed.is_done() {
+        assert!(!viewed.has_failed());
+        for u in viewed.step() {
+            match u {
+                Update::ScenePreview(p) => {
+                    assert!(before_scene, "a preview after the scene");
+                    assert!(p.iter().all(|v| v.iter().all(|x| x.is_finite())));
+                    previews += 1;
+                    points += p.len();
+                }
+                Update::Scene(_) => before_scene = false,
+                _ => {}
+            }
+        }
+    }
+    assert!(previews >= 2, "{previews} previews");
+    assert!(points >= 1000, "{points} preview points");
+    let cloud = viewed.scene().unwrap().stage.cloud.points.len();
+    assert!(
+        points < 4 * cloud.max(5000),
+        "{points} points for a cloud of {cloud}"
+    );
+    assert_eq!(
+        fingerprint(plain.result().unwrap()),
+        fingerprint(viewed.result().unwrap())
+    );
+}
+
 /// After the first run, an edit of each kind restarts the stage `first_affected` names,
 /// and the result equals a fresh run's with the edited inputs, bit for bit.
 #[test]

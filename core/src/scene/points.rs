@@ -228,6 +228,18 @@ impl BackgroundPointsSteps {
         self.per_frame.len()
     }
 
+    /// Every `stride`-th background sample of frames `from..` (π³ world, as f32): what a
+    /// viewer draws while the stage is still under way.
+    pub fn preview(&self, from: usize, stride: usize) -> Vec<[f32; 3]> {
+        self.per_frame
+            .get(from..)
+            .unwrap_or_default()
+            .iter()
+            .flat_map(|f| f.iter().step_by(stride.max(1)))
+            .map(|(p, _, _)| [p.x as f32, p.y as f32, p.z as f32])
+            .collect()
+    }
+
     /// Back-projects up to `frames` more frames; `true` when every frame is done.
     pub fn step(
         &mut self,

@@ -176,6 +176,23 @@ impl SceneStageSteps {
         }
     }
 
+    /// Frames back-projected so far.
+    pub fn frames_done(&self) -> usize {
+        match &self.next {
+            Piece::Points(p) => p.frames_done(),
+            _ => usize::MAX,
+        }
+    }
+
+    /// Every `stride`-th background sample of the frames back-projected from `from` on
+    /// (π³ world; empty once the back-projection is over).
+    pub fn preview(&self, from: usize, stride: usize) -> Vec<[f32; 3]> {
+        match &self.next {
+            Piece::Points(p) => p.preview(from, stride),
+            _ => Vec::new(),
+        }
+    }
+
     /// What the next step works on (for a caller that sizes its steps by time).
     pub fn next_work(&self, clip: &Clip) -> StepWork {
         match &self.next {
