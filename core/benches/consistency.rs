@@ -30,11 +30,7 @@ fn bench(c: &mut Criterion) {
     let clip = &s.clip;
     let settings = RunSettings::default();
     let scene = run_scene_stage(clip, &settings.scene);
-    let mut problem = Arc::new(Problem::new(
-        clip,
-        Arc::new(scene.tsdf_mesh.clone()),
-        &settings.recon,
-    ));
+    let mut problem = Arc::new(Problem::new(clip, scene.tsdf_mesh.clone(), &settings.recon));
     let mut align = Solver::new(
         problem.clone(),
         settings.recon.clone(),

@@ -15,7 +15,7 @@
 //! under `catch_unwind` as a last line of defence, sizes are checked before allocating.
 
 use std::fs::File;
-use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::io::{self, BufReader, BufWriter, Read, Seek, Write};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
@@ -82,7 +82,7 @@ impl Dtype {
 }
 
 /// Numeric element types (sealed): `f32`, `f64`, `u8`, `i32`, `u32`, `i64`.
-pub trait Element: Copy + sealed::Sealed + 'static {
+pub trait Element: Copy + Send + Sync + sealed::Sealed + 'static {
     /// The stored dtype.
     const DTYPE: Dtype;
     /// Bytes per element.
@@ -365,6 +365,8 @@ pub struct NpzReader {
     path: PathBuf,
     source: Source,
     keys: Vec<String>,
+    /// Bytes in the archive (a stored entry cannot hold more).
+    archive_len: u64,
 }
 
 impl std::fmt::Debug for NpzReader {
@@ -426,7 +428,15 @@ impl NpzReader {
         Self::from_reader(path, Box::new(io::Cursor::new(bytes)))
     }
 
-    fn from_reader(path: PathBuf, reader: Box<dyn ReadSeek>) -> Result<Self, NpzError> {
+    fn from_reader(path: PathBuf, mut reader: Box<dyn ReadSeek>) -> Result<Self, NpzError> {
+        let archive_len = reader
+            .seek(io::SeekFrom::End(0))
+            .and_then(|n| reader.seek(io::SeekFrom::Start(0)).map(|_| n))
+            .map_err(|source| NpzError::Io {
+                op: "seek",
+                path: path.clone(),
+                source,
+            })?;
         let opened = guarded(|| {
             let mut zip = ZipArchive::new(reader).map_err(|e| e.to_string())?;
             let mut keys = Vec::with_capacity(zip.len());
@@ -451,6 +461,7 @@ impl NpzReader {
                 path,
                 source: Source::Zip(zip),
                 keys,
+                archive_len,
             }),
             Err(message) => Err(NpzError::Corrupt {
                 path,
@@ -472,6 +483,7 @@ impl NpzReader {
         })?;
         Ok(NpzReader {
             path,
+            archive_len: bytes.len() as u64,
             source: Source::Npy(bytes),
             keys: vec![key.to_string()],
         })
@@ -510,6 +522,7 @@ impl NpzReader {
             });
         }
         let name = npyz::npz::file_name_from_array_name(key);
+        let archive_len = self.archive_len;
         let zip = match &mut self.source {
             Source::Zip(zip) => zip,
             Source::Npy(bytes) => {
@@ -523,13 +536,16 @@ impl NpzReader {
             // Cap the up-front allocation by what the stored bytes can inflate to (deflate
             // expands at most 1032×) and by 16 MiB: a corrupt size field must not allocate
             // gigabytes (it is checked against the bytes read below).
-            let ratio = match entry.compression() {
-                zip::CompressionMethod::Stored => 1,
-                _ => 1032,
+            // A stored entry is at most the archive's size: all of it at once (a
+            // 236 MB depth array grown by doubling was copied four times over).
+            let cap = match entry.compression() {
+                zip::CompressionMethod::Stored => {
+                    declared.min(entry.compressed_size()).min(archive_len)
+                }
+                _ => declared
+                    .min(entry.compressed_size().saturating_mul(1032))
+                    .min(1 << 24),
             };
-            let cap = declared
-                .min(entry.compressed_size().saturating_mul(ratio))
-                .min(1 << 24);
             let cap = usize::try_from(cap).unwrap_or(0);
             let mut bytes = Vec::with_capacity(cap);
             // One byte past the declared size, so that the CRC check at end of stream runs
@@ -866,6 +882,11 @@ impl NpzReader {
 }
 
 fn decode_le<T: Element>(body: &[u8]) -> Vec<T> {
+    // Large arrays (a clip's depth maps) on every core.
+    if body.len() >= 1 << 22 {
+        use rayon::prelude::*;
+        return body.par_chunks_exact(T::SIZE).map(T::get_le).collect();
+    }
     body.chunks_exact(T::SIZE).map(T::get_le).collect()
 }
 

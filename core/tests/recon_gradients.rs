@@ -51,7 +51,7 @@ fn check_with(stage: Stage, only: Option<&str>, tangential: f64) {
             }
         }
     }
-    let mut problem = Problem::new(clip, Arc::new(scene.tsdf_mesh.clone()), &settings);
+    let mut problem = Problem::new(clip, scene.tsdf_mesh.clone(), &settings);
     // Contacts: a few body vertices each paired with a scene point 5 cm away.
     let nv = clip.human.num_vertices;
     let contacts = (0..clip.meta.frames)

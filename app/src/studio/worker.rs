@@ -290,8 +290,10 @@ mod web {
     pub const WEB_STEP_BUDGET_MS: f64 = 6.0;
     /// The solvers' largest share of a frame, ms: when painting a frame takes longer than
     /// [`WEB_STEP_BUDGET_MS`] (software rendering), the solvers get as long as the rest
-    /// of the frame took, up to this, so that they keep about half the page's time.
-    pub const WEB_STEP_BUDGET_MAX_MS: f64 = 250.0;
+    /// of the frame took, up to this, so that they keep about half the page's time; and
+    /// no more, so that a frame (solvers and painting) stays under the 50 ms a browser
+    /// counts as a long task.
+    pub const WEB_STEP_BUDGET_MAX_MS: f64 = 25.0;
 
     /// The pipeline stepped on the UI thread within a per-frame budget.
     pub struct Worker {

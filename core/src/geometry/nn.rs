@@ -21,6 +21,7 @@ pub struct Neighbour {
 /// and exact ties on a split axis unbalance the k-d tree badly (a 200k-point box corner
 /// queried 10× slower). Distances do not change under rotation; the distance returned is
 /// recomputed from the original coordinates.
+#[derive(Clone)]
 pub struct PointIndex {
     tree: ImmutableKdTree<f64, 3>,
     frame: Matrix3<f64>,

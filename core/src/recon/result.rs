@@ -112,10 +112,10 @@ pub fn optimised_frame(clip: &Clip, scene: &SceneStage, state: &State) -> Export
 
 /// The TSDF the alignment and consistency query.
 pub fn problem_tsdf(scene: &SceneStage, source: TsdfSource) -> Arc<Tsdf> {
-    Arc::new(match source {
+    match source {
         TsdfSource::Primitives => scene.tsdf_mesh.clone(),
         TsdfSource::Points => scene.tsdf_points.clone(),
-    })
+    }
 }
 
 /// The joints of a state in the export frame, every frame (T·J, frame-major).

@@ -51,6 +51,7 @@ pub struct ContactPair {
 }
 
 /// Per-frame data of the problem, independent of (δ, α).
+#[derive(Clone)]
 struct Frame {
     rot: Matrix3<f64>,
     pos: Vector3<f64>,
@@ -70,7 +71,9 @@ struct Frame {
 
 /// Everything the optimiser needs, precomputed once per clip.
 pub struct Problem {
-    frames: Vec<Frame>,
+    /// Shared between problems of the same clip and inputs ([`Problem::with_tsdf`]);
+    /// copied when contacts are set on a shared one.
+    frames: Arc<Vec<Frame>>,
     fps: f64,
     k_image: [f64; 4],
     tsdf: Arc<Tsdf>,
@@ -188,6 +191,35 @@ fn within_body_depth(points: Vec<Vector3<f64>>, body: &[Vector3<f64>]) -> Vec<Ve
 const DEPTH_BAND_MARGIN: f64 = 0.05;
 
 impl Problem {
+    /// Whether two settings give the same [`Problem::new`] but for the TSDF: the fields
+    /// it reads (a problem of the one is [`Problem::with_tsdf`] of the other's).
+    pub fn same_inputs(a: &ReconSettings, b: &ReconSettings) -> bool {
+        a.depth_points_per_frame == b.depth_points_per_frame
+            && a.depth_vertices_per_frame == b.depth_vertices_per_frame
+            && a.facing_angle_deg == b.facing_angle_deg
+            && a.j2d_min_confidence == b.j2d_min_confidence
+            && a.penetration_vertices == b.penetration_vertices
+    }
+
+    /// This problem over another terrain, without contacts: what [`Problem::new`] gives
+    /// with `tsdf` (its per-frame data depends on the clip and [`Problem::same_inputs`]
+    /// alone), at no cost.
+    pub fn with_tsdf(&self, tsdf: Arc<Tsdf>) -> Self {
+        let mut frames = self.frames.clone();
+        if frames.iter().any(|f| !f.contacts.is_empty()) {
+            for f in Arc::make_mut(&mut frames).iter_mut() {
+                f.contacts.clear();
+                f.contact_normals.clear();
+            }
+        }
+        Self {
+            frames,
+            fps: self.fps,
+            k_image: self.k_image,
+            tsdf,
+        }
+    }
+
     /// Precomputes the per-frame data of a clip. `tsdf` is in π³ units.
     pub fn new(clip: &Clip, tsdf: Arc<Tsdf>, settings: &ReconSettings) -> Self {
         let meta = &clip.meta;
@@ -312,9 +344,9 @@ impl Problem {
                     contact_normals: Vec::new(),
                 }
             })
-            .collect();
+            .collect::<Vec<Frame>>();
         Self {
-            frames,
+            frames: Arc::new(frames),
             fps: meta.fps,
             k_image,
             tsdf,
@@ -326,14 +358,20 @@ impl Problem {
         self.frames.len()
     }
 
+    /// The TSDF the terms query (π³ units).
+    pub fn tsdf(&self) -> Arc<Tsdf> {
+        self.tsdf.clone()
+    }
+
     /// Replaces the scene contacts of every frame (camera-frame vertex, π³ world point).
     /// Each contact's surface normal is taken from the TSDF at its scene point.
     pub fn set_contacts(&mut self, contacts: Vec<Vec<ContactPair>>) {
-        for (f, c) in self.frames.iter_mut().zip(contacts) {
+        let tsdf = self.tsdf.clone();
+        for (f, c) in Arc::make_mut(&mut self.frames).iter_mut().zip(contacts) {
             f.contact_normals = c
                 .iter()
                 .map(|p| {
-                    let (_, g) = self.tsdf.distance_and_gradient(&p.point);
+                    let (_, g) = tsdf.distance_and_gradient(&p.point);
                     if g.norm() > 1e-9 {
                         g.normalize()
                     } else {

@@ -141,6 +141,9 @@ pub struct Run {
     /// The alignment's problem, and the settings it was built with; the consistency takes
     /// it over (with the contacts) when those settings are still current.
     problem: Option<(Arc<Problem>, ReconSettings)>,
+    /// The last problem made by [`Problem::new`] and its settings (without contacts): the
+    /// per-frame data the next problem of the same inputs shares.
+    problem_base: Option<(Arc<Problem>, ReconSettings)>,
     /// Time the current step spent building a problem (counted as `problem_ms`, not as
     /// the stage's).
     problem_step_ms: f64,
@@ -191,6 +194,7 @@ impl Run {
             raw_scene: None,
             scene: None,
             problem: None,
+            problem_base: None,
             problem_step_ms: 0.0,
             solver: None,
             aligned: None,
@@ -487,14 +491,23 @@ impl Run {
         self.next = StageId::Alignment;
     }
 
-    /// The alignment / consistency problem over the current scene (timed).
+    /// The alignment / consistency problem over the current scene (timed). Its per-frame
+    /// data depends on the clip and a few settings alone: kept from the last problem when
+    /// those are the same (a terrain edit, a consistency weight), else made anew.
     fn build_problem(&mut self, scene: &SceneView) -> Problem {
         let t0 = Instant::now();
-        let p = Problem::new(
-            &self.clip,
-            problem_tsdf(&scene.stage, self.settings.tsdf_source),
-            &self.settings.recon,
-        );
+        let tsdf = problem_tsdf(&scene.stage, self.settings.tsdf_source);
+        let p = match &self.problem_base {
+            Some((base, s)) if Problem::same_inputs(s, &self.settings.recon) => {
+                base.with_tsdf(tsdf)
+            }
+            _ => {
+                let p = Problem::new(&self.clip, tsdf, &self.settings.recon);
+                self.problem_base =
+                    Some((Arc::new(p.with_tsdf(p.tsdf())), self.settings.recon.clone()));
+                p
+            }
+        };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         self.timings.problem_ms = ms;
         self.problem_step_ms += ms;

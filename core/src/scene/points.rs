@@ -172,6 +172,38 @@ pub(crate) fn mat4(m: &[[f64; 4]; 4]) -> Matrix4<f64> {
     Matrix4::from_fn(|r, c| m[r][c])
 }
 
+/// A mask's summed-area table: whether any pixel of a square is set, in O(1).
+struct MaskArea {
+    w: usize,
+    h: usize,
+    /// `sat[(y + 1) * (w + 1) + x + 1]`: set pixels in `[0, x] × [0, y]`.
+    sat: Vec<u32>,
+}
+
+impl MaskArea {
+    fn new(mask: &[u8], w: usize, h: usize) -> Self {
+        let mut sat = vec![0u32; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = 0u32;
+            for x in 0..w {
+                row += u32::from(mask[y * w + x] != 0);
+                sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+            }
+        }
+        Self { w, h, sat }
+    }
+
+    /// Whether a set pixel lies within `r` of (x, y) in both axes (the square dilation
+    /// by `r`, clipped to the image).
+    fn any_near(&self, x: usize, y: usize, r: usize) -> bool {
+        let (x0, x1) = (x.saturating_sub(r), (x + r).min(self.w - 1) + 1);
+        let (y0, y1) = (y.saturating_sub(r), (y + r).min(self.h - 1) + 1);
+        let at = |x: usize, y: usize| self.sat[y * (self.w + 1) + x];
+        at(x1, y1) + at(x0, y0) > at(x0, y1) + at(x1, y0)
+    }
+}
+
+#[cfg(test)]
 fn dilate(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<bool> {
     // Separable square dilation.
     let mut tmp = vec![false; w * h];
@@ -344,12 +376,10 @@ impl<'a> BackProjection<'a> {
         let (fx, fy, cx, cy) = (k[0][0], k[1][1], k[0][2], k[1][2]);
         let stride = self.opt.stride.max(1);
         let depth = &scene.depth[t * w * h..(t + 1) * w * h];
-        let person = dilate(
-            &masks.person[t * w * h..(t + 1) * w * h],
-            w,
-            h,
-            self.opt.mask_dilate_px,
-        );
+        // Only the sampled pixels need the dilated mask: a summed-area table answers each
+        // in O(1) (dilating the whole frame was a third of the back-projection).
+        let person = MaskArea::new(&masks.person[t * w * h..(t + 1) * w * h], w, h);
+        let r = self.opt.mask_dilate_px;
         let conf = scene.conf.as_ref().map(|c| &c[t * w * h..(t + 1) * w * h]);
         let m = mat4(&scene.world_from_camera[t]);
         let centre = m.fixed_view::<3, 1>(0, 3).into_owned();
@@ -365,7 +395,10 @@ impl<'a> BackProjection<'a> {
         for y in (1..h.saturating_sub(1)).step_by(stride) {
             for x in (1..w.saturating_sub(1)).step_by(stride) {
                 let i = y * w + x;
-                if !valid(x, y) || person[i] || conf.is_some_and(|c| c[i] < self.opt.min_conf) {
+                if !valid(x, y)
+                    || person.any_near(x, y, r)
+                    || conf.is_some_and(|c| c[i] < self.opt.min_conf)
+                {
                     continue;
                 }
                 let d = f64::from(depth[i]);
@@ -504,6 +537,27 @@ fn normals_and_neighbours(
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    /// The summed-area lookup is the square dilation, pixel for pixel.
+    #[test]
+    fn mask_area_is_the_square_dilation() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let (w, h) = (37, 23);
+        for density in [0.0, 0.01, 0.1, 0.5] {
+            let mask: Vec<u8> = (0..w * h)
+                .map(|_| u8::from(rng.random_bool(density)))
+                .collect();
+            let area = MaskArea::new(&mask, w, h);
+            for r in [0, 1, 3, 40] {
+                let d = dilate(&mask, w, h, r);
+                for y in 0..h {
+                    for x in 0..w {
+                        assert_eq!(area.any_near(x, y, r), d[y * w + x], "({x}, {y}) r {r}");
+                    }
+                }
+            }
+        }
+    }
 
     /// The reference: one hash map filled sample by sample, then sorted by key.
     fn cells_by_map(per_frame: &[Vec<Sample>], voxel: f64) -> Vec<Cell> {

@@ -9,6 +9,7 @@ use crate::skeleton::joint;
 use crate::tsdf::{MeshTsdfSteps, Tsdf};
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use web_time::Instant;
 
 /// Settings of the scene stage.
@@ -56,14 +57,15 @@ pub struct SceneTimings {
 /// for any α without refitting). Clone it to keep the unedited stage while trying edits.
 #[derive(Clone)]
 pub struct SceneStage {
-    pub cloud: ScenePoints,
+    /// The background points (shared: a terrain edit copies the stage, not the cloud).
+    pub cloud: Arc<ScenePoints>,
     pub fit: SceneFit,
     /// Export frame at α = 1 (use [`ExportFrame::with_scale`]).
     pub frame: ExportFrame,
     /// KinectFusion-style TSDF of the background points and normals.
-    pub tsdf_points: Tsdf,
+    pub tsdf_points: Arc<Tsdf>,
     /// Exact narrow-band TSDF of the polygon mesh.
-    pub tsdf_mesh: Tsdf,
+    pub tsdf_mesh: Arc<Tsdf>,
     pub timings: SceneTimings,
 }
 
@@ -262,11 +264,11 @@ impl SceneStageSteps {
                 } else {
                     let frame = stage_frame(clip, &fit);
                     return Some(SceneStage {
-                        cloud,
+                        cloud: Arc::new(cloud),
                         fit,
                         frame,
-                        tsdf_points,
-                        tsdf_mesh: (*mesh).finish(),
+                        tsdf_points: Arc::new(tsdf_points),
+                        tsdf_mesh: Arc::new((*mesh).finish()),
                         timings: std::mem::take(&mut self.timings),
                     });
                 }
@@ -420,7 +422,7 @@ pub fn apply_terrain_edits(
     let t = Instant::now();
     let (lo, hi) = tsdf_region(clip, &stage.cloud, &settings.tsdf);
     let (voxel, trunc) = tsdf_voxel(&stage.cloud, &settings.tsdf);
-    stage.tsdf_mesh = primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi);
+    stage.tsdf_mesh = Arc::new(primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi));
     stage.timings.tsdf_mesh_ms = t.elapsed().as_secs_f64() * 1e3;
     stage.frame = stage_frame(clip, &fit);
     stage.fit = fit;
