@@ -354,6 +354,7 @@ fn ui_scrub_paint_weight_undo_approve_export() {
         .type_text(out.to_str().unwrap());
     h.run_steps(1);
     let _ = h.get_by_label("jb1: the solution on screen, written as it is");
+    save_png(&h.render().unwrap(), "export_dialog.png");
     h.get_by_label("Export").click();
     h.run_steps(1);
     assert_eq!(h.state().export_dir, out);
@@ -818,6 +819,7 @@ fn measure_curation_goals() {
     // The solver re-derives the stages of the results shown from the cache: let it.
     let idle_ms = until(&mut h, &mut frames, |s| !s.solver_busy());
     reset_peak_rss();
+    let rss_before_export_kb = rss_kb("VmRSS:");
     h.state_mut().export_dir = tmp.path().join("export");
     let t = std::time::Instant::now();
     h.state_mut().export_approved();
@@ -849,6 +851,7 @@ fn measure_curation_goals() {
             "solver_idle_after_undo_ms": idle_ms,
             "peak_rss_solve_mb": peak_solve_kb / 1024,
             "peak_rss_export_mb": peak_export_kb / 1024,
+            "rss_before_export_mb": rss_before_export_kb / 1024,
         }))
         .unwrap()
     );
@@ -856,11 +859,16 @@ fn measure_curation_goals() {
 
 /// The process's peak resident memory (kB; Linux).
 fn peak_rss_kb() -> u64 {
+    rss_kb("VmHWM:")
+}
+
+/// A memory figure of /proc/self/status (kB; Linux).
+fn rss_kb(key: &str) -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(key))
                 .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
         })
         .unwrap_or(0)
@@ -893,6 +901,7 @@ fn demo_first_start_shows_progress_at_once_then_the_studio() {
     h.run_steps(1);
     let first_ms = t0.elapsed().as_secs_f64() * 1e3;
     let _ = h.get_by_label_contains("First start: writing the demo project");
+    save_png(&h.render().unwrap(), "demo_first_start.png");
     assert!(
         h.state().studio().is_none(),
         "the studio before the demo exists"

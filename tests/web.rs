@@ -547,13 +547,16 @@ fn web_studio_renders_solves_and_scrubs_the_demo_in_chromium() {
     );
     eprintln!(
         "first frame in {} ms, solved in {} ms; {} long tasks (over 50 ms), {} ms in all, \
-         the longest {} ms; {}",
+         the longest {} ms; {}; after the solve (scrubbing, painting alone) {} long tasks, \
+         the longest {} ms",
         r["first_frame_ms"],
         r["solved_ms"],
         r["long_tasks"],
         r["long_task_total_ms"],
         r["longest_task_ms"],
-        r["longest_step"]
+        r["longest_step"],
+        r["idle_long_tasks"],
+        r["idle_longest_task_ms"]
     );
 
     let shot = image::open(shots.join("web.png")).unwrap().to_rgba8();

@@ -346,8 +346,48 @@ struct RawArray {
     dtype: Option<Dtype>,
     shape: Vec<usize>,
     fortran: bool,
-    bytes: Vec<u8>,
+    bytes: EntryBytes,
     data_start: usize,
+}
+
+/// An entry's bytes: as read, or (a stored entry) in 4-byte words, so that a
+/// little-endian 4-byte array becomes its `Vec` in place, without a second copy of a
+/// clip's 236 MB depth maps.
+enum EntryBytes {
+    Plain(Vec<u8>),
+    Words { words: Vec<u32>, len: usize },
+}
+
+impl EntryBytes {
+    fn as_slice(&self) -> &[u8] {
+        match self {
+            Self::Plain(b) => b,
+            Self::Words { words, len } => &bytemuck::cast_slice(words)[..*len],
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.as_slice().len()
+    }
+
+    /// The elements `[start / 4, start / 4 + n)` as `T`, in the words' own allocation,
+    /// when the body is word-aligned 4-byte little-endian elements.
+    fn into_words<T>(self, start: usize, n: usize, from: fn(u32) -> T) -> Result<Vec<T>, Self> {
+        match self {
+            Self::Words { words, len }
+                if cfg!(target_endian = "little") && start % 4 == 0 && start + 4 * n <= len =>
+            {
+                // In-place collect: the same allocation, shifted down by the header.
+                Ok(words
+                    .into_iter()
+                    .skip(start / 4)
+                    .take(n)
+                    .map(from)
+                    .collect())
+            }
+            other => Err(other),
+        }
+    }
 }
 
 /// What an archive is read from: a file, or bytes in memory ([`NpzReader::from_bytes`]).
@@ -526,7 +566,7 @@ impl NpzReader {
         let zip = match &mut self.source {
             Source::Zip(zip) => zip,
             Source::Npy(bytes) => {
-                let bytes = bytes.clone();
+                let bytes = EntryBytes::Plain(bytes.clone());
                 return self.parse_npy(key, bytes);
             }
         };
@@ -536,15 +576,32 @@ impl NpzReader {
             // Cap the up-front allocation by what the stored bytes can inflate to (deflate
             // expands at most 1032×) and by 16 MiB: a corrupt size field must not allocate
             // gigabytes (it is checked against the bytes read below).
-            // A stored entry is at most the archive's size: all of it at once (a
-            // 236 MB depth array grown by doubling was copied four times over).
-            let cap = match entry.compression() {
-                zip::CompressionMethod::Stored => {
-                    declared.min(entry.compressed_size()).min(archive_len)
+            // A stored entry is at most the archive's size: all of it at once, straight
+            // into words (zeroed lazily by the allocator; a 236 MB depth array grown by
+            // doubling was copied four times over), then one read past the end, so that
+            // the CRC check at end of stream runs and an over-long stream is noticed.
+            let stored = entry.compression() == zip::CompressionMethod::Stored;
+            if stored
+                && declared <= entry.compressed_size().min(archive_len)
+                && let Ok(len) = usize::try_from(declared)
+            {
+                let mut words = vec![0u32; len.div_ceil(4)];
+                let buf = &mut bytemuck::cast_slice_mut::<u32, u8>(&mut words)[..len];
+                entry.read_exact(buf).map_err(|e| e.to_string())?;
+                let mut more = [0u8; 1];
+                if entry.read(&mut more).map_err(|e| e.to_string())? != 0 {
+                    return Err(format!(
+                        "entry holds more than the {declared} bytes its zip header says"
+                    ));
                 }
-                _ => declared
+                return Ok(EntryBytes::Words { words, len });
+            }
+            let cap = if stored {
+                declared.min(entry.compressed_size()).min(archive_len)
+            } else {
+                declared
                     .min(entry.compressed_size().saturating_mul(1032))
-                    .min(1 << 24),
+                    .min(1 << 24)
             };
             let cap = usize::try_from(cap).unwrap_or(0);
             let mut bytes = Vec::with_capacity(cap);
@@ -560,14 +617,15 @@ impl NpzReader {
                     bytes.len()
                 ));
             }
-            Ok(bytes)
+            Ok(EntryBytes::Plain(bytes))
         })
         .map_err(|m| self.corrupt(key, m))?;
         self.parse_npy(key, bytes)
     }
 
-    fn parse_npy(&self, key: &str, bytes: Vec<u8>) -> Result<RawArray, NpzError> {
-        let (pre, header_len) = match npy_preamble(&bytes) {
+    fn parse_npy(&self, key: &str, entry: EntryBytes) -> Result<RawArray, NpzError> {
+        let bytes = entry.as_slice();
+        let (pre, header_len) = match npy_preamble(bytes) {
             Ok((pre, len)) => (pre, usize::try_from(len).unwrap_or(usize::MAX)),
             Err(m) => return Err(self.corrupt(key, m)),
         };
@@ -610,7 +668,7 @@ impl NpzReader {
             dtype,
             shape,
             fortran,
-            bytes,
+            bytes: entry,
             data_start,
         })
     }
@@ -703,7 +761,41 @@ impl NpzReader {
                 ),
             ));
         }
-        let body = &raw.bytes[raw.data_start..raw.data_start + need];
+        let in_order = !(raw.fortran && raw.shape.len() > 1);
+        let raw = match dtype {
+            Dtype::F32 | Dtype::I32 | Dtype::U32 if in_order => {
+                let RawArray {
+                    descr,
+                    dtype: stored,
+                    shape,
+                    fortran,
+                    bytes,
+                    data_start,
+                } = raw;
+                let data = match dtype {
+                    Dtype::F32 => bytes
+                        .into_words(data_start, n, f32::from_bits)
+                        .map(ArrayData::F32),
+                    Dtype::I32 => bytes
+                        .into_words(data_start, n, |w| w as i32)
+                        .map(ArrayData::I32),
+                    _ => bytes.into_words(data_start, n, |w| w).map(ArrayData::U32),
+                };
+                match data {
+                    Ok(data) => return Ok(NpzArray { shape, data }),
+                    Err(bytes) => RawArray {
+                        descr,
+                        dtype: stored,
+                        shape,
+                        fortran,
+                        bytes,
+                        data_start,
+                    },
+                }
+            }
+            _ => raw,
+        };
+        let body = &raw.bytes.as_slice()[raw.data_start..raw.data_start + need];
         let transposed;
         let body = if raw.fortran && raw.shape.len() > 1 {
             transposed = fortran_to_c(body, &raw.shape, item);

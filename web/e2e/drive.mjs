@@ -62,6 +62,11 @@ try {
     { timeout: 30000 }).catch(() => {});
   await page.waitForTimeout(1000);
   result.scrubbed_title = await page.title();
+  // The long tasks after the solve (scrubbing: painting alone, no solver step), to tell
+  // the page's painting from the solvers' share.
+  const after = (await page.evaluate(() => window.__longTasks)).slice(tasks.length);
+  result.idle_long_tasks = after.length;
+  result.idle_longest_task_ms = after.length ? Math.max(...after) : 0;
   await page.screenshot({ path: `${outDir}/web_scrubbed.png` });
 } catch (e) {
   result.error = String(e);

@@ -198,18 +198,65 @@ pub fn segment_planes(cloud: &ScenePoints, opt: &FitOptions) -> Vec<Region> {
     merge_regions(cloud, regions, opt)
 }
 
+/// A region's points hashed into cells as wide as the touch distance: whether any lies
+/// within that distance of a query is exact from the 27 cells around it, and a merge adds
+/// the absorbed region's points (a k-d tree of the merged region had to be rebuilt: the
+/// ground absorbing 40 fragments rebuilt a tree of up to 200 k points 40 times, and its
+/// queries were a quarter of the scene stage).
+struct TouchGrid {
+    cell: f64,
+    cells: rustc_hash::FxHashMap<[i64; 3], Vec<u32>>,
+}
+
+impl TouchGrid {
+    fn new(cell: f64) -> Self {
+        Self {
+            cell,
+            cells: Default::default(),
+        }
+    }
+
+    fn key(&self, p: &Vector3<f64>) -> [i64; 3] {
+        [p.x, p.y, p.z].map(|c| (c / self.cell).floor() as i64)
+    }
+
+    fn add(&mut self, points: &[Vector3<f64>], members: &[usize]) {
+        for &i in members {
+            let k = self.key(&points[i]);
+            self.cells.entry(k).or_default().push(i as u32);
+        }
+    }
+
+    /// Whether a point of the grid lies within `within` (at most the cell) of `q`.
+    fn touches(&self, points: &[Vector3<f64>], q: &Vector3<f64>, within: f64) -> bool {
+        let [x, y, z] = self.key(q);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(v) = self.cells.get(&[x + dx, y + dy, z + dz])
+                        && v.iter().any(|&i| (points[i as usize] - q).norm() <= within)
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
 /// Merges coplanar regions that touch, a pair at a time, rescanning from the first pair
 /// after each merge (the order decides which region absorbs which). A pair's answer only
-/// changes when one of its regions does, so each region's k-d tree is built once and a
-/// pair found apart is not asked again until one side is merged: on a real-motion clip
-/// with a shattered ground (42 ground regions) rebuilding the trees on every rescan was a
-/// fifth of the whole scene stage.
+/// changes when one of its regions does, so each region's [`TouchGrid`] is built once
+/// (and grows by what it absorbs) and a pair found apart is not asked again until one
+/// side is merged: on a real-motion clip with a shattered ground (42 ground regions)
+/// rebuilding on every rescan was a fifth of the whole scene stage.
 fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) -> Vec<Region> {
     let cos_m = opt.merge_angle_deg.to_radians().cos();
     let off = opt.merge_offset_voxels * cloud.voxel;
     let touch = 3.0 * cloud.voxel;
-    // Each region with an id that changes when it absorbs another, and its tree.
-    let mut regions: Vec<(usize, Region, Option<PointIndex>)> = regions
+    // Each region with an id that changes when it absorbs another, and its grid.
+    let mut regions: Vec<(usize, Region, Option<TouchGrid>)> = regions
         .into_iter()
         .enumerate()
         .map(|(id, r)| (id, r, None))
@@ -230,23 +277,20 @@ fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) ->
                     continue;
                 }
                 if regions[a].2.is_none() {
-                    let pa: Vec<Vector3<f64>> = regions[a]
-                        .1
-                        .points
-                        .iter()
-                        .map(|&i| cloud.points[i])
-                        .collect();
-                    regions[a].2 = Some(PointIndex::new(&pa));
+                    let mut grid = TouchGrid::new(touch);
+                    grid.add(&cloud.points, &regions[a].1.points);
+                    regions[a].2 = Some(grid);
                 }
                 let (ra, rb) = (&regions[a], &regions[b].1);
                 let Some(ia) = ra.2.as_ref() else {
                     continue;
                 };
                 let step = (rb.points.len() / 400).max(1);
-                let touches = rb.points.iter().step_by(step).any(|&i| {
-                    ia.nearest(&cloud.points[i])
-                        .is_some_and(|nb| nb.distance <= touch)
-                });
+                let touches = rb
+                    .points
+                    .iter()
+                    .step_by(step)
+                    .any(|&i| ia.touches(&cloud.points, &cloud.points[i], touch));
                 if !touches {
                     apart.insert(key);
                     continue;
@@ -254,6 +298,10 @@ fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) ->
                 let mut pts = regions[a].1.points.clone();
                 pts.extend_from_slice(&regions[b].1.points);
                 let (c, n) = fit_plane(&cloud.points, &pts, &cloud.normals);
+                let mut grid = regions[a].2.take();
+                if let Some(g) = &mut grid {
+                    g.add(&cloud.points, &regions[b].1.points);
+                }
                 regions[a] = (
                     next_id,
                     Region {
@@ -261,7 +309,7 @@ fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) ->
                         centroid: c,
                         normal: n,
                     },
-                    None,
+                    grid,
                 );
                 next_id += 1;
                 regions.remove(b);

@@ -145,6 +145,40 @@ fn voxel_cells(per_frame: &[Vec<Sample>], voxel: f64) -> Vec<Cell> {
         keyed.sort_by_key(|(k, _)| *k);
         return keyed.into_iter().map(|(_, cell)| cell).collect();
     }
+    if flat.is_empty() {
+        return Vec::new();
+    }
+    // Each axis as wide as its span needs; with the sample's index below the key when
+    // both fit one u64, a radix sort of the u64s (a fifth of the time of sorting pairs).
+    let axis_bits: Vec<u32> = (0..3)
+        .map(|i| u64::BITS - ((hi[i] - lo[i]).max(0) as u64).leading_zeros())
+        .collect();
+    let key_bits: u32 = axis_bits.iter().sum();
+    let index_bits = u64::BITS - (flat.len() as u64).leading_zeros();
+    if key_bits + index_bits <= u64::BITS {
+        let pack = |p: &Vector3<f64>| {
+            let k = key(p);
+            (0..3).fold(0u64, |acc, a| (acc << axis_bits[a]) | (k[a] - lo[a]) as u64)
+        };
+        let mut order: Vec<u64> = flat
+            .par_iter()
+            .enumerate()
+            .map(|(i, (p, _, _))| (pack(p) << index_bits) | i as u64)
+            .collect();
+        radsort::sort(&mut order);
+        let index = |o: u64| (o & ((1u64 << index_bits) - 1)) as usize;
+        return order
+            .chunk_by(|a, b| a >> index_bits == b >> index_bits)
+            .map(|run| {
+                let (_, c, src) = flat[index(run[0])];
+                let mut sum = Vector3::zeros();
+                for &o in run {
+                    sum += flat[index(o)].0;
+                }
+                (sum, run.len(), *c, *src)
+            })
+            .collect();
+    }
     let mut order: Vec<(u64, usize)> = flat
         .par_iter()
         .enumerate()
@@ -605,11 +639,13 @@ mod tests {
     }
 
     /// The sorted, packed-key voxel downsample gives bit for bit the cells (sums, counts,
-    /// first camera and pixel, order) of the hash map it replaced, and so does its
-    /// fallback for keys too far apart to pack.
+    /// first camera and pixel, order) of the hash map it replaced, in each of its three
+    /// ways: keys and index in one u64, keys beside the index, and the map for keys too
+    /// far apart to pack.
     #[test]
     fn voxel_cells_equal_the_hash_map_bit_for_bit() {
-        for (spread, voxel) in [(1.0, 0.05), (3.0, 0.01), (1e7, 0.5)] {
+        // One u64 (radix sort), (key, index) pairs (keys of 61 bits), the map (too far).
+        for (spread, voxel) in [(1.0, 0.05), (3.0, 0.01), (1e5, 0.1), (1e7, 0.5)] {
             let f = frames(spread, 7);
             let got = voxel_cells(&f, voxel);
             let want = cells_by_map(&f, voxel);
@@ -618,7 +654,7 @@ mod tests {
                 assert_eq!(g.0.map(f64::to_bits), w.0.map(f64::to_bits));
                 assert_eq!((g.1, g.2, g.3), (w.1, w.2, w.3));
             }
-            assert!(got.iter().any(|c| c.1 > 1) || spread > 1e6);
+            assert!(got.iter().any(|c| c.1 > 1) || spread > 1e4);
         }
         assert!(voxel_cells(&[], 0.1).is_empty());
     }
