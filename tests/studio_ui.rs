@@ -983,3 +983,56 @@ fn ui_undo_and_redo_give_back_the_results_at_once() {
         "a retarget weight moved the reconstruction"
     );
 }
+
+/// The terrain list names each polygon by kind, height and area, and highlights (and
+/// scrolls to) the one selected in 3D; a click in the list selects that polygon.
+#[test]
+fn ui_terrain_list_highlights_the_selected_polygon() {
+    use egui_kittest::kittest::{NodeT, by};
+    let tmp = tempfile::tempdir().unwrap();
+    let path = project(tmp.path(), &["cb1"]);
+    let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    solve(&mut h);
+    h.state_mut().select_highest_polygon();
+    let id = h.state().selected_polygon.expect("a box top");
+    h.state_mut().tab = Tab::Terrain;
+    h.run_steps(3);
+    let prefix = |id: u32| format!("#{id} ");
+    let entries: Vec<(String, Option<bool>)> = h
+        .query_all(by().predicate(|n| n.label().is_some_and(|l| l.starts_with('#'))))
+        .map(|n| {
+            let a = n.accesskit_node();
+            // egui marks a selectable label as selected or toggled.
+            let on = a
+                .is_selected()
+                .or_else(|| a.toggled().map(|t| t == egui::accesskit::Toggled::True));
+            (a.label().unwrap_or_default(), on)
+        })
+        .collect();
+    assert!(entries.len() >= 2, "{entries:?}");
+    let mine: Vec<_> = entries
+        .iter()
+        .filter(|(l, _)| l.starts_with(&prefix(id.0)))
+        .collect();
+    assert_eq!(mine.len(), 1, "{entries:?}");
+    assert_eq!(mine[0].1, Some(true), "{entries:?}");
+    assert!(mine[0].0.contains(" m²"), "{}", mine[0].0);
+    assert!(
+        entries
+            .iter()
+            .filter(|(l, _)| !l.starts_with(&prefix(id.0)))
+            .all(|(_, s)| *s != Some(true)),
+        "{entries:?}"
+    );
+    // A click on another entry selects its polygon.
+    let other = entries
+        .iter()
+        .find(|(l, _)| !l.starts_with(&prefix(id.0)))
+        .unwrap()
+        .0
+        .clone();
+    h.get_by_label(&other).click();
+    h.run_steps(2);
+    let picked = h.state().selected_polygon.unwrap();
+    assert!(other.starts_with(&prefix(picked.0)), "{other} → {picked:?}");
+}

@@ -375,7 +375,9 @@ impl EntryBytes {
     fn into_words<T>(self, start: usize, n: usize, from: fn(u32) -> T) -> Result<Vec<T>, Self> {
         match self {
             Self::Words { words, len }
-                if cfg!(target_endian = "little") && start % 4 == 0 && start + 4 * n <= len =>
+                if cfg!(target_endian = "little")
+                    && start.is_multiple_of(4)
+                    && start + 4 * n <= len =>
             {
                 // In-place collect: the same allocation, shifted down by the header.
                 Ok(words
@@ -761,40 +763,28 @@ impl NpzReader {
                 ),
             ));
         }
+        let mut raw = raw;
         let in_order = !(raw.fortran && raw.shape.len() > 1);
-        let raw = match dtype {
-            Dtype::F32 | Dtype::I32 | Dtype::U32 if in_order => {
-                let RawArray {
-                    descr,
-                    dtype: stored,
-                    shape,
-                    fortran,
-                    bytes,
-                    data_start,
-                } = raw;
-                let data = match dtype {
-                    Dtype::F32 => bytes
-                        .into_words(data_start, n, f32::from_bits)
-                        .map(ArrayData::F32),
-                    Dtype::I32 => bytes
-                        .into_words(data_start, n, |w| w as i32)
-                        .map(ArrayData::I32),
-                    _ => bytes.into_words(data_start, n, |w| w).map(ArrayData::U32),
-                };
-                match data {
-                    Ok(data) => return Ok(NpzArray { shape, data }),
-                    Err(bytes) => RawArray {
-                        descr,
-                        dtype: stored,
-                        shape,
-                        fortran,
-                        bytes,
-                        data_start,
-                    },
+        if in_order && matches!(dtype, Dtype::F32 | Dtype::I32 | Dtype::U32) {
+            let bytes = std::mem::replace(&mut raw.bytes, EntryBytes::Plain(Vec::new()));
+            let start = raw.data_start;
+            let data = match dtype {
+                Dtype::F32 => bytes
+                    .into_words(start, n, f32::from_bits)
+                    .map(ArrayData::F32),
+                Dtype::I32 => bytes.into_words(start, n, |w| w as i32).map(ArrayData::I32),
+                _ => bytes.into_words(start, n, |w| w).map(ArrayData::U32),
+            };
+            match data {
+                Ok(data) => {
+                    return Ok(NpzArray {
+                        shape: raw.shape,
+                        data,
+                    });
                 }
+                Err(bytes) => raw.bytes = bytes,
             }
-            _ => raw,
-        };
+        }
         let body = &raw.bytes.as_slice()[raw.data_start..raw.data_start + need];
         let transposed;
         let body = if raw.fortran && raw.shape.len() > 1 {

@@ -833,6 +833,16 @@ impl StudioApp {
         }
     }
 
+    /// The approved clips with their indices.
+    fn approved_clips(&self) -> impl Iterator<Item = (usize, &ProjectClip)> {
+        self.doc
+            .project
+            .clips
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.status == ClipStatus::Approved)
+    }
+
     /// The finished run of clip `i` with its current settings, edits and robot: the one on
     /// screen, or one kept from earlier.
     fn shown_result(&self, i: usize) -> Option<Arc<meshmimic_core::run::RunResult>> {
@@ -856,12 +866,7 @@ impl StudioApp {
             return;
         }
         let jobs: Vec<ExportClip> = self
-            .doc
-            .project
-            .clips
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.status == ClipStatus::Approved)
+            .approved_clips()
             .map(|(i, c)| ExportClip {
                 name: c.name.clone(),
                 dir: self.clip_dir(i),
@@ -2051,12 +2056,7 @@ impl StudioApp {
         };
         let (mut go, mut cancel) = (false, false);
         let approved: Vec<(String, bool)> = self
-            .doc
-            .project
-            .clips
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.status == ClipStatus::Approved)
+            .approved_clips()
             .map(|(i, c)| (c.name.clone(), self.shown_result(i).is_some()))
             .collect();
         egui::Window::new("Export approved clips")
