@@ -108,10 +108,34 @@ pub fn read_bundle_with_warnings(dir: &Path) -> Result<(Clip, Vec<String>), Bund
 fn read_from(dir: &Path, src: Source) -> Result<(Clip, Vec<String>), BundleError> {
     let mut warnings = Vec::new();
     let meta = read_meta_from(dir, src, &mut warnings)?;
-    let scene = read_scene(dir, src, &meta, &mut warnings)?;
-    let masks = read_masks(dir, src, &meta, &mut warnings)?;
-    let human = read_human(dir, src, &meta, &mut warnings)?;
-    let ground_truth = read_ground_truth(dir, src, &meta, &mut warnings)?;
+    // The rest of the bundle: the masks, the human and the ground truth.
+    let rest = |src: Source<'_>| {
+        let mut w = Vec::new();
+        let masks = read_masks(dir, src, &meta, &mut w)?;
+        let human = read_human(dir, src, &meta, &mut w)?;
+        let ground_truth = read_ground_truth(dir, src, &meta, &mut w)?;
+        Ok::<_, BundleError>((masks, human, ground_truth, w))
+    };
+    let (scene, rest) = match src {
+        // From a folder, scene.npz (most of the bytes) beside the rest; the same
+        // warnings in the same order, and scene.npz's error first.
+        Source::Dir => rayon::join(
+            || {
+                let mut w = Vec::new();
+                read_scene(dir, Source::Dir, &meta, &mut w).map(|s| (s, w))
+            },
+            || rest(Source::Dir),
+        ),
+        Source::Memory(_) => {
+            let mut w = Vec::new();
+            let scene = read_scene(dir, src, &meta, &mut w).map(|s| (s, w));
+            (scene, rest(src))
+        }
+    };
+    let (scene, w) = scene?;
+    warnings.extend(w);
+    let (masks, human, ground_truth, w) = rest?;
+    warnings.extend(w);
     let frames = find_frames_from(dir, src, &meta)?;
     if let Some(video) = &meta.video {
         let path = dir.join(video);
