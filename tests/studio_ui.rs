@@ -611,7 +611,21 @@ fn the_studio_draws_the_official_g1_from_its_meshes() {
         profile: None,
     });
     p.save(&path).unwrap();
+    let t0 = std::time::Instant::now();
     let mut h = harness(&path, egui::vec2(1400.0, 860.0));
+    // The window is up while the model and its 35 meshes are read on a thread; the solve
+    // starts once they are there.
+    let window_s = t0.elapsed().as_secs_f64();
+    let loading = h.state().robot_loading();
+    while h.state().robot_loading() && t0.elapsed() < Duration::from_secs(120) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(!h.state().robot_loading());
+    eprintln!(
+        "window up in {window_s:.2} s (robot still loading: {loading}), the robot in by {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
     assert!(
         h.state()
             .doc

@@ -207,8 +207,68 @@ fn studio_open(paths: &[PathBuf], robot: &robot::RobotArgs) -> anyhow::Result<()
         }
     }
     let (mut project, path) = crate::studio::open_paths(paths)?;
-    if project_robot.is_some() {
-        project.robot = project_robot;
+    if let Some(r) = project_robot {
+        project.robot = Some(match &path {
+            Some(file) => robot_relative_to(r, file),
+            None => r,
+        });
     }
     crate::studio::run(project, path)
+}
+
+/// The robot's paths relative to the project file's folder where they lie inside it (the
+/// project and its robot move together); absolute otherwise.
+#[cfg(feature = "gui")]
+fn robot_relative_to(
+    r: meshmimic_core::project::ProjectRobot,
+    project_file: &std::path::Path,
+) -> meshmimic_core::project::ProjectRobot {
+    let dir = project_file
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let Ok(dir) = std::fs::canonicalize(dir) else {
+        return r;
+    };
+    let rel = |p: PathBuf| {
+        p.strip_prefix(&dir)
+            .map(std::path::Path::to_path_buf)
+            .unwrap_or(p)
+    };
+    meshmimic_core::project::ProjectRobot {
+        model: rel(r.model),
+        profile: r.profile.map(rel),
+    }
+}
+
+#[cfg(all(test, feature = "gui"))]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn studio_robot_paths_are_kept_relative_inside_the_project_folder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = std::fs::canonicalize(tmp.path()).unwrap();
+        std::fs::create_dir_all(root.join("project/robots")).unwrap();
+        std::fs::create_dir_all(root.join("elsewhere")).unwrap();
+        let inside = root.join("project/robots/g1.xml");
+        let outside = root.join("elsewhere/g1.retarget.toml");
+        std::fs::write(&inside, "<mujoco/>").unwrap();
+        std::fs::write(&outside, "").unwrap();
+        let file = root.join("project/clips.mmproj.json");
+        let r = robot_relative_to(
+            meshmimic_core::project::ProjectRobot {
+                model: inside.clone(),
+                profile: Some(outside.clone()),
+            },
+            &file,
+        );
+        assert_eq!(r.model, PathBuf::from("robots/g1.xml"));
+        assert_eq!(r.profile.as_deref(), Some(outside.as_path()));
+        // Resolved against the project file, both come back as they were.
+        let (model, profile) = r.paths(&file);
+        assert_eq!(model, inside);
+        assert_eq!(profile, Some(outside));
+    }
 }

@@ -172,6 +172,14 @@ pub struct StudioApp {
     /// The clip being read on the loader thread.
     #[cfg(not(target_arch = "wasm32"))]
     loading: Option<(usize, std::sync::mpsc::Receiver<Result<Clip, String>>)>,
+    /// The project's robot being read on a thread (the official G1: 35 meshes): the
+    /// model path, then the model with its visual meshes simplified, or why not. The
+    /// open clip's solve waits for it.
+    #[cfg(not(target_arch = "wasm32"))]
+    robot_loading: Option<(
+        PathBuf,
+        std::sync::mpsc::Receiver<Result<LoadedRobot, String>>,
+    )>,
     pub hooks: TestHooks,
 }
 
@@ -218,6 +226,29 @@ pub struct TestHooks {
     pub deterministic: bool,
     /// Drop keyboard focus on the next frame (tests).
     pub clear_focus: bool,
+}
+
+/// A robot model with its visual meshes simplified for drawing (made off the UI thread).
+pub struct LoadedRobot {
+    spec: RobotSpec,
+    visual: Vec<meshmimic_core::robot::BodyMesh>,
+    notes: Vec<String>,
+}
+
+impl LoadedRobot {
+    fn new(loaded: meshmimic_core::run::LoadedSpec) -> Self {
+        let visual = loaded
+            .meshes
+            .iter()
+            .filter(|m| m.role == meshmimic_core::robot::MeshRole::Visual)
+            .map(|m| scene3d::simplified(m, 0.004))
+            .collect();
+        Self {
+            spec: loaded.spec,
+            visual,
+            notes: loaded.notes,
+        }
+    }
 }
 
 impl StudioApp {
@@ -319,6 +350,8 @@ impl StudioApp {
             quiet_generation: None,
             #[cfg(not(target_arch = "wasm32"))]
             loading: None,
+            #[cfg(not(target_arch = "wasm32"))]
+            robot_loading: None,
             hooks: TestHooks::default(),
         };
         #[cfg(not(target_arch = "wasm32"))]
@@ -338,8 +371,9 @@ impl StudioApp {
         app
     }
 
-    /// The project's robot (its model, profile and visual meshes); the built-in G1 when
-    /// it has none or it cannot be loaded (the status line says why).
+    /// The project's robot (its model, profile and visual meshes), read on a thread; the
+    /// built-in G1 when it has none or it cannot be loaded (the status line says why).
+    /// The open clip's solve starts once it is there ([`Self::poll_robot`]).
     #[cfg(not(target_arch = "wasm32"))]
     pub fn load_project_robot(&mut self) {
         let Some(r) = self.doc.project.robot.clone() else {
@@ -351,32 +385,86 @@ impl StudioApp {
             .clone()
             .unwrap_or_else(|| PathBuf::from("project.mmproj.json"));
         let (model, profile) = r.paths(&base);
-        match RobotSpec::load(&model, profile.as_deref()) {
-            Ok(loaded) => self.set_robot(loaded),
-            Err(e) => {
-                self.status = format!(
-                    "robot {}: {e}; retargeting to the built-in G1",
-                    model.display()
-                );
+        let (tx, rx) = std::sync::mpsc::channel();
+        let ctx = self.ctx.clone();
+        let path = model.clone();
+        std::thread::spawn(move || {
+            let loaded = RobotSpec::load(&path, profile.as_deref())
+                .map(LoadedRobot::new)
+                .map_err(|e| e.to_string());
+            let _ = tx.send(loaded);
+            if let Some(ctx) = ctx {
+                ctx.request_repaint();
+            }
+        });
+        self.robot_loading = Some((model, rx));
+    }
+
+    /// Takes the project's robot once it is read (waiting until `deadline`, if given) and
+    /// starts the open clip's solve with it, or with the built-in G1 if it could not be
+    /// read.
+    fn poll_robot(&mut self, deadline: Option<Instant>) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let Some((model, rx)) = &self.robot_loading else {
+                return;
+            };
+            let got = match deadline {
+                Some(d) => rx
+                    .recv_timeout(d.saturating_duration_since(Instant::now()))
+                    .map_err(|e| e == std::sync::mpsc::RecvTimeoutError::Disconnected),
+                None => rx
+                    .try_recv()
+                    .map_err(|e| e == std::sync::mpsc::TryRecvError::Disconnected),
+            };
+            let model = model.clone();
+            let loaded = match got {
+                Ok(r) => r,
+                Err(false) => return,
+                Err(true) => Err("its loader stopped".to_owned()),
+            };
+            self.robot_loading = None;
+            match loaded {
+                Ok(loaded) => self.use_robot(loaded),
+                Err(e) => {
+                    self.status = format!(
+                        "robot {}: {e}; retargeting to the built-in G1",
+                        model.display()
+                    );
+                    self.restart_open_clip();
+                }
             }
         }
+        #[cfg(target_arch = "wasm32")]
+        let _ = deadline;
+    }
+
+    /// Whether the project's robot is still being read.
+    pub fn robot_loading(&self) -> bool {
+        #[cfg(not(target_arch = "wasm32"))]
+        return self.robot_loading.is_some();
+        #[cfg(target_arch = "wasm32")]
+        false
     }
 
     /// Retargets to `loaded` from now on (the open clip's retarget restarts) and draws its
     /// visual meshes.
     pub fn set_robot(&mut self, loaded: meshmimic_core::run::LoadedSpec) {
-        let visual: Vec<_> = loaded
-            .meshes
-            .iter()
-            .filter(|m| m.role == meshmimic_core::robot::MeshRole::Visual)
-            .map(|m| scene3d::simplified(m, 0.004))
-            .collect();
+        self.use_robot(LoadedRobot::new(loaded));
+    }
+
+    fn use_robot(&mut self, loaded: LoadedRobot) {
         if !loaded.notes.is_empty() {
             self.status = loaded.notes.join("; ");
         }
-        self.doc.robot_meshes = Arc::new(visual);
+        self.doc.robot_meshes = Arc::new(loaded.visual);
         self.doc.robot = Arc::new(loaded.spec);
         self.cache.geometry_key = None;
+        self.restart_open_clip();
+    }
+
+    /// Starts the open clip's solve afresh (with the robot of now).
+    fn restart_open_clip(&mut self) {
         if let Some(clip) = self.clip().cloned() {
             let pc = &self.doc.project.clips[self.current];
             self.live = Live::default();
@@ -612,6 +700,13 @@ impl StudioApp {
             self.doc.dirty = true;
         }
         match self.load(i) {
+            Some(_) if self.robot_loading() => {
+                // The solve starts when the project's robot is read (poll_robot).
+                self.status = format!(
+                    "opened {} · loading the robot…",
+                    self.doc.project.clips[i].name
+                );
+            }
             Some(clip) => {
                 let pc = &self.doc.project.clips[i];
                 self.live.generation = self.worker.open(
@@ -1042,6 +1137,7 @@ impl StudioApp {
     pub fn pump(&mut self, block_until_done: Option<std::time::Duration>) {
         let deadline = block_until_done.map(|d| Instant::now() + d);
         self.poll_load(deadline);
+        self.poll_robot(deadline);
         if self.clip().is_none() {
             return;
         }
