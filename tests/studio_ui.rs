@@ -715,19 +715,24 @@ fn measure_curation_goals() {
     let t0 = std::time::Instant::now();
     let mut h = harness(&path, egui::vec2(1600.0, 960.0));
     let window_ms = ms(t0);
-    // Steps the UI until `done` holds (or 120 s), collecting the app's frame times.
+    // Steps the UI until `done` holds (or 120 s), collecting the app's frame times. Frames
+    // are paced at 60 Hz, as a window's vsync paces them: the harness has no display, and
+    // unpaced it would render (in software, on these same cores) several times as often
+    // as a window does.
     fn until(
         h: &mut Harness<'_, StudioApp>,
         frames: &mut Vec<f64>,
         mut done: impl FnMut(&StudioApp) -> bool,
     ) -> f64 {
+        const FRAME: Duration = Duration::from_micros(16_667);
         let t = std::time::Instant::now();
         while !done(h.state()) && t.elapsed() < Duration::from_secs(120) {
+            let frame = std::time::Instant::now();
             h.step();
             if let Some(ms) = h.state().metrics.frame_ms.last() {
                 frames.push(*ms);
             }
-            std::thread::sleep(Duration::from_millis(4));
+            std::thread::sleep(FRAME.saturating_sub(frame.elapsed()).max(Duration::from_millis(1)));
         }
         t.elapsed().as_secs_f64() * 1e3
     }

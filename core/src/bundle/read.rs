@@ -463,12 +463,27 @@ fn read_scene(
         move |e| BundleError::from_npz(e, SCENE, &note)
     };
     let thw = [Dim::Is(t), Dim::Is(h), Dim::Is(w)];
-    let depth = npz.read_f32("depth", &thw).map_err(err(&notes.thw))?.data;
-    let conf = if npz.contains("conf") {
-        Some(npz.read_f32("conf", &thw).map_err(err(&notes.thw))?.data)
+    let (depth, conf) = if npz.contains("conf") && matches!(src, Source::Dir) {
+        // From a file, depth and conf (nearly all of the clip's bytes, half each) are
+        // read at once by two readers of the archive: the time is the kernel's copy
+        // and page faults, one core's worth per read. depth's error comes first.
+        let mut second = open_npz(dir, src, SCENE)?;
+        let (depth, conf) = rayon::join(
+            || npz.read_f32("depth", &thw),
+            || second.read_f32("conf", &thw),
+        );
+        let depth = depth.map_err(err(&notes.thw))?.data;
+        (depth, Some(conf.map_err(err(&notes.thw))?.data))
     } else {
-        warnings.push("scene.npz: no \"conf\": every valid depth pixel is trusted equally".into());
-        None
+        let depth = npz.read_f32("depth", &thw).map_err(err(&notes.thw))?.data;
+        let conf = if npz.contains("conf") {
+            Some(npz.read_f32("conf", &thw).map_err(err(&notes.thw))?.data)
+        } else {
+            warnings
+                .push("scene.npz: no \"conf\": every valid depth pixel is trusted equally".into());
+            None
+        };
+        (depth, conf)
     };
     let cam = npz
         .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])

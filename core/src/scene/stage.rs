@@ -111,8 +111,9 @@ pub fn run_scene_stage(clip: &Clip, settings: &SceneSettings) -> SceneStage {
 /// [`run_scene_stage`] in bounded pieces, for a caller that must return often (the
 /// studio in the browser, which has one thread for the page and the solvers): the
 /// back-projection a few frames at a time, then the downsampling with normals, the
-/// primitive fit and the points' TSDF one piece each, then the primitives' TSDF a few
-/// bricks at a time. The same stage, bit for bit, whatever the pieces.
+/// primitive fit and the points' TSDF one piece each (one piece, the two side by side,
+/// when the bricks are not bounded either), then the primitives' TSDF a few bricks at a
+/// time. The same stage, bit for bit, whatever the pieces.
 #[derive(Default)]
 pub struct SceneStageSteps {
     next: Piece,
@@ -227,34 +228,38 @@ impl SceneStageSteps {
                 self.timings.points_ms += ms(t0);
                 next
             }
+            Piece::Fit(cloud) if size.bricks == usize::MAX => {
+                // Steps of any length: the fit (mostly one core's region growing) beside
+                // the points' TSDF, which needs only the cloud. Their timings overlap.
+                let ((fit, fit_ms), (points_tsdf, tsdf_ms)) = rayon::join(
+                    || {
+                        let t = Instant::now();
+                        (fit_primitives(&cloud, camera_up(scene), &settings.fit), ms(t))
+                    },
+                    || {
+                        let t = Instant::now();
+                        (PointsTsdf::new(clip, &cloud, &settings.tsdf), ms(t))
+                    },
+                );
+                self.timings.fit_ms = fit_ms;
+                self.timings.tsdf_points_ms = tsdf_ms;
+                let t1 = Instant::now();
+                let next = points_tsdf.then_mesh(cloud, fit);
+                self.timings.tsdf_mesh_ms = ms(t1);
+                next
+            }
             Piece::Fit(cloud) => {
                 let fit = fit_primitives(&cloud, camera_up(scene), &settings.fit);
                 self.timings.fit_ms = ms(t0);
                 Piece::TsdfPoints(cloud, fit)
             }
             Piece::TsdfPoints(cloud, fit) => {
-                let (lo, hi) = tsdf_region(clip, &cloud, &settings.tsdf);
-                let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
-                let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
-                    .points
-                    .iter()
-                    .zip(&cloud.normals)
-                    .filter(|(p, _)| inside(p))
-                    .map(|(p, n)| (*p, *n))
-                    .unzip();
-                let (voxel, trunc) = tsdf_voxel(&cloud, &settings.tsdf);
-                let tsdf = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
+                let points_tsdf = PointsTsdf::new(clip, &cloud, &settings.tsdf);
                 self.timings.tsdf_points_ms = ms(t0);
                 let t1 = Instant::now();
-                let mesh = Box::new(MeshTsdfSteps::in_box(
-                    &primitive_mesh(&fit.primitives, lo, hi),
-                    voxel,
-                    trunc,
-                    lo,
-                    hi,
-                ));
+                let next = points_tsdf.then_mesh(cloud, fit);
                 self.timings.tsdf_mesh_ms = ms(t1);
-                Piece::TsdfMesh(cloud, fit, tsdf, mesh)
+                next
             }
             Piece::TsdfMesh(cloud, fit, tsdf_points, mut mesh) => {
                 let done = mesh.step(size.bricks);
@@ -275,6 +280,52 @@ impl SceneStageSteps {
             }
         };
         None
+    }
+}
+
+/// The points' TSDF and the box and voxel it was made in (what the primitives' TSDF is
+/// then made in).
+struct PointsTsdf {
+    tsdf: Tsdf,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+    voxel: f64,
+    trunc: f64,
+}
+
+impl PointsTsdf {
+    /// The TSDF of the cloud's oriented points inside the TSDF region.
+    fn new(clip: &Clip, cloud: &ScenePoints, options: &TsdfOptions) -> Self {
+        let (lo, hi) = tsdf_region(clip, cloud, options);
+        let inside = |p: &Vector3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+        let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = cloud
+            .points
+            .iter()
+            .zip(&cloud.normals)
+            .filter(|(p, _)| inside(p))
+            .map(|(p, n)| (*p, *n))
+            .unzip();
+        let (voxel, trunc) = tsdf_voxel(cloud, options);
+        let tsdf = Tsdf::from_oriented_points(&pts, &nrm, voxel, trunc, trunc);
+        Self {
+            tsdf,
+            lo,
+            hi,
+            voxel,
+            trunc,
+        }
+    }
+
+    /// The next piece: the primitives' TSDF in the same box, brick by brick.
+    fn then_mesh(self, cloud: ScenePoints, fit: SceneFit) -> Piece {
+        let mesh = Box::new(MeshTsdfSteps::in_box(
+            &primitive_mesh(&fit.primitives, self.lo, self.hi),
+            self.voxel,
+            self.trunc,
+            self.lo,
+            self.hi,
+        ));
+        Piece::TsdfMesh(cloud, fit, self.tsdf, mesh)
     }
 }
 
