@@ -732,7 +732,11 @@ fn measure_curation_goals() {
             if let Some(ms) = h.state().metrics.frame_ms.last() {
                 frames.push(*ms);
             }
-            std::thread::sleep(FRAME.saturating_sub(frame.elapsed()).max(Duration::from_millis(1)));
+            std::thread::sleep(
+                FRAME
+                    .saturating_sub(frame.elapsed())
+                    .max(Duration::from_millis(1)),
+            );
         }
         t.elapsed().as_secs_f64() * 1e3
     }

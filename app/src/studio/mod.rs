@@ -228,6 +228,32 @@ pub struct TestHooks {
     pub clear_focus: bool,
 }
 
+/// What a loader thread's channel gave.
+#[cfg(not(target_arch = "wasm32"))]
+enum Received<T> {
+    Got(T),
+    NotYet,
+    /// The thread ended without sending (it panicked).
+    Stopped,
+}
+
+/// A loader thread's result: waiting until `deadline` when given, else only looking.
+#[cfg(not(target_arch = "wasm32"))]
+fn receive<T>(rx: &std::sync::mpsc::Receiver<T>, deadline: Option<Instant>) -> Received<T> {
+    use std::sync::mpsc::{RecvTimeoutError, TryRecvError};
+    let got = match deadline {
+        Some(d) => rx
+            .recv_timeout(d.saturating_duration_since(Instant::now()))
+            .map_err(|e| e == RecvTimeoutError::Disconnected),
+        None => rx.try_recv().map_err(|e| e == TryRecvError::Disconnected),
+    };
+    match got {
+        Ok(v) => Received::Got(v),
+        Err(false) => Received::NotYet,
+        Err(true) => Received::Stopped,
+    }
+}
+
 /// A robot model with its visual meshes simplified for drawing (made off the UI thread).
 pub struct LoadedRobot {
     spec: RobotSpec,
@@ -409,19 +435,11 @@ impl StudioApp {
             let Some((model, rx)) = &self.robot_loading else {
                 return;
             };
-            let got = match deadline {
-                Some(d) => rx
-                    .recv_timeout(d.saturating_duration_since(Instant::now()))
-                    .map_err(|e| e == std::sync::mpsc::RecvTimeoutError::Disconnected),
-                None => rx
-                    .try_recv()
-                    .map_err(|e| e == std::sync::mpsc::TryRecvError::Disconnected),
-            };
             let model = model.clone();
-            let loaded = match got {
-                Ok(r) => r,
-                Err(false) => return,
-                Err(true) => Err("its loader stopped".to_owned()),
+            let loaded = match receive(rx, deadline) {
+                Received::Got(r) => r,
+                Received::NotYet => return,
+                Received::Stopped => Err("its loader stopped".to_owned()),
             };
             self.robot_loading = None;
             match loaded {
@@ -456,6 +474,8 @@ impl StudioApp {
     fn use_robot(&mut self, loaded: LoadedRobot) {
         if !loaded.notes.is_empty() {
             self.status = loaded.notes.join("; ");
+        } else if self.status.ends_with("loading the robot…") {
+            self.status = format!("retargeting to {}", loaded.spec.model_source);
         }
         self.doc.robot_meshes = Arc::new(loaded.visual);
         self.doc.robot = Arc::new(loaded.spec);
@@ -592,15 +612,11 @@ impl StudioApp {
             let Some((i, rx)) = &self.loading else {
                 return;
             };
-            let got = match deadline {
-                Some(d) => rx
-                    .recv_timeout(d.saturating_duration_since(Instant::now()))
-                    .ok(),
-                None => rx.try_recv().ok(),
-            };
             let i = *i;
-            let Some(r) = got else {
-                return;
+            let r = match receive(rx, deadline) {
+                Received::Got(r) => r,
+                Received::NotYet => return,
+                Received::Stopped => Err("its loader stopped".to_owned()),
             };
             self.loading = None;
             match r {

@@ -234,7 +234,10 @@ impl SceneStageSteps {
                 let ((fit, fit_ms), (points_tsdf, tsdf_ms)) = rayon::join(
                     || {
                         let t = Instant::now();
-                        (fit_primitives(&cloud, camera_up(scene), &settings.fit), ms(t))
+                        (
+                            fit_primitives(&cloud, camera_up(scene), &settings.fit),
+                            ms(t),
+                        )
                     },
                     || {
                         let t = Instant::now();
