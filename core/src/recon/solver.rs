@@ -190,6 +190,179 @@ fn within_body_depth(points: Vec<Vector3<f64>>, body: &[Vector3<f64>]) -> Vec<Ve
 /// person's depth (25 cm at 5 m), well above π³'s smooth depth error.
 const DEPTH_BAND_MARGIN: f64 = 0.05;
 
+/// [`Problem::new`] a few frames at a time: the browser's studio builds it between
+/// repaints (one piece took 200 ms on a small clip, against a frame budget of a few
+/// ms). The same problem, bit for bit, whatever the pieces.
+pub struct ProblemSteps {
+    /// The penetration subset: farthest points of frame 0 plus every 4th contact vertex.
+    pen_idx: Vec<usize>,
+    /// A dozen vertices of each foot.
+    feet_idx: [Vec<usize>; 2],
+    frames: Vec<Frame>,
+}
+
+impl ProblemSteps {
+    /// What every frame shares (from the first frame's body).
+    pub fn new(clip: &Clip, settings: &ReconSettings) -> Self {
+        let nv = clip.human.num_vertices;
+        let parts = clip
+            .human
+            .vertex_part
+            .clone()
+            .unwrap_or_else(|| vec![0; nv]);
+        let frame0: Vec<Vector3<f64>> = (0..nv).map(|i| body_vertex(clip, 0, i)).collect();
+        let mut pen_idx = farthest_point_subset(&frame0, settings.penetration_vertices as usize);
+        pen_idx.extend((0..nv).filter(|&i| parts[i] != 0).step_by(4));
+        pen_idx.sort_unstable();
+        pen_idx.dedup();
+        let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot].map(|p| {
+            sample(
+                &(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(),
+                12,
+            )
+        });
+        Self {
+            pen_idx,
+            feet_idx,
+            frames: Vec::new(),
+        }
+    }
+
+    /// Frames built so far.
+    pub fn frames_done(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Builds up to `frames` more frames (in parallel); `true` once every frame is built.
+    pub fn step(&mut self, clip: &Clip, settings: &ReconSettings, frames: usize) -> bool {
+        let start = self.frames.len();
+        let end = start.saturating_add(frames.max(1)).min(clip.meta.frames);
+        let more: Vec<Frame> = (start..end)
+            .into_par_iter()
+            .map(|t| self.frame(clip, settings, t))
+            .collect();
+        self.frames.extend(more);
+        self.frames.len() >= clip.meta.frames
+    }
+
+    /// The problem of the frames built, over `tsdf` (π³ units).
+    pub fn finish(self, clip: &Clip, tsdf: Arc<Tsdf>) -> Problem {
+        let meta = &clip.meta;
+        let k = clip.scene.intrinsics;
+        let (sx, sy) = (
+            meta.image_size[0] as f64 / meta.depth_w() as f64,
+            meta.image_size[1] as f64 / meta.depth_h() as f64,
+        );
+        Problem {
+            frames: Arc::new(self.frames),
+            fps: meta.fps,
+            k_image: [k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy],
+            tsdf,
+        }
+    }
+
+    /// Frame `t`'s data: camera, keypoints, camera-facing vertices, person depth points.
+    fn frame(&self, clip: &Clip, settings: &ReconSettings, t: usize) -> Frame {
+        let meta = &clip.meta;
+        let nv = clip.human.num_vertices;
+        let nj = meta.joint_names.len();
+        let (dw, dh) = (meta.depth_w(), meta.depth_h());
+        let k = clip.scene.intrinsics;
+        let vert = |t: usize, i: usize| body_vertex(clip, t, i);
+        let cos_facing = settings.facing_angle_deg.to_radians().cos();
+        let faces = &clip.human.faces;
+        let m = mat4(&clip.scene.world_from_camera[t]);
+        let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+        let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
+        let tr = clip.human.transl[t];
+        let transl = Vector3::new(f64::from(tr[0]), f64::from(tr[1]), f64::from(tr[2]));
+        let keypoints = meta
+            .keypoint_joints
+            .iter()
+            .enumerate()
+            .filter_map(|(kk, &j)| {
+                let o = (t * meta.keypoint_joints.len() + kk) * 3;
+                let kp = &clip.human.keypoints_2d[o..o + 3];
+                let conf = f64::from(kp[2]);
+                (conf >= settings.j2d_min_confidence && j < nj).then(|| {
+                    let jo = (t * nj + j) * 3;
+                    let jc = &clip.human.joints[jo..jo + 3];
+                    (
+                        Vector3::new(f64::from(jc[0]), f64::from(jc[1]), f64::from(jc[2])),
+                        [f64::from(kp[0]), f64::from(kp[1])],
+                        conf,
+                    )
+                })
+            })
+            .collect();
+        // Camera-facing vertices: vertex normal within the angle of the view ray.
+        let verts: Vec<Vector3<f64>> = (0..nv).map(|i| vert(t, i)).collect();
+        let mut normals = vec![Vector3::zeros(); nv];
+        for f in faces {
+            let [a, b, c] = f.map(|i| i as usize);
+            let n = (verts[b] - verts[a]).cross(&(verts[c] - verts[a]));
+            normals[a] += n;
+            normals[b] += n;
+            normals[c] += n;
+        }
+        let facing_all: Vec<Vector3<f64>> = verts
+            .iter()
+            .zip(&normals)
+            .filter(|(v, n)| n.norm() > 0.0 && (-v.normalize()).dot(&n.normalize()) >= cos_facing)
+            .map(|(v, _)| *v)
+            .collect();
+        let facing = sample(&facing_all, settings.depth_vertices_per_frame as usize);
+        // Person depth points (camera frame, π³ units), mask eroded by one pixel.
+        let depth = &clip.scene.depth[t * dw * dh..(t + 1) * dw * dh];
+        let mask = &clip.masks.person[t * dw * dh..(t + 1) * dw * dh];
+        let mut person_all = Vec::new();
+        for v in 1..dh.saturating_sub(1) {
+            for u in 1..dw.saturating_sub(1) {
+                let i = v * dw + u;
+                let inner = mask[i] != 0
+                    && mask[i - 1] != 0
+                    && mask[i + 1] != 0
+                    && mask[i - dw] != 0
+                    && mask[i + dw] != 0;
+                let d = f64::from(depth[i]);
+                if inner && d.is_finite() && d > 0.0 {
+                    person_all.push(Vector3::new(
+                        (u as f64 - k[0][2]) / k[0][0] * d,
+                        (v as f64 - k[1][2]) / k[1][1] * d,
+                        d,
+                    ));
+                }
+            }
+        }
+        let person_all = within_body_depth(person_all, &verts);
+        let person = sample(&person_all, settings.depth_points_per_frame as usize);
+        Frame {
+            rot,
+            pos,
+            transl,
+            keypoints,
+            facing_index: PointIndex::new(&facing),
+            facing,
+            person_index: PointIndex::new(&person),
+            person,
+            pen: self.pen_idx.iter().map(|&i| verts[i]).collect(),
+            feet: [
+                self.feet_idx[0].iter().map(|&i| verts[i]).collect(),
+                self.feet_idx[1].iter().map(|&i| verts[i]).collect(),
+            ],
+            contacts: Vec::new(),
+            contact_normals: Vec::new(),
+        }
+    }
+}
+
+/// Vertex `i` of the body at frame `t` (camera frame, π³ units).
+fn body_vertex(clip: &Clip, t: usize, i: usize) -> Vector3<f64> {
+    let o = (t * clip.human.num_vertices + i) * 3;
+    let v = &clip.human.vertices[o..o + 3];
+    Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
+}
+
 impl Problem {
     /// Whether two settings give the same [`Problem::new`] but for the TSDF: the fields
     /// it reads (a problem of the one is [`Problem::with_tsdf`] of the other's).
@@ -222,135 +395,9 @@ impl Problem {
 
     /// Precomputes the per-frame data of a clip. `tsdf` is in π³ units.
     pub fn new(clip: &Clip, tsdf: Arc<Tsdf>, settings: &ReconSettings) -> Self {
-        let meta = &clip.meta;
-        let nv = clip.human.num_vertices;
-        let nj = meta.joint_names.len();
-        let (dw, dh) = (meta.depth_w(), meta.depth_h());
-        let k = clip.scene.intrinsics;
-        let (sx, sy) = (
-            meta.image_size[0] as f64 / dw as f64,
-            meta.image_size[1] as f64 / dh as f64,
-        );
-        let k_image = [k[0][0] * sx, k[1][1] * sy, k[0][2] * sx, k[1][2] * sy];
-        let parts = clip
-            .human
-            .vertex_part
-            .clone()
-            .unwrap_or_else(|| vec![0; nv]);
-        let vert = |t: usize, i: usize| {
-            let o = (t * nv + i) * 3;
-            let v = &clip.human.vertices[o..o + 3];
-            Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
-        };
-        // Penetration subset: farthest points of frame 0 plus every 4th contact vertex.
-        let frame0: Vec<Vector3<f64>> = (0..nv).map(|i| vert(0, i)).collect();
-        let mut pen_idx = farthest_point_subset(&frame0, settings.penetration_vertices as usize);
-        pen_idx.extend((0..nv).filter(|&i| parts[i] != 0).step_by(4));
-        pen_idx.sort_unstable();
-        pen_idx.dedup();
-        let feet_idx: [Vec<usize>; 2] = [VertexPart::LeftFoot, VertexPart::RightFoot].map(|p| {
-            sample(
-                &(0..nv).filter(|&i| parts[i] == p as u8).collect::<Vec<_>>(),
-                12,
-            )
-        });
-        let cos_facing = settings.facing_angle_deg.to_radians().cos();
-        let faces = &clip.human.faces;
-        let frames = (0..meta.frames)
-            .into_par_iter()
-            .map(|t| {
-                let m = mat4(&clip.scene.world_from_camera[t]);
-                let rot: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
-                let pos: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
-                let tr = clip.human.transl[t];
-                let transl = Vector3::new(f64::from(tr[0]), f64::from(tr[1]), f64::from(tr[2]));
-                let keypoints = meta
-                    .keypoint_joints
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(kk, &j)| {
-                        let o = (t * meta.keypoint_joints.len() + kk) * 3;
-                        let kp = &clip.human.keypoints_2d[o..o + 3];
-                        let conf = f64::from(kp[2]);
-                        (conf >= settings.j2d_min_confidence && j < nj).then(|| {
-                            let jo = (t * nj + j) * 3;
-                            let jc = &clip.human.joints[jo..jo + 3];
-                            (
-                                Vector3::new(f64::from(jc[0]), f64::from(jc[1]), f64::from(jc[2])),
-                                [f64::from(kp[0]), f64::from(kp[1])],
-                                conf,
-                            )
-                        })
-                    })
-                    .collect();
-                // Camera-facing vertices: vertex normal within the angle of the view ray.
-                let verts: Vec<Vector3<f64>> = (0..nv).map(|i| vert(t, i)).collect();
-                let mut normals = vec![Vector3::zeros(); nv];
-                for f in faces {
-                    let [a, b, c] = f.map(|i| i as usize);
-                    let n = (verts[b] - verts[a]).cross(&(verts[c] - verts[a]));
-                    normals[a] += n;
-                    normals[b] += n;
-                    normals[c] += n;
-                }
-                let facing_all: Vec<Vector3<f64>> = verts
-                    .iter()
-                    .zip(&normals)
-                    .filter(|(v, n)| {
-                        n.norm() > 0.0 && (-v.normalize()).dot(&n.normalize()) >= cos_facing
-                    })
-                    .map(|(v, _)| *v)
-                    .collect();
-                let facing = sample(&facing_all, settings.depth_vertices_per_frame as usize);
-                // Person depth points (camera frame, π³ units), mask eroded by one pixel.
-                let depth = &clip.scene.depth[t * dw * dh..(t + 1) * dw * dh];
-                let mask = &clip.masks.person[t * dw * dh..(t + 1) * dw * dh];
-                let mut person_all = Vec::new();
-                for v in 1..dh.saturating_sub(1) {
-                    for u in 1..dw.saturating_sub(1) {
-                        let i = v * dw + u;
-                        let inner = mask[i] != 0
-                            && mask[i - 1] != 0
-                            && mask[i + 1] != 0
-                            && mask[i - dw] != 0
-                            && mask[i + dw] != 0;
-                        let d = f64::from(depth[i]);
-                        if inner && d.is_finite() && d > 0.0 {
-                            person_all.push(Vector3::new(
-                                (u as f64 - k[0][2]) / k[0][0] * d,
-                                (v as f64 - k[1][2]) / k[1][1] * d,
-                                d,
-                            ));
-                        }
-                    }
-                }
-                let person_all = within_body_depth(person_all, &verts);
-                let person = sample(&person_all, settings.depth_points_per_frame as usize);
-                Frame {
-                    rot,
-                    pos,
-                    transl,
-                    keypoints,
-                    facing_index: PointIndex::new(&facing),
-                    facing,
-                    person_index: PointIndex::new(&person),
-                    person,
-                    pen: pen_idx.iter().map(|&i| verts[i]).collect(),
-                    feet: [
-                        feet_idx[0].iter().map(|&i| verts[i]).collect(),
-                        feet_idx[1].iter().map(|&i| verts[i]).collect(),
-                    ],
-                    contacts: Vec::new(),
-                    contact_normals: Vec::new(),
-                }
-            })
-            .collect::<Vec<Frame>>();
-        Self {
-            frames: Arc::new(frames),
-            fps: meta.fps,
-            k_image,
-            tsdf,
-        }
+        let mut steps = ProblemSteps::new(clip, settings);
+        steps.step(clip, settings, usize::MAX);
+        steps.finish(clip, tsdf)
     }
 
     /// Number of frames.

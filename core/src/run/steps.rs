@@ -8,7 +8,7 @@ use crate::bundle::Clip;
 use crate::recon::contacts::{Candidate, ContactPairs, frame_candidates};
 use crate::recon::result::{contacts_for_state, export_joints, optimised_frame, problem_tsdf};
 use crate::recon::settings::ReconSettings;
-use crate::recon::solver::{ContactPair, Problem, Snapshot, Solver, Stage, State};
+use crate::recon::solver::{ContactPair, Problem, ProblemSteps, Snapshot, Solver, Stage, State};
 use crate::retarget::terrain::pieces_mesh;
 use crate::retarget::{
     HumanMotion, Retarget, RetargetProblem, RetargetSnapshot, Retargeter, RobotConfig, TerrainSdf,
@@ -147,6 +147,11 @@ pub struct Run {
     /// Time the current step spent building a problem (counted as `problem_ms`, not as
     /// the stage's).
     problem_step_ms: f64,
+    /// The alignment's problem being built a chunk of frames a step, with the settings
+    /// it is built with.
+    building: Option<(ProblemSteps, ReconSettings)>,
+    /// How many frames of the problem a step builds.
+    problem_chunk: Chunk,
     solver: Option<Solver>,
     aligned: Option<State>,
     alignment: Vec<Snapshot>,
@@ -196,6 +201,8 @@ impl Run {
             problem: None,
             problem_base: None,
             problem_step_ms: 0.0,
+            building: None,
+            problem_chunk: Chunk::default(),
             solver: None,
             aligned: None,
             alignment: Vec::new(),
@@ -226,6 +233,10 @@ impl Run {
             ..Chunk::default()
         };
         self.bricks = Chunk {
+            parts: 1,
+            ..Chunk::default()
+        };
+        self.problem_chunk = Chunk {
             parts: 1,
             ..Chunk::default()
         };
@@ -339,6 +350,7 @@ impl Run {
         }
         if from <= StageId::Alignment {
             self.problem = None;
+            self.building = None;
             self.aligned = None;
             self.alignment.clear();
         }
@@ -514,14 +526,75 @@ impl Run {
         p
     }
 
+    /// The alignment's problem: at once when the last one's per-frame data serves
+    /// ([`Problem::same_inputs`]), else built a chunk of frames a step (all at once
+    /// natively; a few in the browser), `None` until it is (timed as `problem_ms`).
+    fn step_problem(&mut self, scene: &SceneView, out: &mut Vec<Update>) -> Option<Problem> {
+        let reusable = self
+            .problem_base
+            .as_ref()
+            .is_some_and(|(_, s)| Problem::same_inputs(s, &self.settings.recon));
+        if reusable {
+            self.building = None;
+            return Some(self.build_problem(scene));
+        }
+        let t0 = Instant::now();
+        if self
+            .building
+            .as_ref()
+            .is_some_and(|(_, s)| !Problem::same_inputs(s, &self.settings.recon))
+        {
+            self.building = None;
+        }
+        if self.building.is_none() {
+            self.timings.problem_ms = 0.0;
+        }
+        let (steps, _) = self.building.get_or_insert_with(|| {
+            (
+                ProblemSteps::new(&self.clip, &self.settings.recon),
+                self.settings.recon.clone(),
+            )
+        });
+        let size = self.problem_chunk.size();
+        let done = steps.step(&self.clip, &self.settings.recon, size);
+        self.problem_chunk.took(size, t0.elapsed());
+        let problem = if done {
+            self.building.take().map(|(steps, _)| {
+                let p = steps.finish(
+                    &self.clip,
+                    problem_tsdf(&scene.stage, self.settings.tsdf_source),
+                );
+                self.problem_base =
+                    Some((Arc::new(p.with_tsdf(p.tsdf())), self.settings.recon.clone()));
+                p
+            })
+        } else {
+            // (The alignment's own progress starts when its solver does.)
+            out.push(Update::Stage {
+                stage: StageId::Alignment,
+                fraction: 0.0,
+            });
+            None
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.timings.problem_ms += ms;
+        self.problem_step_ms += ms;
+        problem
+    }
+
     fn step_alignment(&mut self, out: &mut Vec<Update>) {
         let Some(scene) = self.scene.clone() else {
             self.next = StageId::Terrain;
             return;
         };
         if self.solver.is_none() {
-            self.timings.alignment_ms = 0.0;
-            let problem = Arc::new(self.build_problem(&scene));
+            if self.building.is_none() {
+                self.timings.alignment_ms = 0.0;
+            }
+            let Some(problem) = self.step_problem(&scene, out) else {
+                return;
+            };
+            let problem = Arc::new(problem);
             let init = problem.initial_state();
             self.solver = Some(Solver::new(
                 problem.clone(),

@@ -75,16 +75,27 @@ fn small_steps_give_the_same_bits_as_one_run() {
     let whole = one.result().unwrap().clone();
     // The browser's way: a frame or a brick at a time, sized by the clock.
     let mut pieces = run(&c, &settings, &edits).with_small_steps();
-    let mut steps = 0;
+    let (mut steps, mut building) = (0, 0);
     while !pieces.is_done() {
         assert!(!pieces.has_failed());
-        pieces.step();
+        for u in pieces.step() {
+            // The alignment's problem, a frame or a few a step.
+            if let Update::Stage {
+                stage: StageId::Alignment,
+                fraction,
+            } = u
+                && fraction == 0.0
+            {
+                building += 1;
+            }
+        }
         steps += 1;
     }
     assert!(
         steps > whole_steps,
         "{steps} small steps, {whole_steps} whole"
     );
+    assert!(building > 1, "the problem was built in {building} steps");
     let pieces = pieces.result().unwrap().clone();
     assert_eq!(fingerprint(&whole), fingerprint(&pieces));
     assert_eq!(whole.alignment, pieces.alignment);
