@@ -228,18 +228,14 @@ pub struct TestHooks {
     pub clear_focus: bool,
 }
 
-/// What a loader thread's channel gave.
+/// A loader thread's result (waiting until `deadline` when given, else only looking):
+/// `None` while it is still working; an error when it stopped without sending (it
+/// panicked).
 #[cfg(not(target_arch = "wasm32"))]
-enum Received<T> {
-    Got(T),
-    NotYet,
-    /// The thread ended without sending (it panicked).
-    Stopped,
-}
-
-/// A loader thread's result: waiting until `deadline` when given, else only looking.
-#[cfg(not(target_arch = "wasm32"))]
-fn receive<T>(rx: &std::sync::mpsc::Receiver<T>, deadline: Option<Instant>) -> Received<T> {
+fn receive<T>(
+    rx: &std::sync::mpsc::Receiver<Result<T, String>>,
+    deadline: Option<Instant>,
+) -> Option<Result<T, String>> {
     use std::sync::mpsc::{RecvTimeoutError, TryRecvError};
     let got = match deadline {
         Some(d) => rx
@@ -248,9 +244,9 @@ fn receive<T>(rx: &std::sync::mpsc::Receiver<T>, deadline: Option<Instant>) -> R
         None => rx.try_recv().map_err(|e| e == TryRecvError::Disconnected),
     };
     match got {
-        Ok(v) => Received::Got(v),
-        Err(false) => Received::NotYet,
-        Err(true) => Received::Stopped,
+        Ok(r) => Some(r),
+        Err(false) => None,
+        Err(true) => Some(Err("its loader stopped".to_owned())),
     }
 }
 
@@ -436,10 +432,8 @@ impl StudioApp {
                 return;
             };
             let model = model.clone();
-            let loaded = match receive(rx, deadline) {
-                Received::Got(r) => r,
-                Received::NotYet => return,
-                Received::Stopped => Err("its loader stopped".to_owned()),
+            let Some(loaded) = receive(rx, deadline) else {
+                return;
             };
             self.robot_loading = None;
             match loaded {
@@ -613,10 +607,8 @@ impl StudioApp {
                 return;
             };
             let i = *i;
-            let r = match receive(rx, deadline) {
-                Received::Got(r) => r,
-                Received::NotYet => return,
-                Received::Stopped => Err("its loader stopped".to_owned()),
+            let Some(r) = receive(rx, deadline) else {
+                return;
             };
             self.loading = None;
             match r {
