@@ -503,80 +503,52 @@ impl Run {
         self.next = StageId::Alignment;
     }
 
-    /// The alignment / consistency problem over the current scene (timed). Its per-frame
-    /// data depends on the clip and a few settings alone: kept from the last problem when
-    /// those are the same (a terrain edit, a consistency weight), else made anew.
+    /// The alignment / consistency problem over the current scene, whole (timed).
     fn build_problem(&mut self, scene: &SceneView) -> Problem {
-        let t0 = Instant::now();
-        let tsdf = problem_tsdf(&scene.stage, self.settings.tsdf_source);
-        let p = match &self.problem_base {
-            Some((base, s)) if Problem::same_inputs(s, &self.settings.recon) => {
-                base.with_tsdf(tsdf)
+        loop {
+            if let Some(p) = self.step_problem(scene, usize::MAX) {
+                return p;
             }
-            _ => {
-                let p = Problem::new(&self.clip, tsdf, &self.settings.recon);
-                self.problem_base =
-                    Some((Arc::new(p.with_tsdf(p.tsdf())), self.settings.recon.clone()));
-                p
-            }
-        };
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        self.timings.problem_ms = ms;
-        self.problem_step_ms += ms;
-        p
+        }
     }
 
-    /// The alignment's problem: at once when the last one's per-frame data serves
-    /// ([`Problem::same_inputs`]), else built a chunk of frames a step (all at once
-    /// natively; a few in the browser), `None` until it is (timed as `problem_ms`).
-    fn step_problem(&mut self, scene: &SceneView, out: &mut Vec<Update>) -> Option<Problem> {
-        let reusable = self
-            .problem_base
-            .as_ref()
-            .is_some_and(|(_, s)| Problem::same_inputs(s, &self.settings.recon));
-        if reusable {
-            self.building = None;
-            return Some(self.build_problem(scene));
-        }
+    /// The problem over the current scene, timed as `problem_ms`. Its per-frame data
+    /// depends on the clip and a few settings alone ([`Problem::same_inputs`]): taken at
+    /// once from the last problem when those are the same (a terrain edit, a consistency
+    /// weight), else built `frames` frames a step; `None` until it is.
+    fn step_problem(&mut self, scene: &SceneView, frames: usize) -> Option<Problem> {
         let t0 = Instant::now();
-        if self
-            .building
-            .as_ref()
-            .is_some_and(|(_, s)| !Problem::same_inputs(s, &self.settings.recon))
-        {
+        let recon = &self.settings.recon;
+        let same = |s: &ReconSettings| Problem::same_inputs(s, recon);
+        let base = self.problem_base.as_ref().filter(|(_, s)| same(s));
+        if base.is_some() || self.building.as_ref().is_some_and(|(_, s)| !same(s)) {
             self.building = None;
         }
-        if self.building.is_none() {
-            self.timings.problem_ms = 0.0;
-        }
-        let (steps, _) = self.building.get_or_insert_with(|| {
-            (
-                ProblemSteps::new(&self.clip, &self.settings.recon),
-                self.settings.recon.clone(),
-            )
-        });
-        let size = self.problem_chunk.size();
-        let done = steps.step(&self.clip, &self.settings.recon, size);
-        self.problem_chunk.took(size, t0.elapsed());
-        let problem = if done {
-            self.building.take().map(|(steps, _)| {
-                let p = steps.finish(
-                    &self.clip,
-                    problem_tsdf(&scene.stage, self.settings.tsdf_source),
-                );
-                self.problem_base =
-                    Some((Arc::new(p.with_tsdf(p.tsdf())), self.settings.recon.clone()));
-                p
-            })
-        } else {
-            // (The alignment's own progress starts when its solver does.)
-            out.push(Update::Stage {
-                stage: StageId::Alignment,
-                fraction: 0.0,
-            });
-            None
+        let fresh = self.building.is_none();
+        let problem = match base {
+            Some((base, _)) => {
+                Some(base.with_tsdf(problem_tsdf(&scene.stage, self.settings.tsdf_source)))
+            }
+            None => {
+                let (steps, _) = self
+                    .building
+                    .get_or_insert_with(|| (ProblemSteps::new(&self.clip, recon), recon.clone()));
+                if steps.step(&self.clip, recon, frames) {
+                    self.building.take().map(|(steps, _)| {
+                        let tsdf = problem_tsdf(&scene.stage, self.settings.tsdf_source);
+                        let p = steps.finish(&self.clip, tsdf);
+                        self.problem_base = Some((Arc::new(p.with_tsdf(p.tsdf())), recon.clone()));
+                        p
+                    })
+                } else {
+                    None
+                }
+            }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
+        if fresh {
+            self.timings.problem_ms = 0.0;
+        }
         self.timings.problem_ms += ms;
         self.problem_step_ms += ms;
         problem
@@ -591,7 +563,15 @@ impl Run {
             if self.building.is_none() {
                 self.timings.alignment_ms = 0.0;
             }
-            let Some(problem) = self.step_problem(&scene, out) else {
+            let (frames, t0) = (self.problem_chunk.size(), Instant::now());
+            let problem = self.step_problem(&scene, frames);
+            self.problem_chunk.took(frames, t0.elapsed());
+            let Some(problem) = problem else {
+                // (The alignment's own progress starts when its solver does.)
+                out.push(Update::Stage {
+                    stage: StageId::Alignment,
+                    fraction: 0.0,
+                });
                 return;
             };
             let problem = Arc::new(problem);
