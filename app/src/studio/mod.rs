@@ -251,12 +251,14 @@ fn receive<T>(
 }
 
 /// A robot model with its visual meshes simplified for drawing (made off the UI thread).
+#[cfg(not(target_arch = "wasm32"))]
 pub struct LoadedRobot {
     spec: RobotSpec,
     visual: Vec<meshmimic_core::robot::BodyMesh>,
     notes: Vec<String>,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 impl LoadedRobot {
     fn new(loaded: meshmimic_core::run::LoadedSpec) -> Self {
         let visual = loaded
@@ -459,12 +461,9 @@ impl StudioApp {
         false
     }
 
-    /// Retargets to `loaded` from now on (the open clip's retarget restarts) and draws its
+    /// Retargets to `loaded` from now on (the open clip's solve restarts) and draws its
     /// visual meshes.
-    pub fn set_robot(&mut self, loaded: meshmimic_core::run::LoadedSpec) {
-        self.use_robot(LoadedRobot::new(loaded));
-    }
-
+    #[cfg(not(target_arch = "wasm32"))]
     fn use_robot(&mut self, loaded: LoadedRobot) {
         if !loaded.notes.is_empty() {
             self.status = loaded.notes.join("; ");
@@ -478,6 +477,7 @@ impl StudioApp {
     }
 
     /// Starts the open clip's solve afresh (with the robot of now).
+    #[cfg(not(target_arch = "wasm32"))]
     fn restart_open_clip(&mut self) {
         if let Some(clip) = self.clip().cloned() {
             let pc = &self.doc.project.clips[self.current];

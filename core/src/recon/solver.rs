@@ -228,11 +228,6 @@ impl ProblemSteps {
         }
     }
 
-    /// Frames built so far.
-    pub fn frames_done(&self) -> usize {
-        self.frames.len()
-    }
-
     /// Builds up to `frames` more frames (in parallel); `true` once every frame is built.
     pub fn step(&mut self, clip: &Clip, settings: &ReconSettings, frames: usize) -> bool {
         let start = self.frames.len();
