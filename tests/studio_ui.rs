@@ -202,10 +202,12 @@ fn ui_scrub_paint_weight_undo_approve_export() {
         "human pen. (red at 2.0 cm)",
         "robot pen. (red at 1.0 cm)",
         "robot feet (red at 15.0 cm)",
-        "joint limits (red at 3 joints)",
+        "binds (red at 3 joints)",
     ] {
         let _ = h.get_by_label(label);
     }
+    // The frame panel says what holds the robot on this frame.
+    let _ = h.get_by_label("held by");
 
     // Scrub: three frames forward with →, ten with Shift+→, back to the start with Home.
     for _ in 0..3 {

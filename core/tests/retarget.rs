@@ -109,6 +109,8 @@ fn objective_gradient_matches_finite_differences() {
         &inputs.mesh,
         &human,
     ));
+    // Frame 1 has a foot in stance, so the flat-sole term is in the objective too.
+    assert!(problem.stance[1].iter().any(|s| *s));
     let mut solver = Retargeter::new(problem.clone());
     // Solve frame 0 and a few iterations of frame 1, so smoothness is active too.
     while solver.frame() < 1 {
@@ -413,4 +415,119 @@ mod dense_qp {
         bad.ub = vec![f64::INFINITY; 2];
         assert!(bad.solve(&s).is_err());
     }
+}
+
+/// The ball-of-foot targets are turned to the robot's foot (`retarget::feet`): on the
+/// person's stance frames the turned ankle→ball target lies at the robot's own slope, and
+/// the robot's stance soles lie level across their width (the level-sole term). Before
+/// both, the walk's targets pointed 21° down.
+#[test]
+fn ball_targets_take_the_robots_slope_and_stance_soles_lie_level() {
+    for kind in [SceneKind::Walk1, SceneKind::Jb1] {
+        let inputs = SynthInputs::new(kind);
+        let robot = RobotModel::g1();
+        let profile = RetargetProfile::g1(&robot, &inputs.joint_names).unwrap();
+        let r = inputs.retarget(&robot, &profile, RetargetSettings::default());
+        let p = &r.problem;
+        let configs = r.configs();
+        for side in 0..2 {
+            let name = ["left", "right"][side];
+            let kp = |j: &str| {
+                p.profile
+                    .keypoints
+                    .iter()
+                    .position(|k| k.human_name == format!("{name}_{j}"))
+                    .unwrap()
+            };
+            let (ankle, ball) = (kp("ankle"), kp("foot"));
+            let cal = p.foot_calibration[side].clone().unwrap();
+            // The person's own flat-foot slope: SMPL-X's ankle is far above its ball.
+            assert!(cal.person_slope_deg > 10.0, "{cal:?}");
+            assert!(cal.robot_slope_deg.abs() < 1.0, "{cal:?}");
+            let slope = |v: Vector3<f64>| (-v.z).atan2(v.xy().norm()).to_degrees();
+            let mut target_slopes: Vec<f64> = (0..p.frames())
+                .filter(|&t| p.stance[t][side])
+                .map(|t| slope(p.targets[t][ball] - p.targets[t][ankle]))
+                .collect();
+            target_slopes.sort_by(f64::total_cmp);
+            let median = target_slopes[target_slopes.len() / 2];
+            assert!(
+                (median - cal.robot_slope_deg).abs() < 0.5,
+                "{}: stance targets' median slope {median:.2}° vs the robot's {:.2}°",
+                kind.name(),
+                cal.robot_slope_deg
+            );
+            // The robot's stance sole across its width: the tilt from level of the line
+            // between its two sides (the G1's sole is the x–y plane of its ankle-roll link).
+            let body = p.profile.feet[side][0].body;
+            let mut tilts: Vec<f64> = (0..p.frames())
+                .filter(|&t| p.stance[t][side])
+                .map(|t| {
+                    let c = &configs[t];
+                    let poses = robot.fk(&c.root_pos, &c.root_rot, &c.q);
+                    (poses[body].rotation * Vector3::y())
+                        .z
+                        .abs()
+                        .asin()
+                        .to_degrees()
+                })
+                .collect();
+            tilts.sort_by(f64::total_cmp);
+            let (median, p90) = (tilts[tilts.len() / 2], tilts[tilts.len() * 9 / 10]);
+            println!(
+                "{} {name}: person slope {:.1}°, stance sole tilt across median {median:.2}°, p90 {p90:.2}°",
+                kind.name(),
+                cal.person_slope_deg,
+            );
+            // Without the term (w_sole = 0): p90 1.3–2.0° on these two scenes.
+            assert!(
+                p90 < 0.5,
+                "{} {name}: stance sole tilt across p90 {p90:.2}°",
+                kind.name()
+            );
+        }
+    }
+}
+
+/// `quality.robot.per_frame_binding` names, per frame, the joints at a limit (as the
+/// joint-limit count finds them), those at their velocity limit and the anchored stance
+/// feet (stance on this frame and the one before).
+#[test]
+fn binding_names_each_frames_limits_and_anchors() {
+    let inputs = SynthInputs::new(SceneKind::Walk1);
+    let robot = RobotModel::g1();
+    let profile = RetargetProfile::g1(&robot, &inputs.joint_names).unwrap();
+    let r = inputs.retarget(&robot, &profile, RetargetSettings::default());
+    let configs = r.configs();
+    let q = robot_quality_tracked(&r.problem, &configs, &inputs.joints);
+    assert_eq!(q.per_frame_binding.len(), configs.len());
+    let mut limit_frames = 0;
+    for (t, (c, binds)) in configs.iter().zip(&q.per_frame_binding).enumerate() {
+        let limits: Vec<String> = robot
+            .joints
+            .iter()
+            .zip(&c.q)
+            .filter(|(j, v)| **v <= j.range.0 + 1e-3 || **v >= j.range.1 - 1e-3)
+            .map(|(j, _)| format!("limit:{}", j.name))
+            .collect();
+        let named: Vec<&String> = binds.iter().filter(|b| b.starts_with("limit:")).collect();
+        assert_eq!(named.len(), limits.len(), "frame {t}: {binds:?}");
+        assert!(limits.iter().all(|l| binds.contains(l)), "frame {t}");
+        limit_frames += usize::from(!limits.is_empty());
+        for (f, foot) in ["left_foot", "right_foot"].iter().enumerate() {
+            let anchored = t > 0 && r.problem.stance[t][f] && r.problem.stance[t - 1][f];
+            assert_eq!(
+                binds.contains(&format!("anchor:{foot}")),
+                anchored,
+                "frame {t}"
+            );
+        }
+    }
+    assert_eq!(limit_frames, q.joint_limit_frames);
+    assert!(
+        limit_frames > 0
+            && q.per_frame_binding
+                .iter()
+                .any(|b| b.iter().any(|w| w.starts_with("anchor:")))
+    );
 }

@@ -32,6 +32,11 @@ pub struct Strips {
     pub robot_skate: Vec<f64>,
     /// Robot: joints at (within 1 mrad of) or past a limit.
     pub joint_limit_hits: Vec<f64>,
+    /// Robot: the hard constraints holding it, in words ("right_ankle_roll limit",
+    /// "left_knee velocity", "left foot anchored"; `quality.robot.per_frame_binding`).
+    pub binding: Vec<Vec<String>>,
+    /// Robot: how many joints are at a position or velocity limit (the "binds" strip).
+    pub binding_limits: Vec<f64>,
     /// Robot: the larger horizontal distance of its ankle links from the person's ankles
     /// (m).
     pub robot_feet: Vec<f64>,
@@ -285,9 +290,31 @@ pub fn quality_of(result: &RunResult) -> Quality {
                 .count() as f64
         })
         .collect();
+    strips.binding_limits = rq
+        .per_frame_binding
+        .iter()
+        .map(|b| b.iter().filter(|w| !w.starts_with("anchor:")).count() as f64)
+        .collect();
+    strips.binding = rq
+        .per_frame_binding
+        .iter()
+        .map(|b| b.iter().map(|w| binding_words(w)).collect())
+        .collect();
     summary.robot_penetration_max_m = rq.common.penetration_max_m;
     summary.joint_limit_hits = rq.joint_limit_hits;
     Quality { strips, summary }
+}
+
+/// One entry of `per_frame_binding` as the studio says it: "limit:left_knee_joint" →
+/// "left_knee limit", "anchor:left_foot" → "left foot anchored".
+pub fn binding_words(entry: &str) -> String {
+    let (kind, what) = entry.split_once(':').unwrap_or(("", entry));
+    let what = what.strip_suffix("_joint").unwrap_or(what);
+    match kind {
+        "anchor" => format!("{} anchored", what.replace('_', " ")),
+        "" => what.to_string(),
+        k => format!("{what} {k}"),
+    }
 }
 
 /// Finished runs by their inputs: the clip, settings, edits and robot a result is a
@@ -358,4 +385,19 @@ pub fn pi3_to_export(frame: &ExportFrame, p: &Vector3<f64>) -> Vector3<f64> {
 /// A metric point in π³ axes (the solver's world: `world_vertices`) in the export frame.
 pub fn metric_to_export(frame: &ExportFrame, p: &Vector3<f64>) -> Vector3<f64> {
     frame.metric_point(&Point3::from(*p)).coords
+}
+
+#[cfg(test)]
+mod tests {
+    use super::binding_words;
+
+    #[test]
+    fn binding_entries_read_as_words() {
+        assert_eq!(binding_words("limit:left_knee_joint"), "left_knee limit");
+        assert_eq!(
+            binding_words("velocity:waist_yaw_joint"),
+            "waist_yaw velocity"
+        );
+        assert_eq!(binding_words("anchor:right_foot"), "right foot anchored");
+    }
 }

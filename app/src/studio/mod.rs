@@ -1669,6 +1669,17 @@ impl StudioApp {
                             .map_or("—".into(), |v| format!("{v:.0}")),
                     );
                     ui.end_row();
+                    ui.label("held by");
+                    // One constraint a line, the first four (the panel is narrow).
+                    ui.label(match s.binding.get(t) {
+                        Some(b) if b.len() > 4 => {
+                            format!("{}\nand {} more", b[..3].join("\n"), b.len() - 3)
+                        }
+                        Some(b) if !b.is_empty() => b.join("\n"),
+                        Some(_) => "nothing".into(),
+                        None => "—".into(),
+                    });
+                    ui.end_row();
                 }
             });
     }

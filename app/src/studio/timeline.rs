@@ -120,11 +120,11 @@ pub fn strip_rows(s: &Strips) -> Vec<StripRow<'_>> {
             "the robot's ankles' horizontal distance from the person's",
         ),
         row(
-            "joint limits",
-            &s.joint_limit_hits,
+            "binds",
+            &s.binding_limits,
             3.0,
             joints,
-            "the robot's joints at or past a limit",
+            "the robot's joints held at a position or velocity limit (the frame panel's \"held by\" names them, and the anchored stance feet)",
         ),
     ]
 }

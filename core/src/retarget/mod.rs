@@ -12,6 +12,7 @@
 //! - [`qp`]: the small dense QP solver of its steps (clarabel is the fallback).
 //! - [`quality`]: the robot's figures for `report.json`.
 
+pub mod feet;
 pub mod mesh;
 pub mod profile;
 pub mod propose;

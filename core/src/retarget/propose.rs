@@ -19,7 +19,7 @@
 //!   multi-axis joint's axes meet; ties go to the deeper body);
 //! - feet: the footprint (x/y box) of the lowest centimetre of the foot's collision geometry,
 //!   its 4 corners [`SOLE_LIFT_M`] above the lowest point; the ball of the foot at
-//!   [`BALL_OF_FOOT`] of its length, [`BALL_LIFT_M`] above the sole;
+//!   [`BALL_OF_FOOT`] of its length, at the height of the foot's pivot (see `retarget::feet`);
 //! - hands: the palm halfway from the wrist to the far end of the hand's geometry along the
 //!   forearm; a hand without a wrist joint gets its wrist at [`WRIST_ALONG_HAND`] of the way
 //!   from the elbow to that end.
@@ -45,8 +45,6 @@ pub const SOLE_LIFT_M: f64 = 0.005;
 pub const SOLE_BAND_M: f64 = 0.01;
 /// Ball of the foot: this fraction of the footprint's length from the heel.
 pub const BALL_OF_FOOT: f64 = 0.85;
-/// Ball of the foot this far above the sole, m (SMPL-X's foot joint is inside the foot).
-pub const BALL_LIFT_M: f64 = 0.015;
 /// The human pelvis joint is about this far above the hip joints, m (as in g1_retarget.toml).
 pub const PELVIS_ABOVE_HIPS_M: f64 = 0.02;
 /// SMPL-X's spine3 (upper chest) is about this far below the shoulder joints, m.
@@ -626,7 +624,7 @@ fn leg_points(r: &Robot, leg: &Limb, notes: &mut Vec<String>) -> Result<LegPoint
                 .iter()
                 .map(|&(x, y)| p + Vector3::new(x, y, -0.03))
                 .collect();
-        let ball = p + Vector3::new(0.08, 0.0, -0.015);
+        let ball = p + Vector3::new(0.08, 0.0, 0.0);
         (
             r.point_at(
                 foot,
@@ -650,11 +648,10 @@ fn leg_points(r: &Robot, leg: &Limb, notes: &mut Vec<String>) -> Result<LegPoint
             .iter()
             .map(|&(x, y)| Vector3::new(x, y, z))
             .collect();
-        let ball = Vector3::new(
-            lo.x + BALL_OF_FOOT * (hi.x - lo.x),
-            0.5 * (lo.y + hi.y),
-            zmin + BALL_LIFT_M,
-        );
+        // At the foot's pivot height and across from it: on a roll axis through the pivot,
+        // so the ball keypoint cannot drive the roll (`retarget::feet`).
+        let pivot = r.pivot(foot);
+        let ball = Vector3::new(lo.x + BALL_OF_FOOT * (hi.x - lo.x), pivot.y, pivot.z);
         let why = format!(
             "corners of the footprint ({} × {} m) of the lowest {} m of its {what}, {} m above its lowest point",
             fmt_m(hi.x - lo.x),
@@ -667,10 +664,9 @@ fn leg_points(r: &Robot, leg: &Limb, notes: &mut Vec<String>) -> Result<LegPoint
                 foot,
                 &ball,
                 format!(
-                    "{}: the lowest jointed body of the leg; the ball of the foot, {} of the footprint's length from the heel, {} m above the sole",
+                    "{}: the lowest jointed body of the leg; the ball of the foot, {} of the footprint's length from the heel, at the height of its pivot",
                     r.described(foot),
                     BALL_OF_FOOT,
-                    fmt_m(BALL_LIFT_M)
                 ),
             ),
             (foot, corners, why),

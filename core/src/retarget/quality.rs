@@ -50,6 +50,16 @@ pub struct RobotQuality {
     /// export frame): what a tracking policy sees as the reference's fidelity.
     #[serde(default)]
     pub tracking: Option<RobotTracking>,
+    /// How each foot's ball target was turned to the robot's foot (left, right; `null`
+    /// where the clip had too few stance frames to measure it).
+    #[serde(default)]
+    pub foot_calibration: [Option<super::feet::FootCalibration>; 2],
+    /// Per frame, the hard constraints that hold the robot there: `limit:JOINT` (within
+    /// 1 mrad of a range end), `velocity:JOINT` (at ≥ 99 % of its velocity limit) and
+    /// `anchor:left_foot` / `anchor:right_foot` (a stance foot held where it was the frame
+    /// before). A curator reads why a frame is bad; the studio's "binds" strip shows it.
+    #[serde(default)]
+    pub per_frame_binding: Vec<Vec<String>>,
 }
 
 /// Robot keypoint links against their human joints, metres, export frame: the feet
@@ -250,40 +260,14 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
             }
         })
         .collect();
-    // Limits.
-    let dt = 1.0 / p.fps.max(1e-6);
-    let (mut viol, mut hits, mut vviol, mut vhits, mut vmax) = (0, 0, 0, 0, 0.0f64);
-    let mut limit_frames = 0;
-    let mut per_joint = vec![0usize; robot.joints.len()];
-    for (t, c) in configs.iter().enumerate() {
-        let hits_before = hits;
-        for (i, j) in robot.joints.iter().enumerate() {
-            let q = c.q[i];
-            if q < j.range.0 - 1e-9 || q > j.range.1 + 1e-9 {
-                viol += 1;
-            } else if q < j.range.0 + 1e-3 || q > j.range.1 - 1e-3 {
-                hits += 1;
-                per_joint[i] += 1;
-            }
-            if t > 0 && j.velocity_limit.is_finite() && j.velocity_limit > 0.0 {
-                let ratio = ((q - configs[t - 1].q[i]) / dt).abs() / j.velocity_limit;
-                vmax = vmax.max(ratio);
-                if ratio > 1.0 + 1e-9 {
-                    vviol += 1;
-                } else if ratio >= 0.99 {
-                    vhits += 1;
-                }
-            }
-        }
-        limit_frames += usize::from(hits > hits_before);
-    }
+    let lim = limit_figures(p, configs);
     RobotQuality {
         common: QualityFigures::new(&pen, &skate, contact_distance, &jitter),
-        joint_limit_violations: viol,
-        joint_limit_hits: hits,
-        velocity_limit_violations: vviol,
-        velocity_limit_hits: vhits,
-        velocity_ratio_max: vmax,
+        joint_limit_violations: lim.violations,
+        joint_limit_hits: lim.hits,
+        velocity_limit_violations: lim.velocity_violations,
+        velocity_limit_hits: lim.velocity_hits,
+        velocity_ratio_max: lim.velocity_ratio_max,
         keypoint_error_mean_m: keypoints.iter().map(|k| k.mean_m).sum::<f64>()
             / keypoints.len().max(1) as f64,
         keypoints,
@@ -298,8 +282,76 @@ pub fn robot_quality(p: &RetargetProblem, configs: &[RobotConfig]) -> RobotQuali
         hand_contact_distance_max_m: hand_max,
         per_frame_penetration_m: per_frame_pen,
         per_frame_foot_skate_m: skate.per_frame_m,
-        joint_limit_frames: limit_frames,
-        joint_limit_frames_per_joint: per_joint,
+        joint_limit_frames: lim.frames,
+        joint_limit_frames_per_joint: lim.frames_per_joint,
         tracking: None,
+        foot_calibration: p.foot_calibration.clone(),
+        per_frame_binding: lim.binding,
+    }
+}
+
+/// The joint and velocity limit figures of [`RobotQuality`] and its per-frame binding
+/// constraints.
+struct LimitFigures {
+    violations: usize,
+    hits: usize,
+    velocity_violations: usize,
+    velocity_hits: usize,
+    velocity_ratio_max: f64,
+    frames: usize,
+    frames_per_joint: Vec<usize>,
+    binding: Vec<Vec<String>>,
+}
+
+fn limit_figures(p: &RetargetProblem, configs: &[RobotConfig]) -> LimitFigures {
+    let robot = &p.robot;
+    let dt = 1.0 / p.fps.max(1e-6);
+    let (mut viol, mut hits, mut vviol, mut vhits, mut vmax) = (0, 0, 0, 0, 0.0f64);
+    let mut limit_frames = 0;
+    let mut per_joint = vec![0usize; robot.joints.len()];
+    let mut binding = Vec::with_capacity(configs.len());
+    for (t, c) in configs.iter().enumerate() {
+        let hits_before = hits;
+        let mut binds = Vec::new();
+        for (i, j) in robot.joints.iter().enumerate() {
+            let q = c.q[i];
+            if q < j.range.0 - 1e-9 || q > j.range.1 + 1e-9 {
+                viol += 1;
+                binds.push(format!("limit:{}", j.name));
+            } else if q < j.range.0 + 1e-3 || q > j.range.1 - 1e-3 {
+                hits += 1;
+                per_joint[i] += 1;
+                binds.push(format!("limit:{}", j.name));
+            }
+            if t > 0 && j.velocity_limit.is_finite() && j.velocity_limit > 0.0 {
+                let ratio = ((q - configs[t - 1].q[i]) / dt).abs() / j.velocity_limit;
+                vmax = vmax.max(ratio);
+                if ratio > 1.0 + 1e-9 {
+                    vviol += 1;
+                } else if ratio >= 0.99 {
+                    vhits += 1;
+                }
+                if ratio >= 0.99 {
+                    binds.push(format!("velocity:{}", j.name));
+                }
+            }
+        }
+        for (f, foot) in ["left_foot", "right_foot"].iter().enumerate() {
+            if t > 0 && p.stance[t][f] && p.stance[t - 1][f] {
+                binds.push(format!("anchor:{foot}"));
+            }
+        }
+        binding.push(binds);
+        limit_frames += usize::from(hits > hits_before);
+    }
+    LimitFigures {
+        violations: viol,
+        hits,
+        velocity_violations: vviol,
+        velocity_hits: vhits,
+        velocity_ratio_max: vmax,
+        frames: limit_frames,
+        frames_per_joint: per_joint,
+        binding,
     }
 }

@@ -3,9 +3,11 @@
 //!
 //! Per frame t the retargeter minimises the interaction-mesh Laplacian deformation energy
 //! `E(q) = w_lap Σ_i ‖(L V_r(q))_i − (L V_h)_i‖² + w_smooth ‖q − q_{t−1}‖² + w_rest ‖q‖²
-//!        + w_hand Σ_hands in contact (φ_hand − margin)² + w_skate Σ_near-ground soles ‖Δxy‖²`
-//! (the last two are ours, beyond the paper: hands onto the surface the human touches, no
-//! sliding of a foot resting outside the human's stance), plus the step damping w_damp,
+//!        + w_hand Σ_hands in contact (φ_hand − margin)² + w_skate Σ_near-ground soles ‖Δxy‖²
+//!        + w_sole Σ_stance feet (n_terrain · (p_sole side − p_other side))²`
+//! (the last three are ours, beyond the paper: hands onto the surface the human touches, no
+//! sliding of a foot resting outside the human's stance, a stance foot level across its width),
+//! plus the step damping w_damp,
 //! by SQP (Gauss–Newton model, box trust region, merit test) under hard linearised constraints:
 //! terrain non-penetration of every collision sphere, joint position limits, joint velocity
 //! limits `|q − q_{t−1}| ≤ v_max / fps`, and stance-foot anchoring. Then the paper's
@@ -25,6 +27,8 @@ settings! {
         hand_contact_weight: "1/m²" = 10.0, [0.0, 1000.0], true;
         /// w_skate: outside the human's stance, pull against sliding of robot sole points that were within 2 cm of the terrain (per m²).
         skate_weight: "1/m²" = 5.0, [0.0, 1000.0], true;
+        /// w_sole: where the human's foot is in stance, pull of the robot's sole level across its width on the terrain (the height of one side above the other along the terrain's normal; per m²).
+        sole_weight: "1/m²" = 10.0, [0.0, 1000.0], true;
         /// w_rest: pull of every joint towards the model's zero pose (per rad²); settles the joints the keypoints do not determine (wrist rolls, waist yaw).
         rest_weight: "1/rad²" = 1e-4, [0.0, 0.01], false;
         /// w_damp: Levenberg damping of every step (per unit² of the step).

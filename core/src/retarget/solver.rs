@@ -37,6 +37,11 @@ use std::sync::Arc;
 
 /// Constraint violations below this do not count against a step (m).
 const MERIT_BAND_M: f64 = 0.01;
+/// The flat-sole term needs the terrain's normal at every sole point within 10° of the
+/// normal under the sole's centre (cos 10°).
+const SOLE_PLANE_COS: f64 = 0.985;
+/// ... and that normal within 45° of up (cos 45°): a surface a foot can stand on.
+const SOLE_SUPPORT_COS: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 /// A robot configuration: root pose and joint values (model order).
 #[derive(Clone, Debug, PartialEq)]
@@ -98,9 +103,14 @@ pub struct RetargetProblem {
     pub targets: Vec<Vec<Vector3<f64>>>,
     /// Per frame, left / right foot in stance.
     pub stance: Vec<[bool; 2]>,
+    /// How the ball-of-foot keypoints were turned to the person's feet (left, right).
+    pub foot_calibration: [Option<super::feet::FootCalibration>; 2],
     /// Per frame, left / right hand in contact (the reconstruction's contact state).
     pub hand_contact: Vec<[bool; 2]>,
     pub spheres: Vec<CollisionSphere>,
+    /// Per foot, the two ends of its sole's width through the sole's centre, in the foot
+    /// body's frame (the level-sole term's points; `None` without a sole or a ball point).
+    pub sole_edges: [Option<[RobotPoint; 2]>; 2],
     /// Keypoints that get dense terrain samples around them: those on the bodies of the
     /// feet and hands (where contacts happen).
     near_keypoints: Vec<usize>,
@@ -472,6 +482,8 @@ impl RetargetProblem {
             .collect();
         let mut targets = segment_scaled(&profile, human.joints, &uniform, &robot_kp, scale);
         let stance = detect_stance(human, &terrain, ankles, e_h, settings.stance_height_m);
+        let foot_calibration =
+            super::feet::calibrate_feet(&profile, human.joints, &stance, &terrain, &mut targets);
         let lift = Vector3::new(0.0, 0.0, e_r - e_h);
         support_corrections(&profile, human, &stance, lift, &mut targets);
         let hand_contact = (0..t_len)
@@ -520,8 +532,10 @@ impl RetargetProblem {
             .filter(|(_, k)| contact_bodies.contains(&k.robot.body))
             .map(|(i, _)| i)
             .collect();
+        let sole_edges = [0, 1].map(|f| super::feet::sole_edges(&profile, f));
         Self {
             near_keypoints,
+            foot_calibration,
             robot,
             profile,
             settings,
@@ -532,10 +546,56 @@ impl RetargetProblem {
             stance,
             hand_contact,
             spheres,
+            sole_edges,
             global_samples,
             dense_samples,
             dense_index,
         }
+    }
+
+    /// The level-sole term of frame `t`: for each foot in the human's stance within
+    /// `collision_active_m` of the terrain, the terrain's normal under it and the height
+    /// of the sole's one side above its other along that normal (0 when the sole lies level
+    /// across its width). Only the foot's roll enters: not where it stands (the person's
+    /// footprint), nor its pitch, which the person's ankle → ball direction gives (a heel
+    /// raised to step up stays raised). A sole over more than one plane (a box edge) or
+    /// over a surface steeper than 45° gets no term.
+    fn stance_soles<'p>(&'p self, poses: &[Isometry3<f64>], t: usize) -> Vec<StanceSole<'p>> {
+        let mut out = Vec::new();
+        for f in 0..2 {
+            let Some([sa, sb]) = &self.sole_edges[f] else {
+                continue;
+            };
+            if !self.stance[t][f] {
+                continue;
+            }
+            let (a, b) = (world_point(poses, sa), world_point(poses, sb));
+            let centre = 0.5 * (a + b);
+            let (d, grad) = self.terrain.distance_and_gradient(&centre);
+            let Some(normal) = grad.try_normalize(1e-9) else {
+                continue;
+            };
+            // One plane under the whole sole: where the foot straddles a box edge the
+            // distance's gradient turns diagonal, and levelling the sole to it would tilt
+            // the foot off the box top; the collision rows alone hold such a foot.
+            let one_plane = self.profile.feet[f].iter().all(|pt| {
+                let (_, g) = self.terrain.distance_and_gradient(&world_point(poses, pt));
+                g.try_normalize(1e-9)
+                    .is_some_and(|g| g.dot(&normal) > SOLE_PLANE_COS)
+            });
+            // A surface one can stand on (within 45° of level): beside a box's side the
+            // distance's gradient is horizontal, and "level" against it would yaw the foot
+            // (on cb1 it turned a leg about its hip by 158° as the foot reached the box top).
+            if d >= self.settings.collision_active_m || !one_plane || normal.z < SOLE_SUPPORT_COS {
+                continue;
+            }
+            out.push(StanceSole {
+                edges: [(sa, a), (sb, b)],
+                normal,
+                residual: normal.dot(&(a - b)),
+            });
+        }
+        out
     }
 
     /// World positions of the keypoints (profile order) at body `poses`.
@@ -648,6 +708,14 @@ impl RetargetProblem {
             q,
         }
     }
+}
+
+/// One stance foot's level-sole term (see [`RetargetProblem::stance_soles`]): the two
+/// ends of the sole's width, in the world, and the terrain's normal under them.
+struct StanceSole<'p> {
+    edges: [(&'p RobotPoint, Vector3<f64>); 2],
+    normal: Vector3<f64>,
+    residual: f64,
 }
 
 /// What one step reports.
@@ -1044,6 +1112,20 @@ impl Retargeter {
                 total += s.hand_contact_weight * r * r;
             }
         }
+        // Level sole: where the human's foot is in stance, the robot's sole is pulled level
+        // across its width on the terrain (w_sole (n · (p_side − p_other side))²). The
+        // person's joints do not show the foot's roll; without this a stance foot stood on
+        // its edge.
+        for sole in p.stance_soles(&poses, t) {
+            let [(pa, wa), (pb, wb)] = sole.edges;
+            let ja = robot.point_jacobian(&poses, &c.q, pa.body, &wa);
+            let jb = robot.point_jacobian(&poses, &c.q, pb.body, &wb);
+            let a: DVector<f64> = (ja - jb).transpose() * sole.normal;
+            let r = sole.residual;
+            h += &a * a.transpose() * (2.0 * s.sole_weight);
+            g += &a * (2.0 * s.sole_weight * r);
+            total += s.sole_weight * r * r;
+        }
         for i in 0..nq {
             h[(6 + i, 6 + i)] += 2.0 * s.rest_weight;
             g[6 + i] += 2.0 * s.rest_weight * c.q[i];
@@ -1375,6 +1457,9 @@ impl Retargeter {
             {
                 total += s.hand_contact_weight * (phi - s.collision_margin_m).powi(2);
             }
+        }
+        for sole in p.stance_soles(&poses, t) {
+            total += s.sole_weight * sole.residual * sole.residual;
         }
         // The violation is measured as the QP's slacks are: per group (stance, collision)
         // the largest violation of any of its rows. (A sum over the sole points would rate
