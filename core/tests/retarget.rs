@@ -457,19 +457,31 @@ fn ball_targets_take_the_robots_slope_and_stance_soles_lie_level() {
                 kind.name(),
                 cal.robot_slope_deg
             );
-            // The robot's stance sole across its width: the tilt from level of the line
-            // between its two sides (the G1's sole is the x–y plane of its ankle-roll link).
+            // The robot's stance sole, where it rests on the ground (its centre within the
+            // stance band), across its width: the tilt from level of the line between its
+            // two sides (the G1's sole is the x–y plane of its ankle-roll link).
             let body = p.profile.feet[side][0].body;
+            let sole = &p.profile.feet[side];
             let mut tilts: Vec<f64> = (0..p.frames())
                 .filter(|&t| p.stance[t][side])
-                .map(|t| {
+                .filter_map(|t| {
                     let c = &configs[t];
                     let poses = robot.fk(&c.root_pos, &c.root_rot, &c.q);
-                    (poses[body].rotation * Vector3::y())
-                        .z
-                        .abs()
-                        .asin()
-                        .to_degrees()
+                    let centre = sole
+                        .iter()
+                        .map(|pt| poses[pt.body] * nalgebra::Point3::from(pt.offset))
+                        .map(|w| w.coords)
+                        .sum::<Vector3<f64>>()
+                        / sole.len() as f64;
+                    (p.terrain.distance(&centre) < meshmimic_core::quality::STANCE_BAND_M).then(
+                        || {
+                            (poses[body].rotation * Vector3::y())
+                                .z
+                                .abs()
+                                .asin()
+                                .to_degrees()
+                        },
+                    )
                 })
                 .collect();
             tilts.sort_by(f64::total_cmp);
@@ -479,7 +491,7 @@ fn ball_targets_take_the_robots_slope_and_stance_soles_lie_level() {
                 kind.name(),
                 cal.person_slope_deg,
             );
-            // Without the term (w_sole = 0): p90 1.3–2.0° on these two scenes.
+            // Without the term (w_sole = 0) the walk's left sole: p90 3.6°.
             assert!(
                 p90 < 0.5,
                 "{} {name}: stance sole tilt across p90 {p90:.2}°",

@@ -584,8 +584,12 @@ impl RetargetProblem {
                     .is_some_and(|g| g.dot(&normal) > SOLE_PLANE_COS)
             });
             // A surface one can stand on (within 45° of level): beside a box's side the
-            // distance's gradient is horizontal, and "level" against it would yaw the foot
-            // (on cb1 it turned a leg about its hip by 158° as the foot reached the box top).
+            // distance's gradient is horizontal, and "level" against it would yaw the foot.
+            // The term acts from `collision_active_m` above the surface, so a landing foot
+            // arrives level. (Acting only within the 2 cm stance band, the benchmark's frames
+            // with a joint at a limit went from 55.9 to 60.6 %: the jumps' feet landed
+            // rolled and their anchors held them so. It did keep cb1's right leg out of the
+            // hip-yaw branch it falls into as its foot nears the box top.)
             if d >= self.settings.collision_active_m || !one_plane || normal.z < SOLE_SUPPORT_COS {
                 continue;
             }
