@@ -37,7 +37,7 @@ use std::sync::Arc;
 
 /// Constraint violations below this do not count against a step (m).
 const MERIT_BAND_M: f64 = 0.01;
-/// The flat-sole term needs the terrain's normal at every sole point within 10° of the
+/// The level-sole term needs the terrain's normal at every sole point within 10° of the
 /// normal under the sole's centre (cos 10°).
 const SOLE_PLANE_COS: f64 = 0.985;
 /// ... and that normal within 45° of up (cos 45°): a surface a foot can stand on.
