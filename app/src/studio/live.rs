@@ -279,21 +279,28 @@ pub fn quality_of(result: &RunResult) -> Quality {
         .unwrap_or_default();
     strips.robot_penetration = rq.per_frame_penetration_m.clone();
     strips.robot_skate = rq.per_frame_foot_skate_m.clone();
-    strips.joint_limit_hits = configs
+    // Joints at a position limit, and joints at a position or velocity limit (a joint at
+    // both counts once), from the report's per-frame binding constraints.
+    let joints_held = |b: &[String], kinds: &[&str]| {
+        let mut held: Vec<&str> = b
+            .iter()
+            .filter_map(|w| w.split_once(':'))
+            .filter(|(k, _)| kinds.contains(k))
+            .map(|(_, j)| j)
+            .collect();
+        held.sort_unstable();
+        held.dedup();
+        held.len() as f64
+    };
+    strips.joint_limit_hits = rq
+        .per_frame_binding
         .iter()
-        .map(|c| {
-            p.robot
-                .joints
-                .iter()
-                .zip(&c.q)
-                .filter(|(j, v)| **v <= j.range.0 + 1e-3 || **v >= j.range.1 - 1e-3)
-                .count() as f64
-        })
+        .map(|b| joints_held(b, &["limit"]))
         .collect();
     strips.binding_limits = rq
         .per_frame_binding
         .iter()
-        .map(|b| b.iter().filter(|w| !w.starts_with("anchor:")).count() as f64)
+        .map(|b| joints_held(b, &["limit", "velocity"]))
         .collect();
     strips.binding = rq
         .per_frame_binding

@@ -150,13 +150,7 @@ pub fn calibrate_feet(
 ) -> [Option<FootCalibration>; 2] {
     let mut out = [None, None];
     for (side, slot) in out.iter_mut().enumerate() {
-        let name = ["left", "right"][side];
-        let kp = |j: &str| {
-            profile
-                .keypoints
-                .iter()
-                .position(|k| k.human_name == format!("{name}_{j}"))
-        };
+        let kp = |j: &str| keypoint(profile, side, j);
         let (Some(knee), Some(ankle), Some(ball)) = (kp("knee"), kp("ankle"), kp("foot")) else {
             continue;
         };
