@@ -1101,35 +1101,7 @@ impl Retargeter {
                 total += s.smooth_weight * d * d;
             }
         }
-        // Hand contact: where the human's hand touches the terrain, its nearest robot hand
-        // sphere is pulled onto the surface (w_hand (φ − margin)²).
-        for hand in 0..2 {
-            if !p.hand_contact[t][hand] {
-                continue;
-            }
-            if let Some((phi, centre, grad, body)) = p.nearest_hand_sphere(&poses, hand) {
-                let j = robot.point_jacobian(&poses, &c.q, body, &centre);
-                let a: DVector<f64> = j.transpose() * grad;
-                let r = phi - s.collision_margin_m;
-                h += &a * a.transpose() * (2.0 * s.hand_contact_weight);
-                g += &a * (2.0 * s.hand_contact_weight * r);
-                total += s.hand_contact_weight * r * r;
-            }
-        }
-        // Level sole: where the human's foot is in stance, the robot's sole is pulled level
-        // across its width on the terrain (w_sole (n · (p_side − p_other side))²). The
-        // person's joints do not show the foot's roll; without this a stance foot stood on
-        // its edge.
-        for sole in p.stance_soles(&poses, t) {
-            let [(pa, wa), (pb, wb)] = sole.edges;
-            let ja = robot.point_jacobian(&poses, &c.q, pa.body, &wa);
-            let jb = robot.point_jacobian(&poses, &c.q, pb.body, &wb);
-            let a: DVector<f64> = (ja - jb).transpose() * sole.normal;
-            let r = sole.residual;
-            h += &a * a.transpose() * (2.0 * s.sole_weight);
-            g += &a * (2.0 * s.sole_weight * r);
-            total += s.sole_weight * r * r;
-        }
+        total += self.contact_pulls(t, &poses, c, &mut h, &mut g);
         for i in 0..nq {
             h[(6 + i, 6 + i)] += 2.0 * s.rest_weight;
             g[6 + i] += 2.0 * s.rest_weight * c.q[i];
@@ -1205,6 +1177,53 @@ impl Retargeter {
             soft: [collision, stance],
             active_collisions: active,
         }
+    }
+
+    /// The pulls onto the surface the person touches, added to the Gauss–Newton model
+    /// `h`, `g` at `c`; returns their energy. Hands in contact onto the terrain, stance
+    /// soles level on it.
+    fn contact_pulls(
+        &self,
+        t: usize,
+        poses: &[Isometry3<f64>],
+        c: &RobotConfig,
+        h: &mut DMatrix<f64>,
+        g: &mut DVector<f64>,
+    ) -> f64 {
+        let p = &self.problem;
+        let s = &p.settings;
+        let robot = &p.robot;
+        let mut total = 0.0;
+        // Hand contact: where the human's hand touches the terrain, its nearest robot hand
+        // sphere is pulled onto the surface (w_hand (φ − margin)²).
+        for hand in 0..2 {
+            if !p.hand_contact[t][hand] {
+                continue;
+            }
+            if let Some((phi, centre, grad, body)) = p.nearest_hand_sphere(poses, hand) {
+                let j = robot.point_jacobian(poses, &c.q, body, &centre);
+                let a: DVector<f64> = j.transpose() * grad;
+                let r = phi - s.collision_margin_m;
+                *h += &a * a.transpose() * (2.0 * s.hand_contact_weight);
+                *g += &a * (2.0 * s.hand_contact_weight * r);
+                total += s.hand_contact_weight * r * r;
+            }
+        }
+        // Level sole: where the human's foot is in stance, the robot's sole is pulled level
+        // across its width on the terrain (w_sole (n · (p_side − p_other side))²). The
+        // person's joints do not show the foot's roll; without this a stance foot stood on
+        // its edge.
+        for sole in p.stance_soles(poses, t) {
+            let [(pa, wa), (pb, wb)] = sole.edges;
+            let ja = robot.point_jacobian(poses, &c.q, pa.body, &wa);
+            let jb = robot.point_jacobian(poses, &c.q, pb.body, &wb);
+            let a: DVector<f64> = (ja - jb).transpose() * sole.normal;
+            let r = sole.residual;
+            *h += &a * a.transpose() * (2.0 * s.sole_weight);
+            *g += &a * (2.0 * s.sole_weight * r);
+            total += s.sole_weight * r * r;
+        }
+        total
     }
 
     /// Box bounds of Δ: trust region, joint limits, velocity limits.
