@@ -381,6 +381,29 @@ impl Tsdf {
         MeshTsdfSteps::in_box(mesh, voxel_size, band, min, max).whole()
     }
 
+    /// The union of two fields over one grid: the smaller value at every voxel (CSG
+    /// union). Each field must be right on its own (closed, non-overlapping solids); the
+    /// union is then right where one mesh of overlapping solids is not: a face of one solid
+    /// inside another (a box's bottom on the ground) is no surface of the union.
+    ///
+    /// # Panics
+    /// When the grids differ (origin, voxel size, dims or truncation).
+    pub fn union_with(&mut self, other: &Tsdf) {
+        assert!(
+            self.origin == other.origin
+                && self.voxel_size == other.voxel_size
+                && self.dims == other.dims
+                && self.truncation == other.truncation,
+            "union of TSDFs over different grids"
+        );
+        for (a, b) in self.values.iter_mut().zip(&other.values) {
+            *a = a.min(*b);
+        }
+        for (a, b) in self.weights.iter_mut().zip(&other.weights) {
+            *a = a.max(*b);
+        }
+    }
+
     // ------------------------------------------------------------------ accessors
 
     /// World position of the centre of voxel `(0, 0, 0)`.

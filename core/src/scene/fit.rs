@@ -14,9 +14,11 @@
 //!    [`FitOptions::up_max_deg`] of the cameras' mean "up" (−y of the OpenCV cameras), the
 //!    lowest one with at least a third of the largest one's points is the ground; its
 //!    normal is the up axis.
-//! 5. **Solids**: a horizontal polygon above the ground with at least one wall along its
-//!    outline is a box: it is made exactly horizontal and extruded down to the ground
-//!    (replacing the fitted walls), so it exports closed.
+//! 5. **Ground patches**: a horizontal region near the ground plane with no wall along it
+//!    joins the ground's polygon ([`GROUND_BAND_VOXELS`]): one floor, one polygon.
+//! 6. **Solids**: a horizontal polygon above the ground is a box top: it is made exactly
+//!    horizontal and extruded down to the ground (replacing the walls fitted along its
+//!    outline), so it exports closed.
 //!
 //! All lengths are relative to the point cloud's voxel size, so the fit works in π³'s
 //! arbitrary units.
@@ -323,14 +325,150 @@ fn merge_regions(cloud: &ScenePoints, regions: Vec<Region>, opt: &FitOptions) ->
     }
 }
 
+/// A horizontal region within this many voxels of the ground plane, with no wall rising
+/// along its outline, is a piece of the ground: depth error bends a real floor by a few
+/// percent of the distance (a 2 % field is 10–20 cm at 5–10 m), so region growing breaks
+/// one floor into patches a few centimetres above and below it. Each patch used to export
+/// as a ground box at its own height, grown by [`super::export::GROUND_MARGIN_M`] on every
+/// side: on the real-motion benchmark's climb0 a 0.23 m² patch 5.4 cm up became a
+/// 1.9 × 1.4 m step under the person's last strides (7 cm of penetration).
+pub const GROUND_BAND_VOXELS: f64 = 5.0;
+
+/// A region's polygon as the fit made it, before it joins the set.
+struct Fitted {
+    polygon: PlanarPolygon,
+    /// The region's points in its plane, and the splat radius of each.
+    flat: Vec<[f64; 2]>,
+    radii: Vec<f64>,
+    /// Height of the region's centroid above the ground plane.
+    height: f64,
+}
+
 /// Fits the primitives. `camera_up` is the cameras' mean up direction in π³ world
 /// (−y of the OpenCV cameras); it picks the ground and orients the up axis.
 pub fn fit_primitives(cloud: &ScenePoints, camera_up: Vector3<f64>, opt: &FitOptions) -> SceneFit {
     let regions = segment_planes(cloud, opt);
+    let (ground_region, up, ground_offset) = ground_plane(cloud, &regions, camera_up, opt);
+    let tol = opt.orientation_tolerance_deg.to_radians();
+    let mut set = PrimitiveSet::new();
+    // One id per region in region order, also for a region whose outline then fails.
+    let ids: Vec<PrimitiveId> = regions.iter().map(|_| set.allocate_id()).collect();
+    let mut fitted: Vec<Option<Fitted>> = regions
+        .par_iter()
+        .zip(&ids)
+        .map(|(r, &id)| fit_region(cloud, r, id, up, ground_offset, opt))
+        .collect();
+    let horizontal = |r: &Region| r.normal.dot(&up).abs() >= tol.cos();
+    let band = GROUND_BAND_VOXELS * cloud.voxel;
+    let near = 3.0 * cloud.voxel;
+    let mut walls = Vec::new();
+    for (ri, f) in fitted.iter().enumerate() {
+        if let Some(f) = f
+            && !horizontal(&regions[ri])
+            && regions[ri].normal.dot(&up).abs() <= tol.sin()
+        {
+            walls.push((f.polygon.id, ri));
+        }
+    }
+    // Kinds; a low horizontal patch is a box top when walls run along it, else ground.
+    let mut kinds = vec![SurfaceKind::Other; regions.len()];
+    let mut fragments = Vec::new();
+    for (ri, f) in fitted.iter().enumerate() {
+        let Some(f) = f else { continue };
+        kinds[ri] = if Some(ri) == ground_region {
+            SurfaceKind::Ground
+        } else if horizontal(&regions[ri]) {
+            let low = f.height.abs() <= band;
+            if low
+                && (f.height <= near
+                    || walls_along_top(
+                        cloud,
+                        &regions,
+                        &walls,
+                        &f.polygon,
+                        f.height,
+                        up,
+                        ground_offset,
+                    )
+                    .is_empty())
+            {
+                fragments.push(ri);
+                SurfaceKind::Ground
+            } else {
+                SurfaceKind::Top
+            }
+        } else if regions[ri].normal.dot(&up).abs() <= tol.sin() {
+            SurfaceKind::Wall
+        } else {
+            SurfaceKind::Other
+        };
+    }
+    let merged = ground_region
+        .is_some_and(|g| merge_ground_fragments(&mut fitted, g, &fragments, cloud, &regions, opt));
+    let mut ground = None;
+    let mut tops = Vec::new();
+    for (ri, f) in fitted.into_iter().enumerate() {
+        let Some(mut f) = f else { continue };
+        if merged && fragments.contains(&ri) {
+            continue;
+        }
+        f.polygon.kind = kinds[ri];
+        let id = f.polygon.id;
+        if set.insert(f.polygon).is_err() {
+            continue;
+        }
+        if Some(ri) == ground_region {
+            ground = Some(id);
+        }
+        if kinds[ri] == SurfaceKind::Top {
+            tops.push((id, f.height));
+        }
+    }
+    walls.retain(|(id, _)| set.get(*id).is_some());
+    // Boxes: every top above the ground becomes a prism down to the ground, replacing the
+    // walls fitted along its outline. Something holds a top up, and an open sheet is no
+    // solid: its signed distance calls everything below its plane inside, out past its
+    // edges, so a person standing beside a box read as 13 cm deep in it (climb0 of the
+    // real-motion benchmark: its 0.19 m box top had no wall found, and 138 of 165 frames
+    // over 2 cm were beside that top).
+    for (top_id, height) in tops {
+        let Some(top) = set.get(top_id).cloned() else {
+            continue;
+        };
+        if height <= near {
+            continue;
+        }
+        let adjacent = walls_along_top(cloud, &regions, &walls, &top, height, up, ground_offset);
+        let mut edits: Vec<PrimitiveEdit> = adjacent
+            .iter()
+            .map(|w| PrimitiveEdit::Delete { id: *w })
+            .collect();
+        edits.push(PrimitiveEdit::Extrude {
+            id: top_id,
+            depth: height,
+        });
+        let _ = set.apply(&PrimitiveEdit::Batch(edits));
+    }
+    SceneFit {
+        primitives: set,
+        up,
+        ground_offset,
+        ground,
+        regions,
+    }
+}
+
+/// The ground region, the up axis and the ground's offset along it. Ground: the lowest of
+/// the substantial near-horizontal regions (at least a third of the largest one's points)
+/// — the floor, not a table or a box top; its normal, toward the cameras' up, is up.
+fn ground_plane(
+    cloud: &ScenePoints,
+    regions: &[Region],
+    camera_up: Vector3<f64>,
+    opt: &FitOptions,
+) -> (Option<usize>, Vector3<f64>, f64) {
     let cam_up = camera_up.normalize();
     let cos_up = opt.up_max_deg.to_radians().cos();
-    // Ground: the lowest of the substantial near-horizontal regions (at least a third of
-    // the largest one's points) — the floor, not a table or a box top.
     let horizontal: Vec<usize> = (0..regions.len())
         .filter(|&i| regions[i].normal.dot(&cam_up).abs() >= cos_up)
         .collect();
@@ -366,154 +504,174 @@ pub fn fit_primitives(cloud: &ScenePoints, camera_up: Vector3<f64>, opt: &FitOpt
         },
         |g| regions[g].centroid.dot(&up),
     );
+    (ground_region, up, ground_offset)
+}
+
+/// One region's polygon: horizontal planes get exactly `up` as their normal (and their
+/// points' mean height), the outline is the region's points splatted as disks.
+fn fit_region(
+    cloud: &ScenePoints,
+    r: &Region,
+    id: PrimitiveId,
+    up: Vector3<f64>,
+    ground_offset: f64,
+    opt: &FitOptions,
+) -> Option<Fitted> {
     let tol = opt.orientation_tolerance_deg.to_radians();
-    let mut set = PrimitiveSet::new();
-    let mut ground = None;
-    let mut tops = Vec::new();
-    let mut walls = Vec::new();
-    for (ri, r) in regions.iter().enumerate() {
-        let horizontal = r.normal.dot(&up).abs() >= tol.cos();
-        let vertical = r.normal.dot(&up).abs() <= tol.sin();
-        // Horizontal planes: normal exactly up (regularised); u along a fixed direction.
-        let (normal, u_hint) = if horizontal {
-            (up, any_perpendicular(&up))
+    let horizontal = r.normal.dot(&up).abs() >= tol.cos();
+    // Horizontal planes: normal exactly up (regularised); u along a fixed direction.
+    let (normal, u_hint) = if horizontal {
+        (up, any_perpendicular(&up))
+    } else {
+        (r.normal, up.cross(&r.normal))
+    };
+    let height = r.centroid.dot(&up) - ground_offset;
+    let mut origin = Point3::from(r.centroid);
+    if horizontal {
+        origin -= up
+            * (r.centroid.dot(&up)
+                - r.points
+                    .iter()
+                    .map(|&i| cloud.points[i].dot(&up))
+                    .sum::<f64>()
+                    / r.points.len() as f64);
+    }
+    let mut polygon = PlanarPolygon::new(
+        id,
+        origin,
+        normal,
+        u_hint,
+        super::polygon::Polygon2::default(),
+    );
+    let flat: Vec<[f64; 2]> = r
+        .points
+        .iter()
+        .map(|&i| polygon.to_plane(&Point3::from(cloud.points[i])))
+        .collect();
+    // Splat radius: 0.75 × the distance to the 4th nearest region point (local spacing).
+    let members: Vec<Vector3<f64>> = r.points.iter().map(|&i| cloud.points[i]).collect();
+    let local = PointIndex::new(&members);
+    let radii: Vec<f64> = members
+        .par_iter()
+        .map(|p| {
+            local
+                .nearest_n(p, 5)
+                .last()
+                .map_or(0.0, |&j| 0.75 * (members[j] - p).norm())
+        })
+        .collect();
+    polygon.outline = outline_of_disks(
+        &flat,
+        &radii,
+        opt.outline_cell_voxels * cloud.voxel,
+        opt.outline_close_cells,
+        opt.simplify_voxels * cloud.voxel,
+    )?;
+    Some(Fitted {
+        polygon,
+        flat,
+        radii,
+        height,
+    })
+}
+
+/// Folds the ground patches into the ground region's polygon: their points, projected on
+/// the ground plane, join its outline (the plane itself stays the ground region's, so the
+/// up axis and the export frame do not move). `false` when the ground has no polygon.
+fn merge_ground_fragments(
+    fitted: &mut [Option<Fitted>],
+    ground: usize,
+    fragments: &[usize],
+    cloud: &ScenePoints,
+    regions: &[Region],
+    opt: &FitOptions,
+) -> bool {
+    if fitted[ground].is_none() {
+        return false;
+    }
+    if fragments.is_empty() {
+        return true;
+    }
+    let mut flat = Vec::new();
+    let mut radii = Vec::new();
+    for &ri in fragments {
+        if let Some(f) = &fitted[ri] {
+            radii.extend_from_slice(&f.radii);
         } else {
-            (r.normal, up.cross(&r.normal))
-        };
-        let height = r.centroid.dot(&up) - ground_offset;
-        let mut origin = Point3::from(r.centroid);
-        if horizontal {
-            origin -= up
-                * (r.centroid.dot(&up)
-                    - r.points
-                        .iter()
-                        .map(|&i| cloud.points[i].dot(&up))
-                        .sum::<f64>()
-                        / r.points.len() as f64);
+            radii.extend(std::iter::repeat_n(0.0, regions[ri].points.len()));
         }
-        let id = set.allocate_id();
-        let mut poly = PlanarPolygon::new(
-            id,
-            origin,
-            normal,
-            u_hint,
-            super::polygon::Polygon2::default(),
+    }
+    let Some(g) = fitted[ground].as_mut() else {
+        return false;
+    };
+    for &ri in fragments {
+        flat.extend(
+            regions[ri]
+                .points
+                .iter()
+                .map(|&i| g.polygon.to_plane(&Point3::from(cloud.points[i]))),
         );
-        let flat: Vec<[f64; 2]> = r
-            .points
-            .iter()
-            .map(|&i| poly.to_plane(&Point3::from(cloud.points[i])))
-            .collect();
-        // Splat radius: 0.75 × the distance to the 4th nearest region point (local spacing).
-        let members: Vec<Vector3<f64>> = r.points.iter().map(|&i| cloud.points[i]).collect();
-        let local = PointIndex::new(&members);
-        let radii: Vec<f64> = members
-            .par_iter()
-            .map(|p| {
-                local
-                    .nearest_n(p, 5)
-                    .last()
-                    .map_or(0.0, |&j| 0.75 * (members[j] - p).norm())
-            })
-            .collect();
-        let Some(outline) = outline_of_disks(
-            &flat,
-            &radii,
-            opt.outline_cell_voxels * cloud.voxel,
-            opt.outline_close_cells,
-            opt.simplify_voxels * cloud.voxel,
-        ) else {
-            continue;
-        };
-        poly.outline = outline;
-        poly.kind =
-            if Some(ri) == ground_region || (horizontal && height.abs() <= 5.0 * cloud.voxel) {
-                SurfaceKind::Ground
-            } else if horizontal {
-                SurfaceKind::Top
-            } else if vertical {
-                SurfaceKind::Wall
-            } else {
-                SurfaceKind::Other
-            };
-        if Some(ri) == ground_region {
-            ground = Some(id);
-        }
-        match poly.kind {
-            SurfaceKind::Top => tops.push((id, ri, height)),
-            SurfaceKind::Wall => walls.push((id, ri)),
-            _ => {}
-        }
-        if set.insert(poly).is_err() {
-            continue;
-        }
     }
-    // Boxes: a top with a wall along its outline becomes a prism down to the ground.
-    for (top_id, _, height) in tops {
-        let Some(top) = set.get(top_id).cloned() else {
-            continue;
-        };
-        let near = 3.0 * cloud.voxel;
-        let adjacent: Vec<PrimitiveId> = walls
-            .iter()
-            .filter(|(wid, wr)| {
-                set.get(*wid).is_some()
-                    && {
-                        let r = &regions[*wr];
-                        let max_h = r
-                            .points
-                            .iter()
-                            .map(|&i| cloud.points[i].dot(&up))
-                            .fold(f64::NEG_INFINITY, f64::max)
-                            - ground_offset;
-                        (max_h - height).abs() <= near
-                    }
-                    && {
-                        // Most of the wall's top points run along the top's outline.
-                        let r = &regions[*wr];
-                        let upper: Vec<&usize> = r
-                            .points
-                            .iter()
-                            .filter(|&&i| {
-                                cloud.points[i].dot(&up) - ground_offset
-                                    > height - 4.0 * cloud.voxel
-                            })
-                            .collect();
-                        !upper.is_empty()
-                            && upper
-                                .iter()
-                                .filter(|&&&i| {
-                                    top.outline.boundary_distance(
-                                        top.to_plane(&Point3::from(cloud.points[i])),
-                                    ) <= near
-                                })
-                                .count()
-                                * 2
-                                >= upper.len()
-                    }
-            })
-            .map(|(w, _)| *w)
-            .collect();
-        if adjacent.is_empty() || height <= 0.0 {
-            continue;
-        }
-        let mut edits: Vec<PrimitiveEdit> = adjacent
-            .iter()
-            .map(|w| PrimitiveEdit::Delete { id: *w })
-            .collect();
-        edits.push(PrimitiveEdit::Extrude {
-            id: top_id,
-            depth: height,
-        });
-        let _ = set.apply(&PrimitiveEdit::Batch(edits));
+    flat.extend_from_slice(&g.flat);
+    radii.extend_from_slice(&g.radii);
+    if let Some(outline) = outline_of_disks(
+        &flat,
+        &radii,
+        opt.outline_cell_voxels * cloud.voxel,
+        opt.outline_close_cells,
+        opt.simplify_voxels * cloud.voxel,
+    ) {
+        g.polygon.outline = outline;
     }
-    SceneFit {
-        primitives: set,
-        up,
-        ground_offset,
-        ground,
-        regions,
-    }
+    true
+}
+
+/// The walls along a top's outline that reach its height (the fit's test for a box): the
+/// wall's highest point within 3 voxels of the top, and most of its upper points within 3
+/// voxels of the top's boundary.
+fn walls_along_top(
+    cloud: &ScenePoints,
+    regions: &[Region],
+    walls: &[(PrimitiveId, usize)],
+    top: &PlanarPolygon,
+    height: f64,
+    up: Vector3<f64>,
+    ground_offset: f64,
+) -> Vec<PrimitiveId> {
+    let near = 3.0 * cloud.voxel;
+    walls
+        .iter()
+        .filter(|(_, wr)| {
+            let r = &regions[*wr];
+            let max_h = r
+                .points
+                .iter()
+                .map(|&i| cloud.points[i].dot(&up))
+                .fold(f64::NEG_INFINITY, f64::max)
+                - ground_offset;
+            if (max_h - height).abs() > near {
+                return false;
+            }
+            // Most of the wall's top points run along the top's outline.
+            let upper: Vec<&usize> = r
+                .points
+                .iter()
+                .filter(|&&i| cloud.points[i].dot(&up) - ground_offset > height - 4.0 * cloud.voxel)
+                .collect();
+            !upper.is_empty()
+                && upper
+                    .iter()
+                    .filter(|&&&i| {
+                        top.outline
+                            .boundary_distance(top.to_plane(&Point3::from(cloud.points[i])))
+                            <= near
+                    })
+                    .count()
+                    * 2
+                    >= upper.len()
+        })
+        .map(|(w, _)| *w)
+        .collect()
 }
 
 fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
@@ -681,5 +839,115 @@ impl ExportFrame {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const VOXEL: f64 = 0.04;
+
+    /// Points on a grid of `VOXEL` spacing over `[x0, x1] × [y0, y1]` at height `z`.
+    fn patch(cloud: &mut ScenePoints, (x0, x1): (f64, f64), (y0, y1): (f64, f64), z: f64) {
+        let (nx, ny) = (((x1 - x0) / VOXEL) as usize, ((y1 - y0) / VOXEL) as usize);
+        for i in 0..=nx {
+            for j in 0..=ny {
+                cloud.points.push(Vector3::new(
+                    x0 + i as f64 * VOXEL,
+                    y0 + j as f64 * VOXEL,
+                    z,
+                ));
+                cloud.normals.push(Vector3::z());
+            }
+        }
+    }
+
+    /// A box's four walls, `[x0, x1] × [y0, y1]`, from the ground to `h`.
+    fn walls(cloud: &mut ScenePoints, (x0, x1): (f64, f64), (y0, y1): (f64, f64), h: f64) {
+        let nz = (h / VOXEL) as usize;
+        for k in 1..nz {
+            let z = k as f64 * VOXEL;
+            let mut side = |p: Vector3<f64>, n: Vector3<f64>| {
+                cloud.points.push(p);
+                cloud.normals.push(n);
+            };
+            for i in 0..=((x1 - x0) / VOXEL) as usize {
+                let x = x0 + i as f64 * VOXEL;
+                side(Vector3::new(x, y0, z), -Vector3::y());
+                side(Vector3::new(x, y1, z), Vector3::y());
+            }
+            for j in 0..=((y1 - y0) / VOXEL) as usize {
+                let y = y0 + j as f64 * VOXEL;
+                side(Vector3::new(x0, y, z), -Vector3::x());
+                side(Vector3::new(x1, y, z), Vector3::x());
+            }
+        }
+    }
+
+    /// A floor seen as depth error shows it: patches a few centimetres above and below the
+    /// floor, apart where nothing was seen, around a box with walls and a top with none.
+    fn shattered_floor() -> ScenePoints {
+        let mut cloud = ScenePoints {
+            points: Vec::new(),
+            normals: Vec::new(),
+            source: Vec::new(),
+            median_depth: 5.0,
+            voxel: VOXEL,
+            neighbours: Vec::new(),
+            neighbour_k: 0,
+        };
+        // The floor: the largest patch at 0, three more at −5, +5 and +3.5 cm, each 0.3 m
+        // from the others (unseen strips).
+        patch(&mut cloud, (-4.0, 4.0), (-4.0, -0.3), 0.0);
+        patch(&mut cloud, (-4.0, -0.3), (0.0, 4.0), 0.05);
+        patch(&mut cloud, (0.0, 1.7), (0.0, 4.0), -0.05);
+        patch(&mut cloud, (2.0, 4.0), (0.0, 4.0), 0.035);
+        // A 0.4 m box on the +3.5 cm patch's side, and a 0.3 m top with no walls seen.
+        patch(&mut cloud, (2.6, 3.4), (1.0, 1.8), 0.4);
+        walls(&mut cloud, (2.6, 3.4), (1.0, 1.8), 0.4);
+        patch(&mut cloud, (-3.0, -2.2), (-3.0, -2.2), 0.3);
+        cloud
+    }
+
+    #[test]
+    fn a_shattered_floor_is_one_ground_polygon_and_box_tops_are_solids() {
+        let cloud = shattered_floor();
+        let fit = fit_primitives(&cloud, Vector3::z(), &FitOptions::default());
+        // The segmentation did shatter the floor: several horizontal regions near it.
+        let band = GROUND_BAND_VOXELS * VOXEL;
+        let near_floor = fit
+            .regions
+            .iter()
+            .filter(|r| r.normal.z.abs() > 0.99 && r.centroid.z.abs() <= band)
+            .count();
+        assert!(near_floor >= 4, "{near_floor} floor regions");
+        let grounds: Vec<&PlanarPolygon> = fit
+            .primitives
+            .polygons
+            .iter()
+            .filter(|p| p.kind == SurfaceKind::Ground)
+            .collect();
+        assert_eq!(grounds.len(), 1, "one floor, one polygon");
+        assert_eq!(Some(grounds[0].id), fit.ground);
+        assert!(fit.ground_offset.abs() < 1e-9, "{}", fit.ground_offset);
+        // It covers the patches it absorbed (64 m² less the unseen strips).
+        let area = grounds[0].area();
+        assert!(area > 55.0, "ground area {area}");
+        // Both tops are solids, at their heights within 2 cm.
+        let mut tops: Vec<f64> = fit
+            .primitives
+            .polygons
+            .iter()
+            .filter(|p| p.kind == SurfaceKind::Top && p.solid.is_some())
+            .map(|p| p.origin.z - fit.ground_offset)
+            .collect();
+        tops.sort_by(f64::total_cmp);
+        assert_eq!(tops.len(), 2, "{tops:?}");
+        assert!(
+            (tops[0] - 0.3).abs() < 0.02 && (tops[1] - 0.4).abs() < 0.02,
+            "{tops:?}"
+        );
+        assert_eq!(fit.primitives.solids.len(), 2);
     }
 }

@@ -153,7 +153,7 @@ enum Piece {
     Points(BackgroundPointsSteps),
     Fit(ScenePoints),
     TsdfPoints(ScenePoints, SceneFit),
-    TsdfMesh(ScenePoints, SceneFit, Tsdf, Box<MeshTsdfSteps>),
+    TsdfMesh(ScenePoints, SceneFit, Tsdf, Box<(Tsdf, MeshTsdfSteps)>),
 }
 
 impl Default for Piece {
@@ -174,7 +174,7 @@ impl SceneStageSteps {
             Piece::Fit(..) => 0.6,
             Piece::TsdfPoints(..) => 0.7,
             Piece::TsdfMesh(_, _, _, m) => {
-                0.8 + 0.2 * m.bricks_done() as f64 / m.bricks().max(1) as f64
+                0.8 + 0.2 * m.1.bricks_done() as f64 / m.1.bricks().max(1) as f64
             }
         }
     }
@@ -265,7 +265,7 @@ impl SceneStageSteps {
                 next
             }
             Piece::TsdfMesh(cloud, fit, tsdf_points, mut mesh) => {
-                let done = mesh.step(size.bricks);
+                let done = mesh.1.step(size.bricks);
                 self.timings.tsdf_mesh_ms += ms(t0);
                 if !done {
                     Piece::TsdfMesh(cloud, fit, tsdf_points, mesh)
@@ -276,7 +276,12 @@ impl SceneStageSteps {
                         fit,
                         frame,
                         tsdf_points: Arc::new(tsdf_points),
-                        tsdf_mesh: Arc::new((*mesh).finish()),
+                        tsdf_mesh: Arc::new({
+                            let (ground, rest) = *mesh;
+                            let mut tsdf = rest.finish();
+                            tsdf.union_with(&ground);
+                            tsdf
+                        }),
                         timings: std::mem::take(&mut self.timings),
                     });
                 }
@@ -321,14 +326,11 @@ impl PointsTsdf {
 
     /// The next piece: the primitives' TSDF in the same box, brick by brick.
     fn then_mesh(self, cloud: ScenePoints, fit: SceneFit) -> Piece {
-        let mesh = Box::new(MeshTsdfSteps::in_box(
-            &primitive_mesh(&fit.primitives, self.lo, self.hi),
-            self.voxel,
-            self.trunc,
-            self.lo,
-            self.hi,
-        ));
-        Piece::TsdfMesh(cloud, fit, self.tsdf, mesh)
+        let [ground, rest] = primitive_meshes(&fit, self.trunc, self.lo, self.hi);
+        let mesh = MeshTsdfSteps::in_box(&rest, self.voxel, self.trunc, self.lo, self.hi);
+        // The ground part (one slab) at once; the rest brick by brick.
+        let ground = Tsdf::from_mesh_in_box(&ground, self.voxel, self.trunc, self.lo, self.hi);
+        Piece::TsdfMesh(cloud, fit, self.tsdf, Box::new((ground, mesh)))
     }
 }
 
@@ -378,38 +380,123 @@ fn tsdf_voxel(cloud: &ScenePoints, options: &TsdfOptions) -> (f64, f64) {
     (voxel, voxel * options.truncation_voxels)
 }
 
+/// The terrain as its TSDF sees it, in two closed parts whose fields are united
+/// ([`Tsdf::union_with`]): the ground polygons, and everything else. Each open polygon
+/// (one not a face of a solid) is extruded `thickness` against its normal into a closed
+/// slab, as `scene.xml` makes them for MuJoCo, and each box (a solid with a horizontal top
+/// above the ground) reaches `thickness` below the ground.
+///
+/// Why: the signed distance of an open sheet is only right near its face. Past its edges
+/// and beyond the band its sign floods in from the side behind it, so everything behind an
+/// open wall's plane read as inside: on the real-motion benchmark's climb2 and cmu_climb
+/// the person's head, a metre from any surface, sat at −12 and −17 cm (the truncation) on
+/// every frame, behind a wall of a box whose top was not found. And in one mesh the
+/// ground's face runs on under a box, and the box's bottom lies on it: in the lower half of
+/// a box the nearest face was one of those, so the field there pointed down, into the
+/// ground (crawl4: the person's body 13 cm into a 0.26 m box on 201 frames).
+pub fn closed_terrain(
+    primitives: &PrimitiveSet,
+    up: Vector3<f64>,
+    ground_offset: f64,
+    thickness: f64,
+) -> [PrimitiveSet; 2] {
+    let solids: std::collections::HashSet<_> = primitives.solids.iter().map(|s| s.id).collect();
+    let open =
+        |p: &&crate::scene::primitives::PlanarPolygon| p.solid.is_none_or(|s| !solids.contains(&s));
+    let part = |ground: bool| {
+        let mut set = primitives.clone();
+        set.polygons.retain(|p| {
+            open(&p) && (p.kind == SurfaceKind::Ground) == ground || !open(&p) && !ground
+        });
+        set.solids.retain(|_| !ground);
+        set
+    };
+    let [mut ground, mut rest] = [part(true), part(false)];
+    // Boxes through the ground: each solid re-extruded from its top.
+    let boxes: Vec<_> = rest
+        .solids
+        .iter()
+        .filter_map(|s| {
+            rest.solid_faces(s.id)
+                .into_iter()
+                .find(|p| p.kind == SurfaceKind::Top && p.normal().dot(&up) > 0.99)
+                .map(|top| (s.id, top.id, top.origin.coords.dot(&up) - ground_offset))
+        })
+        .collect();
+    for (solid, top, height) in boxes {
+        if height <= 0.0 {
+            continue;
+        }
+        let others: Vec<PrimitiveEdit> = rest
+            .solid_faces(solid)
+            .iter()
+            .filter(|p| p.id != top)
+            .map(|p| PrimitiveEdit::Delete { id: p.id })
+            .collect();
+        let _ = rest.apply(&PrimitiveEdit::Batch(others));
+        let _ = rest.apply(&PrimitiveEdit::Extrude {
+            id: top,
+            depth: height + thickness,
+        });
+    }
+    for set in [&mut ground, &mut rest] {
+        let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
+        let open: Vec<_> = set
+            .polygons
+            .iter()
+            .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
+            .map(|p| p.id)
+            .collect();
+        for id in open {
+            // A polygon the extrusion refuses (a degenerate outline) stays open.
+            let _ = set.apply(&PrimitiveEdit::Extrude {
+                id,
+                depth: thickness,
+            });
+        }
+    }
+    [ground, rest]
+}
+
 /// The exact narrow-band TSDF of the primitives' mesh over the box `[lo, hi]`, built from
 /// the triangles touching the box (the ground may reach much further).
 fn primitive_tsdf(
-    primitives: &PrimitiveSet,
+    fit: &SceneFit,
     voxel: f64,
     trunc: f64,
     lo: Vector3<f64>,
     hi: Vector3<f64>,
 ) -> Tsdf {
-    Tsdf::from_mesh_in_box(&primitive_mesh(primitives, lo, hi), voxel, trunc, lo, hi)
+    let [ground, rest] = primitive_meshes(fit, trunc, lo, hi);
+    let mut tsdf = Tsdf::from_mesh_in_box(&rest, voxel, trunc, lo, hi);
+    tsdf.union_with(&Tsdf::from_mesh_in_box(&ground, voxel, trunc, lo, hi));
+    tsdf
 }
 
-/// The closed terrain mesh of the primitives, less the triangles outside `[lo, hi]`.
-fn primitive_mesh(
-    primitives: &PrimitiveSet,
+/// The meshes of the two parts of [`closed_terrain`] (slabs `2 × trunc` deep), less the
+/// triangles outside `[lo, hi]`.
+fn primitive_meshes(
+    fit: &SceneFit,
+    trunc: f64,
     lo: Vector3<f64>,
     hi: Vector3<f64>,
-) -> crate::mesh::TriangleMesh {
-    let mesh = super::export::terrain_mesh(primitives);
-    crate::mesh::TriangleMesh {
-        vertices: mesh.vertices.clone(),
-        faces: mesh
-            .faces
-            .iter()
-            .copied()
-            .filter(|f| {
-                let [a, b, c] = f.map(|i| mesh.vertices[i as usize].coords);
-                let (tl, th) = (a.inf(&b).inf(&c), a.sup(&b).sup(&c));
-                (0..3).all(|k| th[k] >= lo[k] && tl[k] <= hi[k])
-            })
-            .collect(),
-    }
+) -> [crate::mesh::TriangleMesh; 2] {
+    closed_terrain(&fit.primitives, fit.up, fit.ground_offset, 2.0 * trunc).map(|set| {
+        let mesh = super::export::terrain_mesh(&set);
+        crate::mesh::TriangleMesh {
+            faces: mesh
+                .faces
+                .iter()
+                .copied()
+                .filter(|f| {
+                    let [a, b, c] = f.map(|i| mesh.vertices[i as usize].coords);
+                    let (tl, th) = (a.inf(&b).inf(&c), a.sup(&b).sup(&c));
+                    (0..3).all(|k| th[k] >= lo[k] && tl[k] <= hi[k])
+                })
+                .collect(),
+            vertices: mesh.vertices,
+        }
+    })
 }
 
 /// Why the terrain edits could not be applied (the stage is left unchanged).
@@ -476,7 +563,7 @@ pub fn apply_terrain_edits(
     let t = Instant::now();
     let (lo, hi) = tsdf_region(clip, &stage.cloud, &settings.tsdf);
     let (voxel, trunc) = tsdf_voxel(&stage.cloud, &settings.tsdf);
-    stage.tsdf_mesh = Arc::new(primitive_tsdf(&fit.primitives, voxel, trunc, lo, hi));
+    stage.tsdf_mesh = Arc::new(primitive_tsdf(&fit, voxel, trunc, lo, hi));
     stage.timings.tsdf_mesh_ms = t.elapsed().as_secs_f64() * 1e3;
     stage.frame = stage_frame(clip, &fit);
     stage.fit = fit;
@@ -495,4 +582,142 @@ pub fn top_heights(stage: &SceneStage, frame: &ExportFrame) -> Vec<f64> {
         .collect();
     h.sort_by(f64::total_cmp);
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::polygon::Polygon2;
+    use crate::scene::primitives::PlanarPolygon;
+
+    /// One open wall: the unit square in the plane x = 0 from z = 0 to 1, facing +x.
+    fn wall() -> PrimitiveSet {
+        let mut set = PrimitiveSet::new();
+        let id = set.allocate_id();
+        let mut poly = PlanarPolygon::new(
+            id,
+            Point3::new(0.0, -0.5, 0.0),
+            Vector3::x(),
+            Vector3::y(),
+            Polygon2::new(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        );
+        poly.outline.make_ccw();
+        poly.kind = SurfaceKind::Wall;
+        set.insert(poly).unwrap();
+        set
+    }
+
+    fn fit_of(primitives: PrimitiveSet) -> SceneFit {
+        SceneFit {
+            primitives,
+            up: Vector3::z(),
+            ground_offset: 0.0,
+            ground: None,
+            regions: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn an_open_wall_is_solid_only_just_behind_it() {
+        let set = wall();
+        let (voxel, trunc) = (0.02, 0.08);
+        let (lo, hi) = (Vector3::repeat(-1.5), Vector3::repeat(1.5));
+        let tsdf = primitive_tsdf(&fit_of(set.clone()), voxel, trunc, lo, hi);
+        // In front of the wall: free; just behind its face: inside the slab.
+        assert!(tsdf.distance(&Vector3::new(0.05, 0.0, 0.5)) > 0.04);
+        let behind = tsdf.distance(&Vector3::new(-0.04, 0.0, 0.5));
+        assert!((behind + 0.04).abs() < 0.01, "{behind}");
+        // Behind the wall's plane but a metre past its top edge (a person's head beside
+        // a box whose top was not found): free space, as far as the band can tell.
+        let head = Vector3::new(-0.8, 0.0, 1.3);
+        assert!(
+            tsdf.distance(&head) >= trunc * 0.99,
+            "{}",
+            tsdf.distance(&head)
+        );
+        // The open sheet's own field called it inside (the cause).
+        let open = Tsdf::from_mesh_in_box(
+            &crate::scene::export::terrain_mesh(&set),
+            voxel,
+            trunc,
+            lo,
+            hi,
+        );
+        assert!(
+            open.distance(&head) <= -trunc * 0.99,
+            "{}",
+            open.distance(&head)
+        );
+    }
+
+    #[test]
+    fn inside_a_box_on_the_ground_the_field_points_up_and_out() {
+        let mut set = PrimitiveSet::new();
+        let square = |set: &mut PrimitiveSet, z: f64, half: f64, kind: SurfaceKind| {
+            let id = set.allocate_id();
+            let mut poly = PlanarPolygon::new(
+                id,
+                Point3::new(0.0, 0.0, z),
+                Vector3::z(),
+                Vector3::x(),
+                Polygon2::new(vec![
+                    [-half, -half],
+                    [half, -half],
+                    [half, half],
+                    [-half, half],
+                ]),
+            );
+            poly.kind = kind;
+            set.insert(poly).unwrap();
+            id
+        };
+        square(&mut set, 0.0, 2.0, SurfaceKind::Ground);
+        let top = square(&mut set, 0.26, 0.5, SurfaceKind::Top);
+        set.apply(&PrimitiveEdit::Extrude {
+            id: top,
+            depth: 0.26,
+        })
+        .unwrap();
+        let (voxel, trunc) = (0.02, 0.2);
+        let (lo, hi) = (Vector3::repeat(-1.0), Vector3::repeat(1.0));
+        // Below the box's middle height the nearest face of the one mesh is the box's
+        // bottom or the ground's face under it (the cause).
+        let one = Tsdf::from_mesh_in_box(
+            &crate::scene::export::terrain_mesh(&closed_terrain_one(&set, 2.0 * trunc)),
+            voxel,
+            trunc,
+            lo,
+            hi,
+        );
+        let tsdf = primitive_tsdf(&fit_of(set), voxel, trunc, lo, hi);
+        for z in [0.08, 0.1, 0.12] {
+            let p = Vector3::new(0.1, 0.05, z);
+            let (d, g) = tsdf.distance_and_gradient(&p);
+            // The nearest way out is the top, 0.26 − z up (the walls are 0.45 away).
+            assert!((d + (0.26 - z)).abs() < 0.01, "z {z}: {d}");
+            assert!(g.z > 0.9, "z {z}: gradient {g:?}");
+            let (d1, g1) = one.distance_and_gradient(&p);
+            assert!(d1 > d + 0.02 || g1.z < 0.0, "z {z}: one mesh {d1} {g1:?}");
+        }
+    }
+
+    /// The terrain as one mesh with its open polygons closed (what the TSDF was before).
+    fn closed_terrain_one(primitives: &PrimitiveSet, thickness: f64) -> PrimitiveSet {
+        let mut set = primitives.clone();
+        let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
+        let open: Vec<_> = set
+            .polygons
+            .iter()
+            .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
+            .map(|p| p.id)
+            .collect();
+        for id in open {
+            set.apply(&PrimitiveEdit::Extrude {
+                id,
+                depth: thickness,
+            })
+            .unwrap();
+        }
+        set
+    }
 }
