@@ -439,23 +439,27 @@ pub fn closed_terrain(
             depth: height + thickness,
         });
     }
-    for set in [&mut ground, &mut rest] {
-        let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
-        let open: Vec<_> = set
-            .polygons
-            .iter()
-            .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
-            .map(|p| p.id)
-            .collect();
-        for id in open {
-            // A polygon the extrusion refuses (a degenerate outline) stays open.
-            let _ = set.apply(&PrimitiveEdit::Extrude {
-                id,
-                depth: thickness,
-            });
-        }
-    }
+    close_open_polygons(&mut ground, thickness);
+    close_open_polygons(&mut rest, thickness);
     [ground, rest]
+}
+
+/// Extrudes every polygon of `set` that is no face of a solid `thickness` against its
+/// normal; one the extrusion refuses (a degenerate outline) stays open.
+fn close_open_polygons(set: &mut PrimitiveSet, thickness: f64) {
+    let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
+    let open: Vec<_> = set
+        .polygons
+        .iter()
+        .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
+        .map(|p| p.id)
+        .collect();
+    for id in open {
+        let _ = set.apply(&PrimitiveEdit::Extrude {
+            id,
+            depth: thickness,
+        });
+    }
 }
 
 /// The exact narrow-band TSDF of the primitives' mesh over the box `[lo, hi]`, built from
@@ -704,20 +708,7 @@ mod tests {
     /// The terrain as one mesh with its open polygons closed (what the TSDF was before).
     fn closed_terrain_one(primitives: &PrimitiveSet, thickness: f64) -> PrimitiveSet {
         let mut set = primitives.clone();
-        let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
-        let open: Vec<_> = set
-            .polygons
-            .iter()
-            .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
-            .map(|p| p.id)
-            .collect();
-        for id in open {
-            set.apply(&PrimitiveEdit::Extrude {
-                id,
-                depth: thickness,
-            })
-            .unwrap();
-        }
+        close_open_polygons(&mut set, thickness);
         set
     }
 }
