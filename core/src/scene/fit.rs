@@ -586,32 +586,26 @@ fn merge_ground_fragments(
     regions: &[Region],
     opt: &FitOptions,
 ) -> bool {
-    if fitted[ground].is_none() {
+    let Some(plane) = fitted[ground].as_ref().map(|g| g.polygon.clone()) else {
         return false;
-    }
+    };
     if fragments.is_empty() {
         return true;
     }
-    let mut flat = Vec::new();
-    let mut radii = Vec::new();
+    let (mut flat, mut radii) = (Vec::new(), Vec::new());
     for &ri in fragments {
-        if let Some(f) = &fitted[ri] {
-            radii.extend_from_slice(&f.radii);
-        } else {
-            radii.extend(std::iter::repeat_n(0.0, regions[ri].points.len()));
-        }
-    }
-    let Some(g) = fitted[ground].as_mut() else {
-        return false;
-    };
-    for &ri in fragments {
+        let Some(f) = &fitted[ri] else { continue };
+        radii.extend_from_slice(&f.radii);
         flat.extend(
             regions[ri]
                 .points
                 .iter()
-                .map(|&i| g.polygon.to_plane(&Point3::from(cloud.points[i]))),
+                .map(|&i| plane.to_plane(&Point3::from(cloud.points[i]))),
         );
     }
+    let Some(g) = fitted[ground].as_mut() else {
+        return false;
+    };
     flat.extend_from_slice(&g.flat);
     radii.extend_from_slice(&g.radii);
     if let Some(outline) = outline_of_disks(

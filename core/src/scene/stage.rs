@@ -394,7 +394,7 @@ fn tsdf_voxel(cloud: &ScenePoints, options: &TsdfOptions) -> (f64, f64) {
 /// ground's face runs on under a box, and the box's bottom lies on it: in the lower half of
 /// a box the nearest face was one of those, so the field there pointed down, into the
 /// ground (crawl4: the person's body 13 cm into a 0.26 m box on 201 frames).
-pub fn closed_terrain(
+fn closed_terrain(
     primitives: &PrimitiveSet,
     up: Vector3<f64>,
     ground_offset: f64,
