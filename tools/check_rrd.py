@@ -37,7 +37,7 @@ import subprocess
 import sys
 import tempfile
 
-LOSS_TERMS = ["j2d", "depth", "contact", "penetration", "smooth", "foot_snap", "total"]
+LOSS_TERMS = ["j2d", "depth", "contact", "penetration", "smooth", "foot_snap", "still", "total"]
 STATIC = {
     "world": "ViewCoordinates:xyz",
     "world/terrain": "Mesh3D:triangle_indices",

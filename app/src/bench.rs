@@ -13,7 +13,7 @@ use meshmimic_core::mocap::{MotionFormat, read_motion_with};
 use meshmimic_core::retarget::RetargetProfile;
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
-use meshmimic_core::skeleton::ContactState;
+use meshmimic_core::skeleton::{ContactState, VertexPart};
 use meshmimic_core::synth::captured::{CaptureOptions, TerrainSource};
 use meshmimic_core::synth::terrain::Terrain;
 use meshmimic_core::synth::{CameraStyle, ErrorModel, FrontEnd, SynthOptions};
@@ -221,9 +221,12 @@ pub struct BenchRow {
     pub joint_limit_frames_pct: f64,
     /// The joint at its limit on most frames, and its share of frames (%).
     pub joint_limit_most: Option<(String, f64)>,
-    /// The staged truth's own figures: its deepest penetration, its worst stance gap.
+    /// The staged truth's own figures: its deepest penetration, its worst stance gap, and
+    /// its stance-foot skate by the same rule as the human's (`quality::foot_skate`: every
+    /// 4th foot vertex within 2 cm of the true terrain on both frames).
     pub truth_penetration_max_m: f64,
     pub truth_foot_gap_max_m: f64,
+    pub truth_skate_m_per_frame: f64,
     pub timings_ms: serde_json::Value,
     pub synth_ms: f64,
     pub wall_ms: f64,
@@ -323,11 +326,34 @@ fn bench_one(
         .as_f64()
         .unwrap_or(f64::NAN);
     row.truth_foot_gap_max_m = summary["truth_foot_gap_max_m"].as_f64().unwrap_or(f64::NAN);
+    row.truth_skate_m_per_frame =
+        truth_skate(&clip, &clip_dir.join("truth/human.npz"), &truth_terrain)?;
     row.synth_ms = synth_ms;
     row.robot_penetration_mujoco_max_m = mujoco_penetration(&run_dir);
     row.goals_missed = goals_missed(&row);
     row.wall_ms = t_wall.elapsed().as_secs_f64() * 1e3;
     Ok(row)
+}
+
+/// The staged truth's stance-foot skate: its body (`truth/human.npz`, export frame) against
+/// the true terrain, by the rule the exported human is scored with.
+fn truth_skate(clip: &Clip, human: &Path, terrain: &Terrain) -> anyhow::Result<f64> {
+    let (_, vertices) = meshmimic_core::eval::ExportHuman::read_points(human)?;
+    let nv = clip.human.num_vertices.max(1);
+    let parts = clip.human.vertex_part.clone().unwrap_or_default();
+    let feet: Vec<usize> = parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
+        .map(|(i, _)| i)
+        .step_by(4)
+        .collect();
+    let frames = vertices.len() / nv;
+    let tracks: Vec<Vec<Vector3<f64>>> = feet
+        .iter()
+        .map(|&i| (0..frames).map(|t| vertices[t * nv + i]).collect())
+        .collect();
+    Ok(meshmimic_core::quality::foot_skate_m(&tracks, terrain))
 }
 
 /// What the staged clip really is: terrain, joints and contacts, export frame of the truth.
@@ -536,11 +562,11 @@ pub fn write_tables(out: &Path, rows: &[BenchRow]) -> anyhow::Result<()> {
     std::fs::write(&json, serde_json::to_string_pretty(rows)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let mut md = String::from(
-        "| clip | kind | frames | boxes | W / WA-MPJPE mm | Chamfer cm | α err % | human pen. cm (own / true terrain) | robot pen. cm (ours / MuJoCo G1) | skate mm/frame (human / robot) | robot feet vs person, stance, cm (mean / max; vs truth mean) | joint-limit frames % (most: joint, %) | truth pen. / gap cm | wall s | goals missed |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| clip | kind | frames | boxes | W / WA-MPJPE mm | Chamfer cm | α err % | human pen. cm (own / true terrain) | robot pen. cm (ours / MuJoCo G1) | skate mm/frame (human / robot / truth) | robot feet vs person, stance, cm (mean / max; vs truth mean) | joint-limit frames % (most: joint, %) | truth pen. / gap cm | wall s | goals missed |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.0} / {:.0} | {} | {:+.1} | {} / {} | {} / {} | {} / {} | {} / {}; {} | {:.0} ({}) | {} / {} | {:.0} | {} |\n",
+            "| {} | {} | {} | {} | {:.0} / {:.0} | {} | {:+.1} | {} / {} | {} / {} | {} / {} / {} | {} / {}; {} | {:.0} ({}) | {} / {} | {:.0} | {} |\n",
             r.clip,
             r.kind,
             r.frames,
@@ -555,6 +581,7 @@ pub fn write_tables(out: &Path, rows: &[BenchRow]) -> anyhow::Result<()> {
             r.robot_penetration_mujoco_max_m.map_or("–".into(), cm),
             mm(r.human_skate_m_per_frame),
             mm(r.robot_skate_m_per_frame),
+            mm(r.truth_skate_m_per_frame),
             if r.stance_frames == 0 { "– (no stance)".to_string() } else { cm(r.robot_feet_stance_mean_m) },
             if r.stance_frames == 0 { "–".to_string() } else { cm(r.robot_feet_stance_max_m) },
             cm(r.robot_feet_true_stance_mean_m),

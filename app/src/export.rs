@@ -348,6 +348,7 @@ pub fn write_export(
         ReportQuality {
             human: human_q,
             robot: robot_q,
+            human_bound: Some((*result.bound).clone()),
         },
         recordings,
         recording_ms,

@@ -1,7 +1,7 @@
 //! Scoring a result folder (or the naive input) against a clip's ground truth
 //! (DESIGN.md "Evaluation protocol").
 
-use crate::bundle::{Clip, GroundTruth};
+use crate::bundle::{Clip, GroundTruth, ScoringInputs};
 use crate::geometry::{IcpOptions, Similarity};
 use crate::mesh::{ObjError, TriangleMesh};
 use crate::metrics::{
@@ -18,6 +18,66 @@ pub const TERRAIN_SAMPLE_SPACING_M: f64 = 0.015;
 /// Depth range of the region scored by Chamfer, metres: the reach of the ground-truth
 /// scan (the synthetic clips' LiDAR-like `scene_points` stop at this range too).
 pub const SCAN_RANGE_M: f64 = 10.0;
+
+/// The crop looks through every this-many-th camera of a clip.
+pub const CROP_STRIDE: usize = 5;
+
+/// One camera of the crop: `cam_to_world` (π³ units), its depth map and its person mask.
+pub type CropView<'a> = ([[f64; 4]; 4], &'a [f32], &'a [u8]);
+
+/// What the Chamfer's crop needs of a clip: the intrinsics, the depth size, and every
+/// [`CROP_STRIDE`]-th frame's camera, depth map and person mask.
+pub struct CropViews<'a> {
+    pub intrinsics: [[f64; 3]; 3],
+    /// Depth width and height.
+    pub size: [usize; 2],
+    /// Per kept frame, its view.
+    pub views: Vec<CropView<'a>>,
+}
+
+impl<'a> CropViews<'a> {
+    /// A whole clip's views.
+    pub fn of_clip(clip: &'a Clip) -> Self {
+        let (w, h) = (clip.meta.depth_w(), clip.meta.depth_h());
+        let n = w * h;
+        Self {
+            intrinsics: clip.scene.intrinsics,
+            size: [w, h],
+            views: (0..clip.meta.frames)
+                .step_by(CROP_STRIDE)
+                .map(|t| {
+                    (
+                        clip.scene.world_from_camera[t],
+                        &clip.scene.depth[t * n..(t + 1) * n],
+                        &clip.masks.person[t * n..(t + 1) * n],
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    /// The views of [`crate::bundle::read_scoring_inputs`] read with [`CROP_STRIDE`].
+    pub fn of_inputs(s: &'a ScoringInputs) -> Self {
+        let (w, h) = (s.meta.depth_w(), s.meta.depth_h());
+        let n = w * h;
+        Self {
+            intrinsics: s.intrinsics,
+            size: [w, h],
+            views: s
+                .frames
+                .iter()
+                .enumerate()
+                .map(|(k, &t)| {
+                    (
+                        s.world_from_camera[t],
+                        &s.depth[k * n..(k + 1) * n],
+                        &s.person[k * n..(k + 1) * n],
+                    )
+                })
+                .collect(),
+        }
+    }
+}
 
 /// Errors of evaluation.
 #[derive(Debug, thiserror::Error)]
@@ -325,17 +385,45 @@ pub fn read_result(dir: &Path) -> Result<Prediction, EvalError> {
 
 /// Scores a prediction against the clip's ground truth.
 pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metrics, EvalError> {
-    let gt = clip
-        .ground_truth
-        .as_ref()
-        .ok_or_else(|| EvalError::NoGroundTruth(clip_dir.to_path_buf()))?;
+    evaluate_with(
+        clip_dir,
+        clip.meta.joint_names.len(),
+        clip.ground_truth.as_ref(),
+        &CropViews::of_clip(clip),
+        pred,
+    )
+}
+
+/// [`evaluate`] from [`crate::bundle::read_scoring_inputs`] (`meshmimic eval`: the clip's
+/// every 5th depth map and mask, not the whole bundle). The same figures.
+pub fn evaluate_inputs(
+    clip_dir: &Path,
+    inputs: &ScoringInputs,
+    pred: &Prediction,
+) -> Result<Metrics, EvalError> {
+    evaluate_with(
+        clip_dir,
+        inputs.meta.joint_names.len(),
+        inputs.ground_truth.as_ref(),
+        &CropViews::of_inputs(inputs),
+        pred,
+    )
+}
+
+fn evaluate_with(
+    clip_dir: &Path,
+    joints_per_frame: usize,
+    gt: Option<&GroundTruth>,
+    views: &CropViews<'_>,
+    pred: &Prediction,
+) -> Result<Metrics, EvalError> {
+    let gt = gt.ok_or_else(|| EvalError::NoGroundTruth(clip_dir.to_path_buf()))?;
     let truth_joints: Vec<Vector3<f64>> = gt
         .joints_world
         .chunks_exact(3)
         .map(|c| Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])))
         .collect();
-    let jt = clip.meta.joint_names.len();
-    let truth = JointTrack::new(&truth_joints, jt)?;
+    let truth = JointTrack::new(&truth_joints, joints_per_frame)?;
     let p = JointTrack::new(&pred.joints, pred.joints_per_frame)?;
     let w = w_mpjpe_mm(p, truth)?;
     let wa = wa_mpjpe_mm(p, truth)?;
@@ -347,7 +435,7 @@ pub fn evaluate(clip_dir: &Path, clip: &Clip, pred: &Prediction) -> Result<Metri
                 .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
                 .collect();
             let moved = pred.scene_initial_alignment.apply_all(points);
-            let cropped = seen_by_cameras(clip, gt, moved);
+            let cropped = seen_by_views(views, gt, moved);
             if cropped.is_empty() {
                 None
             } else {
@@ -378,28 +466,43 @@ pub fn seen_by_cameras(
     gt: &GroundTruth,
     points: Vec<Vector3<f64>>,
 ) -> Vec<Vector3<f64>> {
+    seen_by_views(&CropViews::of_clip(clip), gt, points)
+}
+
+/// [`seen_by_cameras`] through the given views.
+pub fn seen_by_views(
+    views: &CropViews<'_>,
+    gt: &GroundTruth,
+    points: Vec<Vector3<f64>>,
+) -> Vec<Vector3<f64>> {
     // "Within the region the cameras saw": keep the predicted samples that project
     // into at least one of the clip's cameras (every 5th frame), placed in the
     // export frame with the true scale and rigid transform, no further than the
     // ground-truth scan reaches ([`SCAN_RANGE_M`]).
     let world_from_pi3 = mat4(&gt.world_from_pi3);
-    let cams: Vec<(usize, Matrix4<f64>)> = (0..clip.meta.frames)
-        .step_by(5)
-        .filter_map(|t| {
-            let mut m = mat4(&clip.scene.world_from_camera[t]);
+    let cams: Vec<(Matrix4<f64>, &[f32], &[u8])> = views
+        .views
+        .iter()
+        .filter_map(|(cam, depth, person)| {
+            let mut m = mat4(cam);
             for r in 0..3 {
                 m[(r, 3)] *= gt.scale;
             }
-            (world_from_pi3 * m).try_inverse().map(|c| (t, c))
+            (world_from_pi3 * m)
+                .try_inverse()
+                .map(|c| (c, *depth, *person))
         })
         .collect();
-    let k = clip.scene.intrinsics;
-    let (w, h) = (clip.meta.depth_w(), clip.meta.depth_h());
+    let k = views.intrinsics;
+    let [w, h] = views.size;
     // Seen = in front of a camera, inside its image, within the scan range, and not
     // behind the surface that camera's depth map shows there (3 % + 5 cm slack for
-    // depth noise). Person pixels hide nothing of the terrain for this purpose.
+    // depth noise). A person pixel shows the person, not the terrain: that camera did not
+    // see the point (another frame, with the person elsewhere, may have). Counting it as
+    // seen let terrain hidden behind a box, seen only "through" the person in front of
+    // it, into the crop, where the truth's scan (cast without the person) has nothing.
     let seen = |p: &Vector3<f64>| {
-        cams.iter().any(|(t, cam_from_world)| {
+        cams.iter().any(|(cam_from_world, depth, person)| {
             let q = cam_from_world.transform_point(&Point3::from(*p));
             if q.z <= 0.05 || q.z > SCAN_RANGE_M {
                 return false;
@@ -409,11 +512,11 @@ pub fn seen_by_cameras(
             if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
                 return false;
             }
-            let i = t * w * h + v as usize * w + u as usize;
-            if clip.masks.person[i] != 0 {
-                return true;
+            let i = v as usize * w + u as usize;
+            if person[i] != 0 {
+                return false;
             }
-            let d = f64::from(clip.scene.depth[i]) * gt.scale;
+            let d = f64::from(depth[i]) * gt.scale;
             d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
         })
     };
@@ -463,6 +566,37 @@ pub fn check_result_dir(dir: &Path) -> Result<(), EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The crop keeps the truth's own scan points where the cameras saw the terrain, and
+    /// none where every pixel shows the person: a person pixel does not show the terrain
+    /// behind it (it used to count as seen, which let terrain hidden behind a box into the
+    /// crop).
+    #[test]
+    fn a_person_pixel_does_not_show_the_terrain_behind_it() {
+        let s = crate::synth::generate(
+            crate::synth::SceneKind::Cb1,
+            &crate::synth::SynthOptions {
+                frames: false,
+                ..crate::synth::SynthOptions::small(2)
+            },
+        );
+        let mut clip = s.clip;
+        let gt = clip.ground_truth.clone().unwrap();
+        let truth: Vec<Vector3<f64>> = gt
+            .scene_points
+            .iter()
+            .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+            .collect();
+        let seen = seen_by_cameras(&clip, &gt, truth.clone());
+        assert!(
+            seen.len() * 10 >= truth.len() * 9,
+            "{} of {} scan points seen",
+            seen.len(),
+            truth.len()
+        );
+        clip.masks.person.iter_mut().for_each(|m| *m = 1);
+        assert!(seen_by_cameras(&clip, &gt, truth).is_empty());
+    }
 
     fn human() -> ExportHuman {
         let (t, j, v) = (3, 2, 4);

@@ -871,6 +871,123 @@ impl NpzReader {
         Ok(Array { shape, data })
     }
 
+    /// `key` (stored exactly as `T`'s dtype, shape `dims`) with only the frames (indices
+    /// along the first axis) in `keep`, ascending: the entry is read as a stream and the
+    /// other frames are never held in memory (the evaluation needs every 5th depth map of a
+    /// clip, 47 of its 236 MB). The result has the shape `[keep.len(), dims[1..]]`. The same
+    /// checks and errors as [`Self::read_as`], the entry's CRC included.
+    pub fn read_frames<T: Element>(
+        &mut self,
+        key: &str,
+        dims: &[Dim],
+        keep: &[usize],
+    ) -> Result<Array<T>, NpzError> {
+        // Everything but a zip entry in C order is read whole, then picked.
+        let picked = |this: &mut Self| -> Result<Array<T>, NpzError> {
+            let a = this.read_as::<T>(key, dims)?;
+            let frame: usize = a.shape.iter().skip(1).product();
+            let mut shape = a.shape.clone();
+            if let Some(first) = shape.first_mut() {
+                *first = keep.len();
+            }
+            let mut data = Vec::with_capacity(keep.len() * frame);
+            for &t in keep {
+                let part = a.data.get(t * frame..(t + 1) * frame).ok_or_else(|| {
+                    this.corrupt(key, format!("frame {t} asked for, {} stored", a.shape[0]))
+                })?;
+                data.extend_from_slice(part);
+            }
+            Ok(Array { shape, data })
+        };
+        if !self.contains(key) || !matches!(self.source, Source::Zip(_)) {
+            return picked(self);
+        }
+        let name = npyz::npz::file_name_from_array_name(key);
+        let header = {
+            let Source::Zip(zip) = &mut self.source else {
+                return picked(self);
+            };
+            guarded(|| {
+                let mut entry = zip.by_name(&name).map_err(|e| e.to_string())?;
+                let mut head = vec![0u8; 12];
+                let mut got = 0;
+                while got < head.len() {
+                    match entry.read(&mut head[got..]).map_err(|e| e.to_string())? {
+                        0 => break,
+                        n => got += n,
+                    }
+                }
+                head.truncate(got);
+                let (pre, len) = npy_preamble(&head)?;
+                let len = usize::try_from(len)
+                    .unwrap_or(usize::MAX)
+                    .min(MAX_NPY_HEADER + 1);
+                head.resize(pre + len, 0);
+                let at = got.min(head.len());
+                entry
+                    .read_exact(&mut head[at..])
+                    .map_err(|e| format!("the .npy header is cut short: {e}"))?;
+                Ok(head)
+            })
+            .map_err(|m| self.corrupt(key, m))?
+        };
+        let raw = self.parse_npy(key, EntryBytes::Plain(header))?;
+        if raw.dtype != Some(T::DTYPE) {
+            return Err(NpzError::WrongDtype {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected: T::DTYPE.descr(),
+                found: raw.descr,
+            });
+        }
+        self.check_shape(key, &raw.shape, dims)?;
+        if raw.fortran && raw.shape.len() > 1 {
+            return picked(self);
+        }
+        let frames = raw.shape.first().copied().unwrap_or(0);
+        if let Some(&t) = keep.iter().find(|&&t| t >= frames) {
+            return Err(self.corrupt(key, format!("frame {t} asked for, {frames} stored")));
+        }
+        if keep.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(self.corrupt(key, "frames to keep are not ascending"));
+        }
+        let frame_elems: usize = raw.shape.iter().skip(1).product();
+        let frame_bytes = frame_elems * T::SIZE;
+        let data_start = raw.data_start;
+        let Source::Zip(zip) = &mut self.source else {
+            return picked(self);
+        };
+        let data = guarded(|| {
+            let mut entry = zip.by_name(&name).map_err(|e| e.to_string())?;
+            let short = |e: io::Error| format!("data cut short: {e}");
+            io::copy(&mut (&mut entry).take(data_start as u64), &mut io::sink()).map_err(short)?;
+            let mut out: Vec<T> = Vec::with_capacity(keep.len() * frame_elems);
+            let mut buf = vec![0u8; frame_bytes];
+            let mut next = keep.iter().peekable();
+            for t in 0..frames {
+                if next.peek() == Some(&&t) {
+                    next.next();
+                    entry.read_exact(&mut buf).map_err(short)?;
+                    out.extend(buf.chunks_exact(T::SIZE).map(T::get_le));
+                } else {
+                    let skipped =
+                        io::copy(&mut (&mut entry).take(frame_bytes as u64), &mut io::sink())
+                            .map_err(short)?;
+                    if skipped != frame_bytes as u64 {
+                        return Err(format!("data cut short in frame {t}"));
+                    }
+                }
+            }
+            // To the end, so that the CRC check at end of stream runs.
+            io::copy(&mut entry, &mut io::sink()).map_err(|e| e.to_string())?;
+            Ok(out)
+        })
+        .map_err(|m| self.corrupt(key, m))?;
+        let mut shape = raw.shape;
+        shape[0] = keep.len();
+        Ok(Array { shape, data })
+    }
+
     /// `<f4` only.
     pub fn read_f32(&mut self, key: &str, dims: &[Dim]) -> Result<Array<f32>, NpzError> {
         self.read_as(key, dims)
@@ -1400,6 +1517,76 @@ mod tests {
             ),
             ("no_names".into(), a(vec![0], ArrayData::Str(vec![]))),
         ]
+    }
+
+    /// Frames read as a stream equal the whole array's frames, stored or deflated; frames
+    /// out of range or not ascending are errors naming the key, as is a wrong shape; a
+    /// corrupted byte in a frame that is skipped still fails the entry's CRC.
+    #[test]
+    fn frames_read_as_a_stream_are_the_whole_arrays_frames() {
+        let dir = tempfile::tempdir().unwrap();
+        let (t, h, w) = (7, 3, 5);
+        let data: Vec<f32> = (0..t * h * w).map(|i| (i as f32 * 0.37).sin()).collect();
+        let mask: Vec<u8> = (0..t * h * w).map(|i| (i % 3) as u8).collect();
+        let dims = [Dim::Is(t), Dim::Is(h), Dim::Is(w)];
+        for (name, c) in [
+            ("stored.npz", Compression::Stored),
+            ("deflated.npz", Compression::Deflate(6)),
+        ] {
+            let path = dir.path().join(name);
+            let mut wr = NpzWriter::create(&path).unwrap();
+            wr.write("depth", &[t, h, w], &data, c).unwrap();
+            wr.write("person", &[t, h, w], &mask, c).unwrap();
+            wr.finish().unwrap();
+            let mut r = NpzReader::open(&path).unwrap();
+            for keep in [vec![], vec![0], vec![0, 5], vec![1, 2, 6], (0..t).collect()] {
+                let a = r.read_frames::<f32>("depth", &dims, &keep).unwrap();
+                let b = r.read_frames::<u8>("person", &dims, &keep).unwrap();
+                assert_eq!(a.shape, vec![keep.len(), h, w]);
+                let want: Vec<f32> = keep
+                    .iter()
+                    .flat_map(|&k| data[k * h * w..(k + 1) * h * w].iter().copied())
+                    .collect();
+                let want_m: Vec<u8> = keep
+                    .iter()
+                    .flat_map(|&k| mask[k * h * w..(k + 1) * h * w].iter().copied())
+                    .collect();
+                assert_eq!(a.data, want, "{name} {keep:?}");
+                assert_eq!(b.data, want_m, "{name} {keep:?}");
+            }
+            let e = r
+                .read_frames::<f32>("depth", &dims, &[7])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("depth") && e.contains("frame 7"), "{e}");
+            let e = r
+                .read_frames::<f32>("depth", &dims, &[3, 1])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("ascending"), "{e}");
+            let bad = [Dim::Is(t), Dim::Is(h + 1), Dim::Is(w)];
+            let e = r.read_frames::<f32>("depth", &bad, &[0]).unwrap_err();
+            assert!(matches!(e, NpzError::WrongShape { .. }), "{e}");
+            let e = r.read_frames::<u8>("depth", &dims, &[0]).unwrap_err();
+            assert!(matches!(e, NpzError::WrongDtype { .. }), "{e}");
+        }
+        // A flipped byte in the last frame of a stored entry: frame 0 alone still reads the
+        // whole entry, and the CRC says it is corrupt.
+        let path = dir.path().join("stored.npz");
+        let mut bytes = std::fs::read(&path).unwrap();
+        let needle: Vec<u8> = data[t * h * w - 1].to_le_bytes().to_vec();
+        let at = bytes
+            .windows(4)
+            .position(|x| x == needle.as_slice())
+            .unwrap();
+        bytes[at] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut r = NpzReader::open(&path).unwrap();
+        let e = r
+            .read_frames::<f32>("depth", &dims, &[0])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("depth"), "{e}");
     }
 
     /// An array written in pieces gives the same bytes as written whole; pieces that fall

@@ -45,6 +45,7 @@ fn check_with(stage: Stage, only: Option<&str>, tangential: f64) {
             "lambda_penetration",
             "lambda_smooth",
             "lambda_foot_snap",
+            "lambda_still",
         ] {
             if name != term {
                 settings.set(name, 0.0);
@@ -58,11 +59,17 @@ fn check_with(stage: Stage, only: Option<&str>, tangential: f64) {
         .map(|t| {
             (0..5)
                 .map(|k| {
-                    let i = (k * 997 + t * 13) % nv;
+                    // Three vertices in contact on every frame (L_st), two that change.
+                    let i = if k < 3 {
+                        (k * 997) % nv
+                    } else {
+                        (k * 997 + t * 13) % nv
+                    };
                     let o = (t * nv + i) * 3;
                     let v = &clip.human.vertices[o..o + 3];
                     let vc = Vector3::new(v[0] as f64, v[1] as f64, v[2] as f64);
                     ContactPair {
+                        vertex: i as u32,
                         vertex_c: vc,
                         point: Vector3::new(0.3, -0.2, 2.0 + 0.01 * k as f64),
                     }
@@ -84,6 +91,9 @@ fn check_with(stage: Stage, only: Option<&str>, tangential: f64) {
     state.alpha *= 1.01;
     let solver = Solver::new(problem, settings, stage, state.clone());
     let losses = solver.losses();
+    if only == Some("lambda_still") {
+        assert!(losses.still > 0.0, "L_st is active: {losses:?}");
+    }
     let (grad, grad_alpha) = solver.gradient();
     let h = 1e-6;
     let mut worst: f64 = 0.0;
@@ -132,6 +142,7 @@ fn every_consistency_term_gradient_matches_finite_differences() {
         "lambda_penetration",
         "lambda_smooth",
         "lambda_foot_snap",
+        "lambda_still",
     ] {
         check(Stage::Consistency, Some(term));
     }

@@ -26,7 +26,13 @@ fn a_wrong_contact_override_pulls_the_swinging_foot_down() {
         },
     );
     let clip = &s.clip;
-    let settings = RunSettings::default();
+    // The hard penetration bound off: it lifts any frame whose body goes deeper than 2 cm
+    // back up (to 3 mm inside the bound), and the walker's stance foot is already about
+    // that deep, so with it the false contact's pull shows as a 1 mm rise (0.1342 →
+    // 0.1352 m; 0.1312 m without the bound). This test is about the contact term; the bound
+    // has its own (`penetration_bound.rs`).
+    let mut settings = RunSettings::default();
+    settings.recon.penetration_bound_m = 0.0;
     let n = clip.meta.frames;
     // Swing phases of the left foot (truth), as override ranges.
     let mut swings = Vec::new();

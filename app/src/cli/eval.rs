@@ -3,7 +3,9 @@
 use anyhow::Context;
 use clap::Args;
 use meshmimic_core::bundle::read_bundle_with_warnings;
-use meshmimic_core::eval::{check_result_dir, evaluate, naive_prediction, read_result};
+use meshmimic_core::eval::{
+    CROP_STRIDE, check_result_dir, evaluate, evaluate_inputs, naive_prediction, read_result,
+};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -25,15 +27,23 @@ pub struct EvalArgs {
 }
 
 pub fn run(a: &EvalArgs) -> anyhow::Result<()> {
-    let clip = meshmimic_core::bundle::read_bundle(&a.clip)?;
-    let pred = match &a.result {
+    let metrics = match &a.result {
+        // A result needs only the cameras, every 5th depth map and mask, and the truth
+        // (a 300-frame 512×384 clip: 60 of its 540 MB).
         Some(dir) => {
             check_result_dir(dir)?;
-            read_result(dir)?
+            let (inputs, pred) = rayon::join(
+                || meshmimic_core::bundle::read_scoring_inputs(&a.clip, CROP_STRIDE),
+                || read_result(dir),
+            );
+            evaluate_inputs(&a.clip, &inputs?, &pred?)?
         }
-        None => naive_prediction(&clip, 2),
+        // The naive input is made from the whole bundle.
+        None => {
+            let clip = meshmimic_core::bundle::read_bundle(&a.clip)?;
+            evaluate(&a.clip, &clip, &naive_prediction(&clip, 2))?
+        }
     };
-    let metrics = evaluate(&a.clip, &clip, &pred)?;
     let json = serde_json::json!({
         "clip": a.clip.display().to_string(),
         "result": a.result.as_ref().map(|p| p.display().to_string()),

@@ -170,7 +170,7 @@ pub fn losses(ui: &mut egui::Ui, live: &Live) {
         live.retarget.len()
     ));
     type Term = (&'static str, fn(&Losses) -> f64);
-    let series: [Term; 7] = [
+    let series: [Term; 8] = [
         ("total", |l| l.total),
         ("J2d", |l| l.j2d),
         ("depth", |l| l.depth),
@@ -178,6 +178,7 @@ pub fn losses(ui: &mut egui::Ui, live: &Live) {
         ("penetration", |l| l.penetration),
         ("smooth", |l| l.smooth),
         ("foot snap", |l| l.foot_snap),
+        ("still", |l| l.still),
     ];
     let h = (ui.available_height() * 0.6).max(120.0);
     Plot::new("loss curves")

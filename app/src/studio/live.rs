@@ -23,6 +23,12 @@ pub struct Strips {
     pub human_penetration: Vec<f64>,
     /// Human: mean slide of the feet in stance since the previous frame (m).
     pub human_skate: Vec<f64>,
+    /// Human: how far the penetration bound after consistency moved the body (m); the
+    /// frames it could not clear are `bound_unmet`.
+    pub human_bound_move: Vec<f64>,
+    /// Human: per frame, why the penetration bound could not be met there (empty where it
+    /// was).
+    pub bound_unmet: Vec<String>,
     /// Feet the reconstruction says are in contact but are more than 2 cm above the
     /// terrain (m: the larger gap of the two feet, 0 when none floats).
     pub floating_feet: Vec<f64>,
@@ -249,9 +255,17 @@ pub fn quality_of(result: &RunResult) -> Quality {
                 .fold(0.0, f64::max)
         })
         .collect();
+    let mut bound_unmet = vec![String::new(); t_n];
+    for u in &result.bound.unmet {
+        if let Some(slot) = bound_unmet.get_mut(u.frame) {
+            *slot = u.reason.clone();
+        }
+    }
     let mut strips = Strips {
         human_penetration: q.penetration.per_frame_max_m,
         human_skate: q.skate.per_frame_m,
+        human_bound_move: result.bound.per_frame_correction_m.clone(),
+        bound_unmet,
         floating_feet: floating,
         ..Default::default()
     };

@@ -1653,6 +1653,7 @@ impl StudioApp {
                         |v: Option<&f64>| v.map_or("—".into(), |v| format!("{:.1} mm", v * 1e3));
                     for (name, v) in [
                         ("human penetration", s.human_penetration.get(t)),
+                        ("bound move", s.human_bound_move.get(t)),
                         ("foot skate", s.human_skate.get(t)),
                         ("floating feet", s.floating_feet.get(t)),
                         ("robot penetration", s.robot_penetration.get(t)),
@@ -1660,6 +1661,11 @@ impl StudioApp {
                     ] {
                         ui.label(name);
                         ui.label(mm(v));
+                        ui.end_row();
+                    }
+                    if let Some(why) = s.bound_unmet.get(t).filter(|w| !w.is_empty()) {
+                        ui.label("bound not met");
+                        ui.label(why.as_str());
                         ui.end_row();
                     }
                     ui.label("joints at a limit");

@@ -92,6 +92,13 @@ pub fn strip_rows(s: &Strips) -> Vec<StripRow<'_>> {
             "the person's deepest vertex inside the terrain",
         ),
         row(
+            "bound move",
+            &s.human_bound_move,
+            0.1,
+            cm,
+            "how far the penetration bound moved the person out of the terrain (the frame panel says where it could not)",
+        ),
+        row(
             "floating feet",
             &s.floating_feet,
             0.05,

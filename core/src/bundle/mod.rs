@@ -22,8 +22,8 @@ mod write;
 
 pub use error::BundleError;
 pub use read::{
-    BundleFiles, read_bundle, read_bundle_from_files, read_bundle_with_warnings, read_clip_meta,
-    slash_path,
+    BundleFiles, ScoringInputs, read_bundle, read_bundle_from_files, read_bundle_with_warnings,
+    read_clip_meta, read_scoring_inputs, slash_path,
 };
 pub use trim::{TrimError, check_trim, ping_pong_order};
 pub use validate::{frame_ranges, validate_clip};

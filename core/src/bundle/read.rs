@@ -163,6 +163,84 @@ fn read_from(dir: &Path, src: Source) -> Result<(Clip, Vec<String>), BundleError
     Ok((clip, warnings))
 }
 
+/// What scoring a result against a clip's ground truth needs (`meshmimic eval`), read
+/// without the rest of the bundle: the metadata, the cameras, every `stride`-th frame's
+/// depth map and person mask (streamed: the other frames, the confidences and the human
+/// are never held), and the ground truth.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScoringInputs {
+    pub meta: ClipMeta,
+    /// `cam_to_world` of every frame.
+    pub world_from_camera: Vec<[[f64; 4]; 4]>,
+    pub intrinsics: [[f64; 3]; 3],
+    /// The frames kept (0, stride, 2·stride, …) and their depth maps and person masks,
+    /// frame-major, `H·W` each.
+    pub frames: Vec<usize>,
+    pub depth: Vec<f32>,
+    pub person: Vec<u8>,
+    pub ground_truth: Option<GroundTruth>,
+}
+
+/// Reads [`ScoringInputs`] from the bundle in `dir`, with the same errors (file, key,
+/// expected and found shape) as [`read_bundle`] for what it reads.
+pub fn read_scoring_inputs(dir: &Path, stride: usize) -> Result<ScoringInputs, BundleError> {
+    if !dir.is_dir() {
+        return Err(BundleError::MissingFile {
+            file: "clip bundle folder".into(),
+            path: dir.to_path_buf().into(),
+        });
+    }
+    let mut warnings = Vec::new();
+    let meta = read_meta(dir, &mut warnings)?;
+    let (t, h, w) = (meta.frames, meta.depth_h(), meta.depth_w());
+    let keep: Vec<usize> = (0..t).step_by(stride.max(1)).collect();
+    let thw = [Dim::Is(t), Dim::Is(h), Dim::Is(w)];
+    let notes = Notes::new(&meta, None);
+    let (scene, person) = rayon::join(
+        || -> Result<_, BundleError> {
+            let mut npz = open_npz(dir, Source::Dir, SCENE)?;
+            let err = |note: &str| {
+                let note = note.to_string();
+                move |e| BundleError::from_npz(e, SCENE, &note)
+            };
+            let depth = npz
+                .read_frames::<f32>("depth", &thw, &keep)
+                .map_err(err(&notes.thw))?
+                .data;
+            let cam = npz
+                .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])
+                .map_err(err(&notes.t))?;
+            let k = npz
+                .read_f64("intrinsics", &[Dim::Is(3), Dim::Is(3)])
+                .map_err(err(""))?;
+            let mut intrinsics = [[0.0; 3]; 3];
+            for (r, row) in intrinsics.iter_mut().enumerate() {
+                row.copy_from_slice(&k.data[3 * r..3 * r + 3]);
+            }
+            Ok((depth, to_mat4s(&cam.data), intrinsics))
+        },
+        || -> Result<_, BundleError> {
+            let mut npz = open_npz(dir, Source::Dir, MASKS)?;
+            Ok(npz
+                .read_frames::<u8>("person", &thw, &keep)
+                .map_err(|e| BundleError::from_npz(e, MASKS, &notes.thw))?
+                .data)
+        },
+    );
+    let (depth, world_from_camera, intrinsics) = scene?;
+    let person = person?;
+    let ground_truth = read_ground_truth(dir, Source::Dir, &meta, &mut warnings)?;
+    Ok(ScoringInputs {
+        meta,
+        world_from_camera,
+        intrinsics,
+        frames: keep,
+        depth,
+        person,
+        ground_truth,
+    })
+}
+
 /// Reads and validates `dir/clip.toml` only (cheap: for listing clips).
 pub fn read_clip_meta(dir: &Path) -> Result<ClipMeta, BundleError> {
     read_meta(dir, &mut Vec::new())

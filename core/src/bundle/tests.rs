@@ -218,6 +218,49 @@ fn read_err(dir: &Path, needles: &[&str]) -> BundleError {
 
 // ---------------------------------------------------------------- round trips
 
+/// The scoring read holds exactly the full read's cameras, ground truth and every
+/// `stride`-th depth map and mask, bit for bit; a bad depth shape is the same error.
+#[test]
+fn scoring_inputs_are_the_full_reads_frames() {
+    let (_tmp, dir, _) = written();
+    let full = read_bundle(&dir).unwrap();
+    let n = full.meta.depth_w() * full.meta.depth_h();
+    for stride in [1, 2, 5] {
+        let s = read_scoring_inputs(&dir, stride).unwrap();
+        let keep: Vec<usize> = (0..full.meta.frames).step_by(stride).collect();
+        assert_eq!(s.frames, keep);
+        assert_eq!(s.meta, full.meta);
+        assert_eq!(s.world_from_camera, full.scene.world_from_camera);
+        assert_eq!(s.intrinsics, full.scene.intrinsics);
+        assert_eq!(s.ground_truth, full.ground_truth);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let want_depth: Vec<f32> = keep
+            .iter()
+            .flat_map(|&t| full.scene.depth[t * n..(t + 1) * n].iter().copied())
+            .collect();
+        let want_person: Vec<u8> = keep
+            .iter()
+            .flat_map(|&t| full.masks.person[t * n..(t + 1) * n].iter().copied())
+            .collect();
+        assert_eq!(bits(&s.depth), bits(&want_depth));
+        assert_eq!(s.person, want_person);
+    }
+    // One frame short.
+    rewrite_npz(&dir.join("scene.npz"), |a| {
+        let d = get(a, "depth");
+        d.shape[0] -= 1;
+        let keep = d.shape.iter().product();
+        f32s(d).truncate(keep);
+    });
+    let full_err = read_bundle(&dir).unwrap_err().to_string();
+    let lean_err = read_scoring_inputs(&dir, 5).unwrap_err().to_string();
+    assert!(
+        lean_err.contains("scene.npz") && lean_err.contains("depth"),
+        "{lean_err}"
+    );
+    assert_eq!(lean_err, full_err);
+}
+
 #[test]
 fn bundle_round_trip_is_exact() {
     let (_tmp, dir, clip) = written();

@@ -56,13 +56,14 @@ pub const TIME: &str = "time";
 /// The solver-iteration timeline.
 pub const ITERATION: &str = "iteration";
 /// The loss terms logged per iteration, as `report.json`'s `losses` names them.
-pub const LOSS_TERMS: [&str; 7] = [
+pub const LOSS_TERMS: [&str; 8] = [
     "j2d",
     "depth",
     "contact",
     "penetration",
     "smooth",
     "foot_snap",
+    "still",
     "total",
 ];
 /// The default URL of a rerun viewer's gRPC proxy (the viewer's own default).
@@ -196,7 +197,7 @@ fn stage_name(stage: Stage) -> &'static str {
     }
 }
 
-fn loss_values(s: &Snapshot) -> [f64; 7] {
+fn loss_values(s: &Snapshot) -> [f64; 8] {
     let l = &s.losses;
     [
         l.j2d,
@@ -205,6 +206,7 @@ fn loss_values(s: &Snapshot) -> [f64; 7] {
         l.penetration,
         l.smooth,
         l.foot_snap,
+        l.still,
         l.total,
     ]
 }

@@ -2,6 +2,7 @@
 //! consistency.
 
 pub mod banded;
+pub mod bound;
 pub mod contacts;
 pub mod result;
 pub mod settings;

@@ -80,6 +80,7 @@ pub fn contacts_for_state(
                     let o = (t * nv + p.vertex as usize) * 3;
                     let v = &clip.human.vertices[o..o + 3];
                     ContactPair {
+                        vertex: p.vertex,
                         vertex_c: Vector3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2])),
                         point: p.point,
                     }

@@ -87,8 +87,16 @@ settings! {
         lambda_smooth: "1" = 0.0005, [0.0, 0.1], true;
         /// λfs: weight of foot snapping L_fs (feet within 0 < d ≤ τ_contact pulled onto the surface).
         lambda_foot_snap: "1" = 5.0, [0.0, 100.0], true;
+        /// λst: weight of stillness L_st (a vertex in contact on two consecutive frames does not slide along the surface: no foot skate).
+        lambda_still: "1" = 50.0, [0.0, 1000.0], true;
+        /// Huber threshold of the stillness residual (a slide beyond it is pulled back less: a foot that really slides).
+        still_huber_m: "m" = 0.01, [0.001, 0.1], true;
         /// τ: penetration slack; only penetration deeper than this is penalised.
         penetration_slack_m: "m" = 0.005, [0.0, 0.05], false;
+        /// The hard bound after consistency: no body vertex deeper than this into the terrain (the smallest smooth move of the frames that meets it; 0 = off).
+        penetration_bound_m: "m" = 0.02, [0.0, 0.2], false;
+        /// The bound moves no frame further than this along any axis; a frame that would need more is reported (the terrain or the pose is wrong there).
+        penetration_bound_move_m: "m" = 0.1, [0.0, 1.0], false;
         /// Huber threshold of the penetration penalty.
         penetration_huber_m: "m" = 0.02, [0.001, 0.2], true;
         /// τ_contact: foot-snapping band above the surface.

@@ -46,6 +46,8 @@ use std::sync::Arc;
 /// world units).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactPair {
+    /// The body vertex's index (the same vertex in two frames holds still: L_st).
+    pub vertex: u32,
     pub vertex_c: Vector3<f64>,
     pub point: Vector3<f64>,
 }
@@ -67,6 +69,9 @@ struct Frame {
     contacts: Vec<ContactPair>,
     /// Unit surface normal at each contact's scene point (π³ world axes).
     contact_normals: Vec<Vector3<f64>>,
+    /// The contact vertices this frame shares with the next one (L_st): their camera-frame
+    /// positions in this frame and the next, and the surface's tangent projector.
+    still: Vec<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)>,
 }
 
 /// Everything the optimiser needs, precomputed once per clip.
@@ -95,6 +100,10 @@ pub struct Losses {
     pub penetration: f64,
     pub smooth: f64,
     pub foot_snap: f64,
+    /// L_st: a contact vertex's slide along the surface between consecutive frames
+    /// (absent in reports written before it: 0).
+    #[serde(default)]
+    pub still: f64,
     pub total: f64,
 }
 
@@ -347,6 +356,7 @@ impl ProblemSteps {
             ],
             contacts: Vec::new(),
             contact_normals: Vec::new(),
+            still: Vec::new(),
         }
     }
 }
@@ -395,6 +405,12 @@ impl Problem {
         steps.finish(clip, tsdf)
     }
 
+    /// Frame `t`'s camera rotation (camera → π³ world): a change δ of its translation
+    /// moves the body by `R_t δ`.
+    pub fn frame_rotation(&self, t: usize) -> Matrix3<f64> {
+        self.frames[t].rot
+    }
+
     /// Number of frames.
     pub fn frames(&self) -> usize {
         self.frames.len()
@@ -409,7 +425,8 @@ impl Problem {
     /// Each contact's surface normal is taken from the TSDF at its scene point.
     pub fn set_contacts(&mut self, contacts: Vec<Vec<ContactPair>>) {
         let tsdf = self.tsdf.clone();
-        for (f, c) in Arc::make_mut(&mut self.frames).iter_mut().zip(contacts) {
+        let frames = Arc::make_mut(&mut self.frames);
+        for (f, c) in frames.iter_mut().zip(contacts) {
             f.contact_normals = c
                 .iter()
                 .map(|p| {
@@ -422,6 +439,29 @@ impl Problem {
                 })
                 .collect();
             f.contacts = c;
+        }
+        // A vertex in contact on two consecutive frames: its two positions and the
+        // surface's tangent plane (at the first), for L_st.
+        for t in 0..frames.len() {
+            let still = match frames.get(t + 1) {
+                Some(next) => {
+                    let here = &frames[t];
+                    here.contacts
+                        .iter()
+                        .zip(&here.contact_normals)
+                        .filter_map(|(c, n)| {
+                            let other = next.contacts.iter().find(|o| o.vertex == c.vertex)?;
+                            Some((
+                                c.vertex_c,
+                                other.vertex_c,
+                                Matrix3::identity() - n * n.transpose(),
+                            ))
+                        })
+                        .collect()
+                }
+                None => Vec::new(),
+            };
+            frames[t].still = still;
         }
     }
 
@@ -478,6 +518,7 @@ impl Losses {
             penetration: self.penetration + o.penetration,
             smooth: self.smooth + o.smooth,
             foot_snap: self.foot_snap + o.foot_snap,
+            still: self.still + o.still,
             total: self.total + o.total,
         }
     }
@@ -869,12 +910,39 @@ impl Solver {
                 }
             }
         }
+        // L_st: a vertex in contact on frames t and t + 1 holds still along the surface
+        // (Huber): r = P (x_{t+1} − x_t), x = R (v + δ) + α p. Two frames, so here (a
+        // chunk's partial system keeps only its own frames' rows).
+        if self.stage == Stage::Consistency && st.lambda_still > 0.0 && n >= 2 {
+            let count: usize = p.frames.iter().map(|f| f.still.len()).sum();
+            let w0 = st.lambda_still / count.max(1) as f64;
+            for t in 0..n - 1 {
+                let (a, b) = (&p.frames[t], &p.frames[t + 1]);
+                for (va, vb, proj) in &a.still {
+                    let xa = a.rot * (va + s.delta[t]) + a.pos * s.alpha;
+                    let xb = b.rot * (vb + s.delta[t + 1]) + b.pos * s.alpha;
+                    let r = proj * (xb - xa);
+                    let rn = r.norm();
+                    l.still += huber(rn, st.still_huber_m) * 2.0 / count.max(1) as f64;
+                    if let Some(sys) = sys.as_deref_mut() {
+                        accumulate(
+                            sys,
+                            &[(t, -proj * a.rot), (t + 1, proj * b.rot)],
+                            proj * (b.pos - a.pos),
+                            r,
+                            w0 * huber_weight(rn, st.still_huber_m),
+                        );
+                    }
+                }
+            }
+        }
         l.total = st.lambda_align * (st.lambda_j2d * l.j2d + st.lambda_depth * l.depth);
         if self.stage == Stage::Consistency {
             l.total += st.lambda_contact * l.contact
                 + st.lambda_penetration * l.penetration
                 + st.lambda_smooth * l.smooth
-                + st.lambda_foot_snap * l.foot_snap;
+                + st.lambda_foot_snap * l.foot_snap
+                + st.lambda_still * l.still;
         }
         l
     }

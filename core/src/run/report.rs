@@ -6,6 +6,7 @@
 use super::RunSettings;
 use crate::metrics::Metrics;
 use crate::quality::QualityFigures;
+use crate::recon::bound::BoundReport;
 use crate::recon::solver::{Losses, Snapshot};
 use crate::retarget::RobotQuality;
 use serde::{Deserialize, Serialize};
@@ -108,6 +109,11 @@ pub struct RrdSummary {
 pub struct ReportQuality {
     pub human: QualityFigures,
     pub robot: RobotQuality,
+    /// What the hard penetration bound after consistency did: the deepest vertex before and
+    /// after, each frame's move, and the frames it could not clear with their reasons
+    /// (absent in files written before the bound).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub human_bound: Option<BoundReport>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -5,6 +5,7 @@ use super::{
     ReconEdits, RobotSpec, RunError, RunSettings, StageId, band_frames_changed, first_affected,
 };
 use crate::bundle::Clip;
+use crate::recon::bound::{BoundReport, enforce_penetration_bound};
 use crate::recon::contacts::{Candidate, ContactPairs, frame_candidates};
 use crate::recon::result::{contacts_for_state, export_joints, optimised_frame, problem_tsdf};
 use crate::recon::settings::ReconSettings;
@@ -87,9 +88,12 @@ pub struct RunResult {
     pub edits: ReconEdits,
     pub robot: Arc<RobotSpec>,
     pub scene: Arc<SceneView>,
-    /// The consistency result, and the export frame at its α.
+    /// The consistency result (the penetration bound met where it can be), and the export
+    /// frame at its α.
     pub state: State,
     pub frame: ExportFrame,
+    /// What the penetration bound did after consistency.
+    pub bound: Arc<BoundReport>,
     pub contacts: Arc<ContactPairs>,
     pub alignment: Vec<Snapshot>,
     pub consistency: Vec<Snapshot>,
@@ -161,8 +165,9 @@ pub struct Run {
     candidates: Vec<Vec<Candidate>>,
     todo: Vec<usize>,
     contacts: Option<(Arc<ContactPairs>, Arc<SolverPairs>)>,
-    /// The consistency result and its export frame.
-    consistent: Option<(State, ExportFrame)>,
+    /// The consistency result (the penetration bound met), its export frame and what the
+    /// bound did.
+    consistent: Option<(State, ExportFrame, Arc<BoundReport>)>,
     retargeter: Option<Retargeter>,
     retarget_snapshots: Vec<RetargetSnapshot>,
     retarget_setup_ms: f64,
@@ -668,12 +673,40 @@ impl Run {
         let finished = self.step_solver(Stage::Consistency, out);
         self.consistency_step_ms
             .push(t0.elapsed().as_secs_f64() * 1e3);
-        if finished && let Some(s) = self.solver.take() {
+        if finished && let Some(mut s) = self.solver.take() {
+            let t0 = Instant::now();
+            let (state, bound) = enforce_penetration_bound(
+                s.problem(),
+                &self.clip,
+                &s.state,
+                self.settings.recon.penetration_bound_m,
+                self.settings.recon.penetration_bound_move_m,
+            );
+            if bound.passes > 0 {
+                // The bound's move, reported as the stage's last iteration.
+                s.state = state;
+                let snapshot = Snapshot {
+                    iteration: s.iteration() + 1,
+                    losses: s.losses(),
+                    alpha: s.state.alpha,
+                    accepted: true,
+                    converged: true,
+                    damping: 0.0,
+                };
+                self.consistency.push(snapshot.clone());
+                out.push(Update::Recon {
+                    stage: Stage::Consistency,
+                    snapshot,
+                    state: Arc::new(s.state.clone()),
+                    frame: Arc::new(optimised_frame(&self.clip, &scene.stage, &s.state)),
+                });
+            }
+            self.timings.consistency_ms += t0.elapsed().as_secs_f64() * 1e3;
             let frame = optimised_frame(&self.clip, &scene.stage, &s.state);
             self.timings.consistency_iterations = self.consistency.len();
             self.timings.consistency_step_ms_median =
                 crate::stats::median(self.consistency_step_ms.clone()).unwrap_or(0.0);
-            self.consistent = Some((s.state, frame));
+            self.consistent = Some((s.state, frame, Arc::new(bound)));
             self.next = StageId::Retarget;
         }
     }
@@ -785,7 +818,7 @@ impl Run {
     fn retarget_problem(
         &self,
     ) -> Result<Option<Arc<RetargetProblem>>, crate::retarget::ProfileError> {
-        let (Some(scene), Some((state, frame)), Some((contacts, _))) =
+        let (Some(scene), Some((state, frame, _)), Some((contacts, _))) =
             (&self.scene, &self.consistent, &self.contacts)
         else {
             return Ok(None);
@@ -817,7 +850,7 @@ impl Run {
     /// The finished run, out of the retargeter and the cached stages.
     fn make_result(&mut self) -> Option<Arc<RunResult>> {
         let r = self.retargeter.take()?;
-        let (Some(scene), Some((state, frame)), Some((contacts, _))) = (
+        let (Some(scene), Some((state, frame, bound)), Some((contacts, _))) = (
             self.scene.clone(),
             self.consistent.clone(),
             self.contacts.clone(),
@@ -832,6 +865,7 @@ impl Run {
             scene,
             state,
             frame,
+            bound,
             contacts,
             alignment: self.alignment.clone(),
             consistency: self.consistency.clone(),

@@ -169,6 +169,7 @@ pub fn snapshots(n: usize, scale: f64) -> Vec<Snapshot> {
                     penetration: 0.0,
                     smooth: 0.5 * v,
                     foot_snap: 0.2 * v,
+                    still: 0.0,
                     total: 3.8 * v,
                 },
                 alpha: 1.0 + 0.01 * i as f64,
