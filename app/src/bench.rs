@@ -13,7 +13,7 @@ use meshmimic_core::mocap::{MotionFormat, read_motion_with};
 use meshmimic_core::retarget::RetargetProfile;
 use meshmimic_core::robot::RobotModel;
 use meshmimic_core::run::{ReconEdits, Report, RobotSpec, RunSettings};
-use meshmimic_core::skeleton::{ContactState, VertexPart};
+use meshmimic_core::skeleton::ContactState;
 use meshmimic_core::synth::captured::{CaptureOptions, TerrainSource};
 use meshmimic_core::synth::terrain::Terrain;
 use meshmimic_core::synth::{CameraStyle, ErrorModel, FrontEnd, SynthOptions};
@@ -340,14 +340,9 @@ fn bench_one(
 fn truth_skate(clip: &Clip, human: &Path, terrain: &Terrain) -> anyhow::Result<f64> {
     let (_, vertices) = meshmimic_core::eval::ExportHuman::read_points(human)?;
     let nv = clip.human.num_vertices.max(1);
-    let parts = clip.human.vertex_part.clone().unwrap_or_default();
-    let feet: Vec<usize> = parts
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
-        .map(|(i, _)| i)
-        .step_by(4)
-        .collect();
+    let feet = meshmimic_core::recon::result::skate_vertices(
+        clip.human.vertex_part.as_deref().unwrap_or_default(),
+    );
     let frames = vertices.len() / nv;
     let tracks: Vec<Vec<Vector3<f64>>> = feet
         .iter()

@@ -207,17 +207,8 @@ pub fn read_scoring_inputs(dir: &Path, stride: usize) -> Result<ScoringInputs, B
                 .read_frames::<f32>("depth", &thw, &keep)
                 .map_err(err(&notes.thw))?
                 .data;
-            let cam = npz
-                .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])
-                .map_err(err(&notes.t))?;
-            let k = npz
-                .read_f64("intrinsics", &[Dim::Is(3), Dim::Is(3)])
-                .map_err(err(""))?;
-            let mut intrinsics = [[0.0; 3]; 3];
-            for (r, row) in intrinsics.iter_mut().enumerate() {
-                row.copy_from_slice(&k.data[3 * r..3 * r + 3]);
-            }
-            Ok((depth, to_mat4s(&cam.data), intrinsics))
+            let (cams, intrinsics) = read_cameras(&mut npz, &meta)?;
+            Ok((depth, cams, intrinsics))
         },
         || -> Result<_, BundleError> {
             let mut npz = open_npz(dir, Source::Dir, MASKS)?;
@@ -563,16 +554,7 @@ fn read_scene(
         };
         (depth, conf)
     };
-    let cam = npz
-        .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])
-        .map_err(err(&notes.t))?;
-    let k = npz
-        .read_f64("intrinsics", &[Dim::Is(3), Dim::Is(3)])
-        .map_err(err(""))?;
-    let mut intrinsics = [[0.0; 3]; 3];
-    for (r, row) in intrinsics.iter_mut().enumerate() {
-        row.copy_from_slice(&k.data[3 * r..3 * r + 3]);
-    }
+    let (world_from_camera, intrinsics) = read_cameras(&mut npz, meta)?;
     warn_unknown(
         &npz,
         SCENE,
@@ -582,9 +564,29 @@ fn read_scene(
     Ok(SceneArrays {
         depth,
         conf,
-        world_from_camera: to_mat4s(&cam.data),
+        world_from_camera,
         intrinsics,
     })
+}
+
+/// Every frame's `cam_to_world` and the `intrinsics`.
+type Cameras = (Vec<[[f64; 4]; 4]>, [[f64; 3]; 3]);
+
+/// scene.npz's `cam_to_world` [T,4,4] and `intrinsics` [3,3].
+fn read_cameras(npz: &mut NpzReader, meta: &ClipMeta) -> Result<Cameras, BundleError> {
+    let notes = Notes::new(meta, None);
+    let t = meta.frames;
+    let cam = npz
+        .read_f64("cam_to_world", &[Dim::Is(t), Dim::Is(4), Dim::Is(4)])
+        .map_err(|e| BundleError::from_npz(e, SCENE, &notes.t))?;
+    let k = npz
+        .read_f64("intrinsics", &[Dim::Is(3), Dim::Is(3)])
+        .map_err(|e| BundleError::from_npz(e, SCENE, ""))?;
+    let mut intrinsics = [[0.0; 3]; 3];
+    for (r, row) in intrinsics.iter_mut().enumerate() {
+        row.copy_from_slice(&k.data[3 * r..3 * r + 3]);
+    }
+    Ok((to_mat4s(&cam.data), intrinsics))
 }
 
 fn read_masks(

@@ -184,6 +184,17 @@ pub struct HumanQualityDetail {
     pub skate: quality::FootSkate,
 }
 
+/// The foot vertices the human's skate is measured on: every 4th vertex of either foot.
+pub fn skate_vertices(parts: &[u8]) -> Vec<usize> {
+    parts
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
+        .map(|(i, _)| i)
+        .step_by(4)
+        .collect()
+}
+
 /// [`human_quality`] and its per-frame parts. One pass over the frames (in parallel, a
 /// frame's vertices made, used and dropped): the deepest penetration, the foot-sole
 /// points and the contact vertices of each frame.
@@ -196,15 +207,7 @@ pub fn human_quality_detail(
 ) -> HumanQualityDetail {
     let nj = clip.meta.joint_names.len();
     let t = clip.meta.frames;
-    // Feet: every 4th sole vertex of each foot as a track.
-    let parts = clip.human.vertex_part.clone().unwrap_or_default();
-    let feet: Vec<usize> = parts
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| **p == VertexPart::LeftFoot as u8 || **p == VertexPart::RightFoot as u8)
-        .map(|(i, _)| i)
-        .step_by(4)
-        .collect();
+    let feet = skate_vertices(clip.human.vertex_part.as_deref().unwrap_or_default());
     // Per frame: the deepest penetration, the foot-sole points, the contact vertices.
     type FrameParts = (f64, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
     let per_frame: Vec<FrameParts> = (0..t)
