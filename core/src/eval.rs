@@ -19,6 +19,9 @@ pub const TERRAIN_SAMPLE_SPACING_M: f64 = 0.015;
 /// scan (the synthetic clips' LiDAR-like `scene_points` stop at this range too).
 pub const SCAN_RANGE_M: f64 = 10.0;
 
+/// Cell size of the crop's camera cull (m).
+const CULL_CELL_M: f64 = 0.5;
+
 /// The crop looks through every this-many-th camera of a clip.
 pub const CROP_STRIDE: usize = 5;
 
@@ -501,26 +504,95 @@ pub fn seen_by_views(
     // see the point (another frame, with the person elsewhere, may have). Counting it as
     // seen let terrain hidden behind a box, seen only "through" the person in front of
     // it, into the crop, where the truth's scan (cast without the person) has nothing.
-    let seen = |p: &Vector3<f64>| {
-        cams.iter().any(|(cam_from_world, depth, person)| {
-            let q = cam_from_world.transform_point(&Point3::from(*p));
-            if q.z <= 0.05 || q.z > SCAN_RANGE_M {
-                return false;
-            }
-            let u = (k[0][0] * q.x / q.z + k[0][2]).round();
-            let v = (k[1][1] * q.y / q.z + k[1][2]).round();
-            if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-                return false;
-            }
-            let i = v as usize * w + u as usize;
-            if person[i] != 0 {
-                return false;
-            }
-            let d = f64::from(depth[i]) * gt.scale;
-            d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
-        })
+    let sees = |(cam_from_world, depth, person): &(Matrix4<f64>, &[f32], &[u8]),
+                p: &Vector3<f64>| {
+        let q = cam_from_world.transform_point(&Point3::from(*p));
+        if q.z <= 0.05 || q.z > SCAN_RANGE_M {
+            return false;
+        }
+        let u = (k[0][0] * q.x / q.z + k[0][2]).round();
+        let v = (k[1][1] * q.y / q.z + k[1][2]).round();
+        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+            return false;
+        }
+        let i = v as usize * w + u as usize;
+        if person[i] != 0 {
+            return false;
+        }
+        let d = f64::from(depth[i]) * gt.scale;
+        d.is_finite() && d > 0.0 && q.z <= d * 1.03 + 0.05
     };
-    points.into_par_iter().filter(|p| seen(p)).collect()
+    // The test above, point by camera, was 45 % of `meshmimic eval` (a profile): most
+    // samples are outside most cameras. Each cell of a coarse grid keeps the cameras that
+    // may see some point of it (its box's corners not all behind, beyond the scan range
+    // or off one side of the image; a box in front of a camera projects inside its
+    // corners' projections), and a point asks only those, in the same order: the same
+    // answer as asking every camera.
+    let cell_of = |p: &Vector3<f64>| {
+        [
+            (p.x / CULL_CELL_M).floor() as i64,
+            (p.y / CULL_CELL_M).floor() as i64,
+            (p.z / CULL_CELL_M).floor() as i64,
+        ]
+    };
+    // The distinct cells, chunk by chunk (a cell per sample would be 24 bytes each).
+    let mut cells: Vec<[i64; 3]> = points
+        .par_chunks(1 << 16)
+        .flat_map_iter(|chunk| {
+            let mut c: Vec<[i64; 3]> = chunk.iter().map(cell_of).collect();
+            c.sort_unstable();
+            c.dedup();
+            c
+        })
+        .collect();
+    cells.par_sort_unstable();
+    cells.dedup();
+    let may_see = |(cam_from_world, _, _): &(Matrix4<f64>, &[f32], &[u8]), c: &[i64; 3]| {
+        let (mut z, mut u, mut v) = (
+            [f64::INFINITY, f64::NEG_INFINITY],
+            [f64::INFINITY, f64::NEG_INFINITY],
+            [f64::INFINITY, f64::NEG_INFINITY],
+        );
+        for corner in 0..8 {
+            let p = Point3::new(
+                (c[0] + (corner & 1) as i64) as f64 * CULL_CELL_M,
+                (c[1] + ((corner >> 1) & 1) as i64) as f64 * CULL_CELL_M,
+                (c[2] + ((corner >> 2) & 1) as i64) as f64 * CULL_CELL_M,
+            );
+            let q = cam_from_world.transform_point(&p);
+            z = [z[0].min(q.z), z[1].max(q.z)];
+            if q.z > 0.0 {
+                let (a, b) = (k[0][0] * q.x / q.z + k[0][2], k[1][1] * q.y / q.z + k[1][2]);
+                u = [u[0].min(a), u[1].max(a)];
+                v = [v[0].min(b), v[1].max(b)];
+            }
+        }
+        let eps = 1e-6;
+        if z[1] <= 0.05 - eps || z[0] > SCAN_RANGE_M + eps {
+            return false;
+        }
+        // The image test only when the whole box is in front of the camera.
+        if z[0] > eps {
+            let (lo, hi) = (-0.5 - 1e-3, (w as f64, h as f64));
+            if u[1] < lo || v[1] < lo || u[0] >= hi.0 - 0.5 + 1e-3 || v[0] >= hi.1 - 0.5 + 1e-3 {
+                return false;
+            }
+        }
+        true
+    };
+    let candidates: Vec<Vec<usize>> = cells
+        .par_iter()
+        .map(|c| (0..cams.len()).filter(|&i| may_see(&cams[i], c)).collect())
+        .collect();
+    let slot: rustc_hash::FxHashMap<[i64; 3], usize> =
+        cells.iter().enumerate().map(|(i, c)| (*c, i)).collect();
+    points
+        .into_par_iter()
+        .filter(|p| {
+            slot.get(&cell_of(p))
+                .is_some_and(|&i| candidates[i].iter().any(|&c| sees(&cams[c], p)))
+        })
+        .collect()
 }
 
 /// Chamfer of a terrain mesh given in π³ units against the truth scan: placed with the
