@@ -320,46 +320,27 @@ fn solve_pass(
     if m == 0 {
         return Some((vec![Vector3::zeros(); n], vec![0.0; n]));
     }
-    let mut slot = vec![usize::MAX; n];
-    for (k, &t) in ids.iter().enumerate() {
-        slot[t] = k;
-    }
     let nx = 4 * m;
-    // P (upper triangle, CSC): I + w_v Lᵀ L over consecutive active frames, per axis;
-    // slacks have no quadratic cost.
-    let mut diag = vec![1.0; m];
-    let mut upper: Vec<(usize, usize)> = Vec::new(); // (k, k + 1) pairs of consecutive frames
-    for k in 0..m.saturating_sub(1) {
-        if ids[k + 1] == ids[k] + 1 {
-            diag[k] += VELOCITY_WEIGHT;
-            diag[k + 1] += VELOCITY_WEIGHT;
-            upper.push((k, k + 1));
-        }
-    }
-    // A frame's first and last active neighbours hold still (u = 0 outside): the edge
-    // frames also pay for their change from the fixed frame beyond.
-    for k in 0..m {
-        let t = ids[k];
-        if t > 0 && !active[t - 1] {
-            diag[k] += VELOCITY_WEIGHT;
-        }
-        if t + 1 < n && !active[t + 1] {
-            diag[k] += VELOCITY_WEIGHT;
-        }
-    }
+    // P (upper triangle, CSC): I + w_v Lᵀ L per axis, L the frame-to-frame differences.
+    // Each neighbour a frame has (in 0..n) adds w_v to its diagonal: an active one through
+    // the coupling below, an inactive one as a fixed frame (u = 0) it must not jump from.
+    // Slacks have no quadratic cost.
     let mut colptr = Vec::with_capacity(nx + 1);
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
     colptr.push(0);
-    for (k, dk) in diag.iter().enumerate() {
+    for (k, &t) in ids.iter().enumerate() {
+        let neighbours = usize::from(t > 0) + usize::from(t + 1 < n);
+        let diag = 1.0 + VELOCITY_WEIGHT * neighbours as f64;
+        let after_previous = k > 0 && ids[k - 1] + 1 == t;
         for axis in 0..3 {
             // Column 3k + axis: the coupling to the frame before (same axis), then itself.
-            if k > 0 && upper.binary_search(&(k - 1, k)).is_ok() {
+            if after_previous {
                 rowval.push(3 * (k - 1) + axis);
                 nzval.push(-VELOCITY_WEIGHT);
             }
             rowval.push(3 * k + axis);
-            nzval.push(*dk);
+            nzval.push(diag);
             colptr.push(rowval.len());
         }
     }

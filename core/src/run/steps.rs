@@ -682,9 +682,13 @@ impl Run {
                 self.settings.recon.penetration_bound_m,
                 self.settings.recon.penetration_bound_move_m,
             );
-            if bound.passes > 0 {
-                // The bound's move, reported as the stage's last iteration.
+            let moved = bound.passes > 0;
+            if moved {
                 s.state = state;
+            }
+            let frame = optimised_frame(&self.clip, &scene.stage, &s.state);
+            if moved {
+                // The bound's move, reported as the stage's last iteration.
                 let snapshot = Snapshot {
                     iteration: s.iteration() + 1,
                     losses: s.losses(),
@@ -698,11 +702,10 @@ impl Run {
                     stage: Stage::Consistency,
                     snapshot,
                     state: Arc::new(s.state.clone()),
-                    frame: Arc::new(optimised_frame(&self.clip, &scene.stage, &s.state)),
+                    frame: Arc::new(frame.clone()),
                 });
             }
             self.timings.consistency_ms += t0.elapsed().as_secs_f64() * 1e3;
-            let frame = optimised_frame(&self.clip, &scene.stage, &s.state);
             self.timings.consistency_iterations = self.consistency.len();
             self.timings.consistency_step_ms_median =
                 crate::stats::median(self.consistency_step_ms.clone()).unwrap_or(0.0);

@@ -17,7 +17,7 @@ use super::polygon::Polygon2;
 use super::primitives::{PlanarPolygon, PrimitiveSet, SurfaceKind};
 use crate::mesh::TriangleMesh;
 use nalgebra::{Point3, Vector3};
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -436,11 +436,8 @@ fn solid_mesh(faces: &[&PlanarPolygon]) -> TriangleMesh {
 /// [`WELD_TOLERANCE_M`] welded so closedness can be checked.
 pub fn terrain_mesh(set: &PrimitiveSet) -> TriangleMesh {
     let mut mesh = TriangleMesh::default();
-    let solid_ids: HashSet<_> = set.solids.iter().map(|s| s.id).collect();
-    for p in &set.polygons {
-        if p.solid.is_none_or(|s| !solid_ids.contains(&s)) {
-            mesh.append(&p.triangulate());
-        }
+    for p in set.open_polygons() {
+        mesh.append(&p.triangulate());
     }
     for s in &set.solids {
         let faces = set.solid_faces(s.id);
@@ -708,13 +705,12 @@ pub fn convex_pieces(set: &PrimitiveSet, slab_thickness_m: f64) -> Vec<ConvexPie
     } else {
         DEFAULT_SLAB_THICKNESS_M
     };
-    let solid_ids: HashSet<_> = set.solids.iter().map(|s| s.id).collect();
     let usable =
         |p: &PlanarPolygon| p.outline.is_valid() && p.origin.coords.iter().all(|x| x.is_finite());
     let open: Vec<&PlanarPolygon> = set
-        .polygons
-        .iter()
-        .filter(|p| p.solid.is_none_or(|s| !solid_ids.contains(&s)) && usable(p))
+        .open_polygons()
+        .into_iter()
+        .filter(|p| usable(p))
         .collect();
 
     let mut raw: Vec<(PieceKind, Vec<Point3<f64>>)> = Vec::new();

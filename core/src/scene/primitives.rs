@@ -508,6 +508,15 @@ impl PrimitiveSet {
         m
     }
 
+    /// The polygons that are no face of a solid of the set (open sheets), in set order.
+    pub fn open_polygons(&self) -> Vec<&PlanarPolygon> {
+        let solids: std::collections::HashSet<SolidId> = self.solids.iter().map(|s| s.id).collect();
+        self.polygons
+            .iter()
+            .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
+            .collect()
+    }
+
     /// Polygons of a solid.
     pub fn solid_faces(&self, id: SolidId) -> Vec<&PlanarPolygon> {
         self.polygons

@@ -400,14 +400,18 @@ fn closed_terrain(
     ground_offset: f64,
     thickness: f64,
 ) -> [PrimitiveSet; 2] {
-    let solids: std::collections::HashSet<_> = primitives.solids.iter().map(|s| s.id).collect();
-    let open =
-        |p: &&crate::scene::primitives::PlanarPolygon| p.solid.is_none_or(|s| !solids.contains(&s));
+    // The ground part: the open ground polygons; the rest: every other polygon, and the
+    // solids with their faces.
+    let open_ground: std::collections::HashSet<_> = primitives
+        .open_polygons()
+        .into_iter()
+        .filter(|p| p.kind == SurfaceKind::Ground)
+        .map(|p| p.id)
+        .collect();
     let part = |ground: bool| {
         let mut set = primitives.clone();
-        set.polygons.retain(|p| {
-            open(&p) && (p.kind == SurfaceKind::Ground) == ground || !open(&p) && !ground
-        });
+        set.polygons
+            .retain(|p| open_ground.contains(&p.id) == ground);
         set.solids.retain(|_| !ground);
         set
     };
@@ -447,13 +451,7 @@ fn closed_terrain(
 /// Extrudes every polygon of `set` that is no face of a solid `thickness` against its
 /// normal; one the extrusion refuses (a degenerate outline) stays open.
 fn close_open_polygons(set: &mut PrimitiveSet, thickness: f64) {
-    let solids: std::collections::HashSet<_> = set.solids.iter().map(|s| s.id).collect();
-    let open: Vec<_> = set
-        .polygons
-        .iter()
-        .filter(|p| p.solid.is_none_or(|s| !solids.contains(&s)))
-        .map(|p| p.id)
-        .collect();
+    let open: Vec<_> = set.open_polygons().iter().map(|p| p.id).collect();
     for id in open {
         let _ = set.apply(&PrimitiveEdit::Extrude {
             id,
